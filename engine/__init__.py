@@ -1,0 +1,33 @@
+"""Throng engine core: agent store, world, systems, phases, plugins."""
+
+from engine.errors import (
+    EngineError,
+    InvalidValueError,
+    MissingResourceError,
+    ScheduleError,
+    SnapshotError,
+    UnknownColumnError,
+    WriteGuardError,
+)
+from engine.plugins import load_plugin
+from engine.store import AgentStore
+from engine.system import Phase, System
+from engine.timing import format_timings
+from engine.world import Plugin, World
+
+__all__ = [
+    "AgentStore",
+    "EngineError",
+    "InvalidValueError",
+    "MissingResourceError",
+    "Phase",
+    "Plugin",
+    "ScheduleError",
+    "SnapshotError",
+    "System",
+    "UnknownColumnError",
+    "World",
+    "WriteGuardError",
+    "format_timings",
+    "load_plugin",
+]

@@ -1,0 +1,34 @@
+"""Errors the engine raises; each message names the offending value."""
+
+from __future__ import annotations
+
+
+class EngineError(Exception):
+    """Base class of every error the engine raises on purpose."""
+
+
+class InvalidValueError(EngineError, ValueError):
+    """A bad argument or input value (NaN, negative size, bad dt...)."""
+
+
+class UnknownColumnError(EngineError, KeyError):
+    """A column name that no schema declares."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable
+        return str(self.args[0]) if self.args else ""
+
+
+class ScheduleError(EngineError):
+    """Systems that cannot be ordered or declared inconsistently."""
+
+
+class MissingResourceError(EngineError, LookupError):
+    """A resource type that the world does not hold."""
+
+
+class WriteGuardError(EngineError, AssertionError):
+    """A system changed a column (or the population) it did not declare."""
+
+
+class SnapshotError(EngineError):
+    """A snapshot file that is missing, corrupt or does not match the schema."""

@@ -1,0 +1,1 @@
+"""Runnable scenes built on the engine (the city demo)."""

@@ -1,0 +1,1 @@
+"""Built-in systems; each is a plugin-ready esper processor with declared access."""

@@ -1,0 +1,139 @@
+"""Ordering across and within phases, cycles, unknown columns, dormancy."""
+
+from __future__ import annotations
+
+import esper
+import pytest
+
+from engine import Phase, ScheduleError, System, UnknownColumnError
+
+
+def make_system(name, phase=Phase.SIMULATE, after=(), reads=(), writes=(), needs=(), log=None):
+    def run(self, dt):
+        log.append(name)
+
+    return type(name, (System,), {"phase": phase, "after": after, "reads": reads, "writes": writes,
+                                  "needs": needs, "run": run})
+
+
+def names(world):
+    return [s.label() for s in world.active_systems]
+
+
+def test_phases_order_before_declaration_order(world):
+    log = []
+    draw = make_system("Draw", Phase.DRAW, log=log)
+    sim = make_system("Sim", Phase.SIMULATE, log=log)
+    inp = make_system("Input", Phase.INPUT, log=log)
+    vis = make_system("Vis", Phase.VISIBILITY, log=log)
+    sample = make_system("Sample", Phase.SAMPLE, log=log)
+    for cls in (draw, sim, inp, vis, sample):
+        world.add_system(cls())
+    world.step(0.1)
+    assert log == ["Input", "Sim", "Sample", "Vis", "Draw"]
+    priorities = [p.priority for p in world.active_systems]
+    assert priorities == sorted(priorities, reverse=True)
+
+
+def test_within_phase_declaration_order_then_after_edges(world):
+    log = []
+    a = make_system("A", log=log)
+    b = make_system("B", log=log)
+    c = make_system("C", after=(a,), log=log)
+    d = make_system("D", log=log)
+    b.after = (c,)
+    for cls in (b, a, d, c):
+        world.add_system(cls())
+    world.step(0.0)
+    assert log == ["A", "D", "C", "B"]
+    assert names(world) == log
+
+
+def test_after_a_system_in_an_earlier_phase_is_allowed_later_is_rejected(world):
+    log = []
+    early = make_system("Early", Phase.INPUT, log=log)
+    late = make_system("Late", Phase.DRAW, log=log)
+    ok = make_system("Ok", Phase.SIMULATE, after=(early,), log=log)
+    bad = make_system("Bad", Phase.SIMULATE, after=(late,), log=log)
+    world.add_system(ok())
+    world.add_system(early())
+    world.step(0.0)
+    assert log == ["Early", "Ok"]
+    world.add_system(late())
+    world.add_system(bad())
+    with pytest.raises(ScheduleError, match="Bad.*Late.*later phase DRAW"):
+        world.finalize()
+
+
+def test_cycle_is_rejected_with_its_members_named(world):
+    a = make_system("A")
+    b = make_system("B", after=(a,))
+    c = make_system("C", after=(b,))
+    a.after = (c,)
+    free = make_system("Free")
+    for cls in (free, a, b, c):
+        world.add_system(cls())
+    with pytest.raises(ScheduleError, match="cycle") as info:
+        world.finalize()
+    message = str(info.value)
+    assert all(n in message for n in ("A", "B", "C")) and "Free" not in message
+
+
+def test_self_dependency_is_rejected(world):
+    a = make_system("Selfish")
+    a.after = (a,)
+    world.add_system(a())
+    with pytest.raises(ScheduleError, match="after itself"):
+        world.finalize()
+
+
+def test_unknown_columns_are_named(world):
+    world.add_system(make_system("Reader", reads=("position", "velocity"))())
+    with pytest.raises(UnknownColumnError, match=r"Reader reads unknown columns \['velocity'\]"):
+        world.finalize()
+
+
+def test_unknown_written_column_is_named(world):
+    world.add_system(make_system("Writer", writes=("ghost",))())
+    with pytest.raises(UnknownColumnError, match=r"Writer writes unknown columns \['ghost'\]"):
+        world.step(0.1)
+
+
+def test_dormant_system_never_runs_and_is_reported(world):
+    class Lights:
+        pass
+
+    log = []
+    lighting, always = make_system("Lighting", Phase.SAMPLE, needs=(Lights,), log=log), make_system("Always", log=log)
+    world.add_system(lighting())
+    world.add_system(always())
+    for _ in range(3):
+        world.step(0.1)
+    assert log == ["Always"] * 3
+    assert world.dormant == {"Lighting": ("Lights",)}
+    esper.switch_world(world.name)
+    assert esper.get_processor(lighting) is None and esper.get_processor(always) is not None
+    world.insert(Lights())
+    world.step(0.1)
+    assert log[-2:] == ["Always", "Lighting"] and world.dormant == {}
+    world.remove(Lights)
+    world.step(0.1)
+    assert log[-1] == "Always" and "Lighting" in world.dormant
+
+
+def test_run_if_false_skips_the_system(world):
+    log = []
+    gated = make_system("Gated", log=log)
+    gated.run_if = lambda self: self.world.frame % 2 == 1
+    world.add_system(gated())
+    for _ in range(4):
+        world.step(0.1)
+    assert log == ["Gated", "Gated"]
+    assert world.runs["Gated"] == 2
+
+
+def test_one_instance_per_system_class(world):
+    cls = make_system("Once")
+    world.add_system(cls())
+    with pytest.raises(ScheduleError, match="already has a Once"):
+        world.add_system(cls())
