@@ -1,0 +1,1 @@
+"""``python -m engine.bake``: bake a character's impostor database (see __main__)."""

@@ -1,0 +1,1 @@
+"""Precomputed animated impostors: view layouts, baking, packing, the database."""

@@ -1,0 +1,376 @@
+"""View layouts: which view directions an impostor is sampled from.
+
+A *view direction* is the unit vector from the character towards the eye,
+in the character's frame (Y up, the character facing +Z). Only the upper
+hemisphere is sampled; a direction below the horizon is clamped to the
+horizon (its Y set to 0), and one with no horizontal part below the horizon
+(straight up from beneath) becomes the front view (0, 0, 1).
+
+Two layouts, both with ``encode`` (directions -> sample index), ``decode``
+(sample index -> direction) and a stated worst-case angular error:
+
+- :class:`LatLongLayout`, the thesis' rings: ``azimuths`` equal steps of
+  azimuth ``atan2(x, z)`` (0 = in front of the character) on each of
+  ``elevations`` rings at ``j * 90 / (elevations - 1)`` degrees, the last ring
+  straight above. Index = ring * azimuths + azimuth.
+- :class:`OctahedralLayout`, a hemi-octahedral n x n grid: the direction's
+  L1 projection onto the ground diamond, rotated 45 degrees into the square
+  [-1, 1]^2. Index = row * n + column.
+
+Straight down (the eye above the character): the azimuth is undefined, so
+every direction within ``POLE_EPS`` of the vertical takes azimuth 0; float
+noise around the pole therefore never flips the sample. A zero or
+non-finite direction (the eye at the agent) gives the front view (0, 0, 1).
+
+The kernels are numba functions on scalars, so other kernels (impostor
+selection) call them directly; the layout objects vectorise them.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from engine.errors import InvalidValueError
+
+TWO_PI = 2.0 * math.pi
+HALF_PI = 0.5 * math.pi
+POLE_EPS = 1e-6  # horizontal length below which a direction counts as vertical
+
+
+@nb.njit(cache=True, inline="always")
+def _clamped_unit(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Direction clamped to the upper hemisphere and normalised.
+
+    Degenerate input (zero length after clamping, or not finite: the eye at
+    the agent, or straight below it) gives the front view (0, 0, 1).
+    """
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        return 0.0, 0.0, 1.0
+    if y < 0.0:
+        y = 0.0
+    norm = math.sqrt(x * x + y * y + z * z)
+    if norm == 0.0:
+        return 0.0, 0.0, 1.0
+    return x / norm, y / norm, z / norm
+
+
+@nb.njit(cache=True)
+def latlong_encode_one(x: float, y: float, z: float, azimuths: int, elevations: int, azimuth_step: int) -> int:
+    """Sample index of one direction in a lat-long layout.
+
+    ``azimuth_step`` > 1 restricts the choice to every ``azimuth_step``-th
+    azimuth (the distance LOD of the texture groups).
+    """
+    x, y, z = _clamped_unit(x, y, z)
+    horizontal = math.sqrt(x * x + z * z)
+    elevation = math.atan2(y, horizontal)
+    ring = int(math.floor(elevation / (HALF_PI / (elevations - 1)) + 0.5)) if elevations > 1 else 0
+    ring = min(max(ring, 0), elevations - 1)
+    if horizontal < POLE_EPS:
+        return ring * azimuths
+    phi = math.atan2(x, z)
+    if phi < 0.0:
+        phi += TWO_PI
+    coarse = azimuths // azimuth_step
+    a = int(math.floor(phi / (TWO_PI / coarse) + 0.5)) % coarse
+    return ring * azimuths + a * azimuth_step
+
+
+@nb.njit(cache=True)
+def octahedral_encode_one(x: float, y: float, z: float, n: int) -> int:
+    """Sample index of one direction in an n x n hemi-octahedral layout."""
+    x, y, z = _clamped_unit(x, y, z)
+    if math.sqrt(x * x + z * z) < POLE_EPS:  # the pole may sit on a cell corner: pick one, stably
+        x, y, z = 0.0, 1.0, 0.0
+    l1 = abs(x) + abs(y) + abs(z)
+    px, pz = x / l1, z / l1
+    u, w = px + pz, px - pz  # rotate the diamond |px| + |pz| <= 1 into the square [-1, 1]^2
+    col = min(max(int(math.floor((u + 1.0) * 0.5 * n)), 0), n - 1)
+    row = min(max(int(math.floor((w + 1.0) * 0.5 * n)), 0), n - 1)
+    return row * n + col
+
+
+@nb.njit(cache=True)
+def _encode_latlong(directions, azimuths, elevations, azimuth_step, out):
+    for i in range(directions.shape[0]):
+        out[i] = latlong_encode_one(directions[i, 0], directions[i, 1], directions[i, 2], azimuths, elevations, azimuth_step)
+
+
+@nb.njit(cache=True)
+def _encode_octahedral(directions, n, out):
+    for i in range(directions.shape[0]):
+        out[i] = octahedral_encode_one(directions[i, 0], directions[i, 1], directions[i, 2], n)
+
+
+def _as_directions(directions: object) -> np.ndarray:
+    d = np.asarray(directions, dtype=np.float64)
+    if d.ndim == 1:
+        d = d[None]
+    if d.ndim != 2 or d.shape[1] != 3:
+        raise InvalidValueError(f"directions must have shape (n, 3), got {d.shape}")
+    return np.ascontiguousarray(d)
+
+
+def clamp_to_hemisphere(directions: np.ndarray) -> np.ndarray:
+    """Numpy reference of the kernels' clamping: (n, 3) -> (n, 3) unit vectors, y >= 0."""
+    d = _as_directions(directions).copy()
+    bad = ~np.isfinite(d).all(axis=1)
+    d[bad] = (0.0, 0.0, 1.0)
+    d[:, 1] = np.maximum(d[:, 1], 0.0)
+    norm = np.linalg.norm(d, axis=1)
+    zero = norm == 0.0
+    d[zero] = (0.0, 0.0, 1.0)
+    norm[zero] = 1.0
+    return d / norm[:, None]
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angles (n,) in radians between unit vectors a and b (n, 3), robust near 0 and pi."""
+    cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    dot = np.einsum("ij,ij->i", a, b)
+    return np.arctan2(cross, dot)
+
+
+class ViewLayout(abc.ABC):
+    """Common interface: ``count`` samples, ``encode``, ``decode``, ``max_error``."""
+
+    kind: str
+    count: int
+    lod_levels: int
+
+    @abc.abstractmethod
+    def encode(self, directions: object, lod: int | None = None) -> np.ndarray:
+        """Sample indices (n,) int32 of view directions (n, 3) in the character frame."""
+
+    @abc.abstractmethod
+    def decode(self, indices: object) -> np.ndarray:
+        """Unit view directions (n, 3) float64 of sample indices (n,)."""
+
+    @abc.abstractmethod
+    def boundary(self, per_edge: int) -> np.ndarray:
+        """Directions (count, 4 * per_edge, 3) along the edge of each sample's cell."""
+
+    @abc.abstractmethod
+    def params(self) -> dict:
+        """JSON-able description, enough to rebuild the layout with :func:`layout_from_params`."""
+
+    @abc.abstractmethod
+    def groups(self) -> np.ndarray:
+        """Texture group (count,) int32 of every sample (0 = used by the farthest agents)."""
+
+    @abc.abstractmethod
+    def mirror(self, indices: object) -> np.ndarray:
+        """Sample indices (n,) of the directions mirrored in x ((x, y, z) -> (-x, y, z))."""
+
+    def camera_up(self, indices: object) -> np.ndarray:
+        """Bake-camera up vectors (n, 3): the direction of increasing elevation.
+
+        Defined at the pole too (as the limit along the sample's azimuth),
+        so every sample has a well-defined image roll.
+        """
+        d = self.decode(indices)
+        horizontal = np.hypot(d[:, 0], d[:, 2])
+        phi = self.azimuth_of(indices)
+        up = np.empty_like(d)
+        up[:, 0] = -d[:, 1] * np.sin(phi)
+        up[:, 1] = horizontal
+        up[:, 2] = -d[:, 1] * np.cos(phi)
+        return up / np.linalg.norm(up, axis=1, keepdims=True)
+
+    def azimuth_of(self, indices: object) -> np.ndarray:
+        """Azimuth (n,) of each sample's direction; the layout's own value at the pole."""
+        d = self.decode(indices)
+        return np.mod(np.arctan2(d[:, 0], d[:, 2]), TWO_PI)
+
+    def max_error(self, per_edge: int = 256) -> float:
+        """Stated worst-case angle (radians) between a hemisphere direction and its sample.
+
+        The farthest point of a cell from its sample lies on the cell's edge;
+        the edge is walked at ``per_edge`` points a side and the largest gap
+        between neighbouring edge points is added as a margin, so the value
+        bounds the true maximum.
+        """
+        edge = self.boundary(per_edge)
+        centres = self.decode(np.arange(self.count))
+        flat = edge.reshape(-1, 3)
+        angles = angle_between(flat, np.repeat(centres, edge.shape[1], axis=0)).reshape(edge.shape[:2])
+        gaps = angle_between(edge.reshape(-1, 3), np.roll(edge, -1, axis=1).reshape(-1, 3))
+        return float(angles.max() + 0.5 * gaps.max())
+
+
+@dataclass(frozen=True)
+class LatLongLayout(ViewLayout):
+    """Latitude-longitude rings: ``azimuths`` x ``elevations`` samples (thesis: 32 x 8)."""
+
+    azimuths: int = 32
+    elevations: int = 8
+    kind = "latlong"
+
+    def __post_init__(self) -> None:
+        for name in ("azimuths", "elevations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise InvalidValueError(f"LatLongLayout {name} must be a positive integer, got {value!r}")
+        if self.elevations < 2:
+            raise InvalidValueError("LatLongLayout needs at least 2 elevation rings (the horizon and the pole)")
+
+    @property
+    def count(self) -> int:
+        return self.azimuths * self.elevations
+
+    @property
+    def ring_step(self) -> float:
+        """Elevation between rings, radians."""
+        return HALF_PI / (self.elevations - 1)
+
+    @property
+    def lod_levels(self) -> int:
+        """Number of azimuth texture groups (4 for 32 azimuths: 4, 8, 16, 32 directions)."""
+        levels, a = 1, self.azimuths
+        while a % 2 == 0 and a // 2 >= 4 and levels < 4:
+            a //= 2
+            levels += 1
+        return levels
+
+    def azimuth_step(self, lod: int) -> int:
+        """Stride between usable azimuths at texture-group level ``lod`` (0 = farthest)."""
+        levels = self.lod_levels
+        if not 0 <= lod < levels:
+            raise InvalidValueError(f"lod must be in 0..{levels - 1}, got {lod}")
+        return 2 ** (levels - 1 - lod)
+
+    def group_of_azimuth(self, azimuth_index: np.ndarray) -> np.ndarray:
+        """Texture group (0 = used by the farthest agents) of azimuth indices."""
+        a = np.asarray(azimuth_index)
+        group = np.full(a.shape, self.lod_levels - 1, dtype=np.int32)
+        for level in range(self.lod_levels - 2, -1, -1):
+            group[a % self.azimuth_step(level) == 0] = level
+        return group
+
+    def groups(self) -> np.ndarray:
+        """Texture group (count,) int32 of every sample."""
+        return self.group_of_azimuth(np.arange(self.count) % self.azimuths)
+
+    def encode(self, directions: object, lod: int | None = None) -> np.ndarray:
+        d = _as_directions(directions)
+        step = 1 if lod is None else self.azimuth_step(lod)
+        out = np.empty(d.shape[0], dtype=np.int32)
+        _encode_latlong(d, self.azimuths, self.elevations, step, out)
+        return out
+
+    def decode(self, indices: object) -> np.ndarray:
+        idx = self._check(indices)
+        ring, a = np.divmod(idx, self.azimuths)
+        theta = ring * self.ring_step
+        phi = a * (TWO_PI / self.azimuths)
+        return np.stack([np.cos(theta) * np.sin(phi), np.sin(theta), np.cos(theta) * np.cos(phi)], axis=1)
+
+    def azimuth_of(self, indices: object) -> np.ndarray:
+        return (self._check(indices) % self.azimuths) * (TWO_PI / self.azimuths)
+
+    def boundary(self, per_edge: int) -> np.ndarray:
+        idx = np.arange(self.count)
+        ring, a = np.divmod(idx, self.azimuths)
+        half_t, half_p = 0.5 * self.ring_step, math.pi / self.azimuths
+        t0 = np.clip(ring * self.ring_step - half_t, 0.0, HALF_PI)
+        t1 = np.clip(ring * self.ring_step + half_t, 0.0, HALF_PI)
+        p0 = a * (TWO_PI / self.azimuths) - half_p
+        p1 = p0 + 2 * half_p
+        s = np.linspace(0.0, 1.0, per_edge, endpoint=False)[None]
+        theta = np.concatenate([t0[:, None] + (t1 - t0)[:, None] * s, np.repeat(t1[:, None], per_edge, 1),
+                                t1[:, None] - (t1 - t0)[:, None] * s, np.repeat(t0[:, None], per_edge, 1)], axis=1)
+        phi = np.concatenate([np.repeat(p0[:, None], per_edge, 1), p0[:, None] + (p1 - p0)[:, None] * s,
+                              np.repeat(p1[:, None], per_edge, 1), p1[:, None] - (p1 - p0)[:, None] * s], axis=1)
+        return np.stack([np.cos(theta) * np.sin(phi), np.sin(theta), np.cos(theta) * np.cos(phi)], axis=-1)
+
+    def params(self) -> dict:
+        return {"kind": self.kind, "azimuths": int(self.azimuths), "elevations": int(self.elevations)}
+
+    def mirror(self, indices: object) -> np.ndarray:
+        ring, a = np.divmod(self._check(indices), self.azimuths)
+        return (ring * self.azimuths + (self.azimuths - a) % self.azimuths).astype(np.int32)
+
+    def _check(self, indices: object) -> np.ndarray:
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if ((idx < 0) | (idx >= self.count)).any():
+            raise InvalidValueError(f"sample indices outside 0..{self.count - 1}")
+        return idx
+
+
+@dataclass(frozen=True)
+class OctahedralLayout(ViewLayout):
+    """Hemi-octahedral ``n`` x ``n`` grid of view directions."""
+
+    n: int = 16
+    kind = "octahedral"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or self.n < 1:
+            raise InvalidValueError(f"OctahedralLayout n must be a positive integer, got {self.n!r}")
+
+    @property
+    def count(self) -> int:
+        return self.n * self.n
+
+    @property
+    def lod_levels(self) -> int:
+        return 1
+
+    def groups(self) -> np.ndarray:
+        return np.zeros(self.count, dtype=np.int32)
+
+    def encode(self, directions: object, lod: int | None = None) -> np.ndarray:
+        d = _as_directions(directions)
+        out = np.empty(d.shape[0], dtype=np.int32)
+        _encode_octahedral(d, self.n, out)
+        return out
+
+    def _from_square(self, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Directions (..., 3) of square coordinates u, w in [-1, 1]."""
+        px, pz = 0.5 * (u + w), 0.5 * (u - w)
+        py = 1.0 - np.abs(px) - np.abs(pz)
+        d = np.stack([px, np.maximum(py, 0.0), pz], axis=-1)
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+    def decode(self, indices: object) -> np.ndarray:
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if ((idx < 0) | (idx >= self.count)).any():
+            raise InvalidValueError(f"sample indices outside 0..{self.count - 1}")
+        row, col = np.divmod(idx, self.n)
+        return self._from_square((col + 0.5) * 2.0 / self.n - 1.0, (row + 0.5) * 2.0 / self.n - 1.0)
+
+    def boundary(self, per_edge: int) -> np.ndarray:
+        row, col = np.divmod(np.arange(self.count), self.n)
+        u0, w0 = col * 2.0 / self.n - 1.0, row * 2.0 / self.n - 1.0
+        c = 2.0 / self.n
+        s = np.linspace(0.0, 1.0, per_edge, endpoint=False)[None] * c
+        u = np.concatenate([u0[:, None] + s, np.repeat(u0[:, None] + c, per_edge, 1),
+                            u0[:, None] + c - s, np.repeat(u0[:, None], per_edge, 1)], axis=1)
+        w = np.concatenate([np.repeat(w0[:, None], per_edge, 1), w0[:, None] + s,
+                            np.repeat(w0[:, None] + c, per_edge, 1), w0[:, None] + c - s], axis=1)
+        return self._from_square(u, w)
+
+    def params(self) -> dict:
+        return {"kind": self.kind, "n": int(self.n)}
+
+    def mirror(self, indices: object) -> np.ndarray:
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if ((idx < 0) | (idx >= self.count)).any():
+            raise InvalidValueError(f"sample indices outside 0..{self.count - 1}")
+        row, col = np.divmod(idx, self.n)  # x -> -x maps (u, w) to (-w, -u)
+        return ((self.n - 1 - col) * self.n + (self.n - 1 - row)).astype(np.int32)
+
+
+def layout_from_params(params: dict) -> ViewLayout:
+    """Rebuild a layout from :meth:`ViewLayout.params`."""
+    kind = params.get("kind")
+    if kind == LatLongLayout.kind:
+        return LatLongLayout(int(params["azimuths"]), int(params["elevations"]))
+    if kind == OctahedralLayout.kind:
+        return OctahedralLayout(int(params["n"]))
+    raise InvalidValueError(f"unknown view layout kind {kind!r}")
