@@ -224,6 +224,19 @@ class AgentStore:
         self._count = new_count
         self._views.clear()
 
+    def permute(self, order: object) -> None:
+        """Reorder the live rows: row ``k`` takes the agent at row ``order[k]``; ids follow their values.
+
+        ``order`` must be a permutation of ``0..count-1`` (checked).
+        """
+        order = np.asarray(order, dtype=np.int64).reshape(-1)
+        if order.size != self._count or not np.array_equal(np.sort(order), np.arange(self._count)):
+            raise InvalidValueError(f"order must be a permutation of the {self._count} live rows")
+        for data in self._data.values():
+            data[: self._count] = data[order]
+        self._ids[: self._count] = self._ids[order]
+        self._row_of_id[self._ids[: self._count]] = np.arange(self._count, dtype=np.int64)
+
     def clear(self) -> None:
         """Remove every agent (ids are still never reused)."""
         self._row_of_id[self._ids[: self._count]] = -1

@@ -243,8 +243,8 @@ class World:
 
     def _check_writes(self, system: System, ids: np.ndarray, columns: dict[str, np.ndarray]) -> None:
         """Raise :class:`WriteGuardError` if ``system`` changed undeclared state."""
-        now = self.agents.ids
-        if (now.size != ids.size or not np.array_equal(now, ids)) and not system.changes_population:
+        now = self.agents.ids  # reordering rows is allowed; adding or removing agents must be declared
+        if (now.size != ids.size or not np.array_equal(np.sort(now), np.sort(ids))) and not system.changes_population:
             raise WriteGuardError(f"{system.label()} changed the population but does not declare changes_population")
         alive = self.agents.is_alive(ids)
         rows_now = self.agents.rows_of(ids[alive])

@@ -54,6 +54,17 @@ def test_despawn_accepts_a_view_of_the_store_ids():
     assert store["tag"][store.rows_of([2, 3, 4, 5])].tolist() == [2, 3, 4, 5]
 
 
+def test_permute_moves_rows_and_keeps_ids_with_values():
+    store = make_store()
+    store.spawn(5, tag=np.arange(5) * 10)
+    store.permute([4, 2, 0, 1, 3])
+    assert store.ids.tolist() == [4, 2, 0, 1, 3]
+    assert store["tag"].tolist() == [40, 20, 0, 10, 30]
+    assert store.rows_of([0, 4]).tolist() == [2, 0]
+    with pytest.raises(InvalidValueError, match="permutation"):
+        store.permute([0, 0, 1, 2, 3])
+
+
 def test_despawn_rejects_dead_and_duplicate_ids_without_change():
     store = make_store()
     ids = store.spawn(3)

@@ -1,0 +1,12 @@
+"""Columns of agents that navigate a city."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from components.column import Column
+
+GOAL = Column("goal", np.int32, (), 0, "index of the agent's destination in the goal set")
+STEP = Column("step", np.float32, (3,), 0.0, "displacement planned for this step, m (x, y, z)")
+MOVED = Column("moved", np.float32, (), 0.0, "distance walked in the last step, m")
+ANIM_PHASE = Column("anim_phase", np.float32, (), 0.0, "walk-cycle phase in [0, 1), advanced by distance walked")

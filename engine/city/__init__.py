@@ -1,0 +1,1 @@
+"""Cities: footprints with heights or a mesh, the heightmap, walkable cells."""

@@ -1,0 +1,119 @@
+"""Numba kernels of the goals system: flow fields and steering."""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numba as nb
+import numpy as np
+
+TWO_PI = np.float32(2.0 * math.pi)
+PI = np.float32(math.pi)
+SQRT2 = math.sqrt(2.0)
+
+
+@nb.njit(cache=True)
+def distance_field(walkable, goal_i, goal_j, cell, out):
+    """Dijkstra distances (m) from one goal cell over 8-connected walkable cells.
+
+    Diagonal moves need both orthogonal neighbours walkable (no corner
+    cutting). Unreachable cells get +inf. ``out`` (nz, nx) float32; the
+    search itself runs in float64 so a rounded distance never re-queues a cell.
+    Returns 1, or 0 when the goal cell is not walkable.
+    """
+    nz, nx = walkable.shape
+    dist = np.full((nz, nx), np.inf)
+    out[:, :] = np.inf
+    if not walkable[goal_i, goal_j]:
+        return 0
+    dist[goal_i, goal_j] = 0.0
+    heap = [(0.0, goal_i * nx + goal_j)]
+    while len(heap) > 0:
+        d, c = heapq.heappop(heap)
+        i, j = c // nx, c % nx
+        if d > dist[i, j]:
+            continue
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                if di == 0 and dj == 0:
+                    continue
+                a, b = i + di, j + dj
+                if a < 0 or a >= nz or b < 0 or b >= nx or not walkable[a, b]:
+                    continue
+                if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
+                    continue
+                nd = d + (SQRT2 if di != 0 and dj != 0 else 1.0) * cell
+                if nd < dist[a, b]:
+                    dist[a, b] = nd
+                    heapq.heappush(heap, (nd, a * nx + b))
+    out[:, :] = dist
+    return 1
+
+
+@nb.njit(cache=True)
+def descent_headings(dist, walkable, out):
+    """Heading (rad) towards the lowest neighbour of each cell; NaN at the goal and where unreachable."""
+    nz, nx = dist.shape
+    for i in range(nz):
+        for j in range(nx):
+            best, bi, bj = dist[i, j], 0, 0
+            for di in range(-1, 2):
+                for dj in range(-1, 2):
+                    a, b = i + di, j + dj
+                    if (di == 0 and dj == 0) or a < 0 or a >= nz or b < 0 or b >= nx:
+                        continue
+                    if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
+                        continue
+                    if dist[a, b] < best:
+                        best, bi, bj = dist[a, b], di, dj
+            if bi == 0 and bj == 0:
+                out[i, j] = np.nan
+            else:
+                h = math.atan2(float(bj), float(bi))  # x along columns (j), z along rows (i)
+                out[i, j] = h + 2.0 * math.pi if h < 0.0 else h
+
+
+@nb.njit(cache=True, inline="always")
+def wrap_angle(a):
+    """float32 angle within one turn of [0, 2 pi) brought into [0, 2 pi)."""
+    if a < 0.0:
+        a += TWO_PI
+    elif a >= TWO_PI:
+        a -= TWO_PI
+    return a if a < TWO_PI and a >= 0.0 else np.float32(0.0)
+
+
+@nb.njit(cache=True, parallel=True)
+def steer(position, heading, goal, goals_xz, field, x0, z0, inv_cell, arrival, max_turn, arrived):
+    """Turn each agent towards its goal by at most ``max_turn`` rad; flag arrivals.
+
+    position (n, 3) float32, heading (n,) float32 (written), goal (n,) int32,
+    goals_xz (k, 2) float64, field (k, nz, nx) float32 headings (NaN: head
+    straight for the goal), arrived (n,) bool (written).
+    """
+    nz, nx = field.shape[1], field.shape[2]
+    for r in nb.prange(position.shape[0]):
+        g = goal[r]
+        x, z = position[r, 0], position[r, 2]
+        gx, gz = goals_xz[g, 0], goals_xz[g, 1]
+        if (x - gx) ** 2 + (z - gz) ** 2 < arrival * arrival:
+            arrived[r] = True
+            continue
+        arrived[r] = False
+        fi, fj = (z - z0) * inv_cell, (x - x0) * inv_cell
+        desired = np.nan
+        if fi >= 0.0 and fj >= 0.0 and int(fi) < nz and int(fj) < nx:
+            desired = field[g, int(fi), int(fj)]
+        if not math.isfinite(desired):
+            desired = math.atan2(gx - x, gz - z)
+            if desired < 0.0:
+                desired += 2.0 * math.pi
+        h = np.float64(heading[r])
+        delta = desired - h  # both in [0, 2 pi): one correction brings delta into [-pi, pi]
+        if delta > math.pi:
+            delta -= 2.0 * math.pi
+        elif delta < -math.pi:
+            delta += 2.0 * math.pi
+        delta = min(max(delta, -max_turn), max_turn)
+        heading[r] = wrap_angle(np.float32(h + delta))
