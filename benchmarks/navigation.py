@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         setup = time.perf_counter() - started
         start = world.agents["position"][:, [0, 2]].astype(np.float64).copy()
         goal = world.agents["goal"].copy()
-        ours = run_ours(world, args.steps, timed=max(5, int(3e6 // n)))
+        ours = run_ours(world, args.steps, timed=16 * max(1, int(2e6 // n // 16)))  # whole sort periods
         print(row("ours", n, ours["simulate_ms"], ours) + f"   (setup {setup:.1f} s, wall {ours['wall_ms']:.2f} ms/step: "
               + ", ".join(f"{k} {v:.2f}" for k, v in ours["per_system"].items()) + ")")
         if have_orca and n <= args.orca_max:

@@ -230,7 +230,11 @@ class AgentStore:
         ``order`` must be a permutation of ``0..count-1`` (checked).
         """
         order = np.asarray(order, dtype=np.int64).reshape(-1)
-        if order.size != self._count or not np.array_equal(np.sort(order), np.arange(self._count)):
+        seen = np.zeros(self._count, bool)
+        if order.size == self._count and self._count:
+            inside = (order >= 0) & (order < self._count)
+            seen[order[inside]] = True
+        if order.size != self._count or not seen.all():
             raise InvalidValueError(f"order must be a permutation of the {self._count} live rows")
         for data in self._data.values():
             data[: self._count] = data[order]

@@ -1,20 +1,48 @@
-"""Spatial sort: keep agent rows in the order of their grid cells.
+"""Spatial sort: keep agent rows in the order of their city tiles.
 
 Every ``every`` steps the rows are reordered by the row-major index of the
-cell each agent stands in (tiles of ``tile`` cells, rows within a tile),
-so agents near each other in the city are near each other in memory and
-the navigation kernels' lookups (heightmap, flow field, collision grid)
-hit the cache. Ids and values move together; nothing else changes, except
-the order in which the inter-collision sweep meets agents.
+tile (``tile`` metres a side) each agent stands in, with a counting sort
+(stable, O(n + tiles)), so agents near each other in the city are near
+each other in memory and the navigation kernels' lookups (heightmap, flow
+field, collision grid) hit the cache. Ids and values move together;
+nothing else changes, except the order in which the inter-collision sweep
+meets agents.
 """
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 from engine.city.heightmap import Heightmap
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
+
+
+@nb.njit(cache=True)
+def tile_order(position, x0, z0, inv_tile, ntz, ntx, order):
+    """Stable counting sort of rows by tile (row-major, clamped to the map); writes ``order`` (n,) int64.
+
+    Returns True when the rows are already in order.
+    """
+    n = position.shape[0]
+    keys = np.empty(n, np.int64)
+    counts = np.zeros(ntz * ntx + 1, np.int64)
+    for r in range(n):
+        ti = min(max(int((position[r, 2] - z0) * inv_tile), 0), ntz - 1)
+        tj = min(max(int((position[r, 0] - x0) * inv_tile), 0), ntx - 1)
+        keys[r] = ti * ntx + tj
+        counts[keys[r] + 1] += 1
+    for k in range(1, counts.shape[0]):
+        counts[k] += counts[k - 1]
+    sorted_already = True
+    for r in range(n):
+        slot = counts[keys[r]]
+        order[slot] = r
+        counts[keys[r]] += 1
+        if slot != r:
+            sorted_already = False
+    return sorted_already
 
 
 class SpatialSort(System):
@@ -34,10 +62,8 @@ class SpatialSort(System):
 
     def run(self, dt: float) -> None:
         agents, hm = self.world.agents, self.world.resource(Heightmap)
-        p = agents["position"]
-        ti = np.floor((p[:, 2] - hm.z0) / self.tile).astype(np.int64)
-        tj = np.floor((p[:, 0] - hm.x0) / self.tile).astype(np.int64)
-        key = (ti - ti.min()) * (int(tj.max() - tj.min()) + 1) + (tj - tj.min())
-        order = np.argsort(key, kind="stable")
-        if not (order[1:] > order[:-1]).all():
+        nz, nx = hm.shape
+        ntz, ntx = int(np.ceil(nz * hm.cell / self.tile)), int(np.ceil(nx * hm.cell / self.tile))
+        order = np.empty(agents.count, np.int64)
+        if not tile_order(agents["position"], hm.x0, hm.z0, 1.0 / self.tile, ntz, ntx, order):
             agents.permute(order)

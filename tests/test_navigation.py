@@ -11,6 +11,7 @@ from engine import InvalidValueError, World
 from engine.city.heightmap import Heightmap, walkable_mask
 from engine.city.model import City, load_city
 from engine.testing import step_guarded
+from systems.goals import FlowField
 from systems.goals import kernels as goal_kernels
 from systems.goals import reference as goal_reference
 from systems.heightmap_avoidance import kernels as avoid_kernels
@@ -88,8 +89,8 @@ def test_avoid_heights_matches_reference(look_ahead):
 
 
 def test_inter_collision_matches_reference():
-    hm = random_heightmap(seed=5)
-    position, heading, speed = agents_on(hm, 300, seed=5)
+    hm = random_heightmap(nz=60, nx=70, seed=5)  # several 8 m tiles, so colours and tiles interleave
+    position, heading, speed = agents_on(hm, 900, seed=5)
     keep = np.isfinite(position[:, 1]) & (position[:, 1] < 1)
     position, heading = position[keep], heading[keep]
     n = len(position)
@@ -102,19 +103,25 @@ def test_inter_collision_matches_reference():
         got_step, got_heading = step.copy(), heading.copy()
         held = np.full(n, -1, np.int64)
         grid.cells[...] = -1
-        grid_kernels.register(position, grid.cells, held, grid.x0, grid.z0, 1 / grid.cell)
-        cancelled = grid_kernels.resolve(position, got_step, got_heading, radius, grid.cells, held, grid.x0, grid.z0,
-                                         1 / grid.cell, hm.heights, hm.x0, hm.z0, 1 / hm.cell, 0.5, sidestep,
-                                         reverse, True)
+        inv = 1 / grid.cell
+        order, done = np.empty(n, np.int64), np.empty(n, np.uint8)
+        grid_kernels.register(position, grid.cells, held, grid.x0, grid.z0, inv, 1 / grid.tile, *grid.tiles, order,
+                              grid.starts)
+        cancelled = grid_kernels.resolve(position, got_step, got_heading, radius, grid.cells, held, order,
+                                         grid.starts, done, grid.x0, grid.z0, inv, hm.heights, hm.x0, hm.z0,
+                                         1 / hm.cell, 0.5, sidestep, reverse, True)
+        sequence = grid_reference.processing_order(position, grid.x0, grid.z0, grid.tile, *grid.tiles, reverse)
         want_step, want_heading, want_cancelled = grid_reference.resolve(
             position, step, heading, radius, grid.cells.shape, grid.x0, grid.z0, grid.cell, hm, 0.5, sidestep,
-            reverse, True)
+            sequence, True)
         np.testing.assert_array_equal(got_step, want_step)
         np.testing.assert_array_equal(got_heading, want_heading)
         assert cancelled == want_cancelled and 0 < cancelled < n
+        assert done.all()
         occupied = np.flatnonzero(grid.cells.ravel() >= 0)
         assert sorted(held[held >= 0].tolist()) == occupied.tolist(), "held lists exactly the written cells"
-        grid_kernels.register(position[:0], grid.cells, held, grid.x0, grid.z0, 1 / grid.cell)
+        grid_kernels.register(position[:0], grid.cells, held, grid.x0, grid.z0, inv, 1 / grid.tile, *grid.tiles,
+                              order[:0], grid.starts)
         assert (grid.cells == -1).all(), "registering clears every held cell"
 
 
@@ -375,6 +382,23 @@ def test_long_run_10k_agents_stays_valid_and_deterministic():
         hashes.append(world.state_hash())
         world.close()
     assert hashes[0] == hashes[1]
+
+
+def test_arriving_agents_get_another_goal_and_walk_cycles_follow_distance(small_city):
+    world, _ = nav_world(small_city, 0)
+    field = world.resource(FlowField)
+    gx, gz = field.goals_xz[0]
+    world.spawn(1, position=[[gx, 0.0, gz]], heading=0.0, speed=1.2, goal=0, anim_phase=0.0)
+    world.step(0.1)
+    assert world.agents["goal"][0] != 0, "an agent at its goal is given another"
+    walked, phase = 0.0, 0.0
+    for _ in range(20):
+        world.step(0.1)
+        walked += float(world.agents["moved"][0])
+    phase = float(world.agents["anim_phase"][0])
+    assert walked > 1.0
+    assert phase == pytest.approx((walked / 1.3) % 1.0, abs=1e-4), "one cycle per 1.3 m walked: no sliding feet"
+    world.close()
 
 
 def test_settings_validation():

@@ -14,21 +14,12 @@ import sys
 import time
 from pathlib import Path
 
-from engine.character.loader import load_character
-from engine.character.model import CharacterModel
-from engine.character.procedural import VARIANTS, make_walker
+from engine.character import load_template
+from engine.character.procedural import VARIANTS
 from engine.errors import EngineError
 from engine.impostor.baker import BakeParams, bake
 from engine.impostor.layouts import LatLongLayout, OctahedralLayout
 from engine.impostor.plane import PLANES
-
-
-def load_input(spec: str, up: str = "y", height: float | None = 1.75) -> CharacterModel:
-    """The template named by a CLI INPUT."""
-    if spec == "default" or spec.startswith("default:"):
-        variant = spec.partition(":")[2] or "default"
-        return make_walker(variant=variant)
-    return load_character(spec, up_axis=up, height=height)
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -56,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     started = time.perf_counter()
     try:
-        model = load_input(args.input, args.up, args.height)
+        model = load_template(args.input, args.up, args.height)
         if args.layout == "latlong":
             layout = LatLongLayout(args.azimuths, args.elevations)
         else:

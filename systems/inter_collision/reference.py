@@ -12,9 +12,18 @@ import math
 import numpy as np
 
 
-def resolve(position, step, heading, radius, grid_shape, gx0, gz0, gcell, hm, max_step, sidestep, reverse,
+def processing_order(position, gx0, gz0, tile, ntz, ntx, reverse):
+    """Rows in the kernel's order: by tile colour, then tile, then row (backwards within a tile if reverse)."""
+    ti = np.clip(((position[:, 2] - gz0) * (1.0 / tile)).astype(np.int64), 0, ntz - 1)
+    tj = np.clip(((position[:, 0] - gx0) * (1.0 / tile)).astype(np.int64), 0, ntx - 1)
+    key = ((ti % 2) * 2 + tj % 2) * (ntz * ntx) + ti * ntx + tj
+    rows = np.arange(len(position))
+    return np.lexsort((-rows if reverse else rows, key))
+
+
+def resolve(position, step, heading, radius, grid_shape, gx0, gz0, gcell, hm, max_step, sidestep, order,
             look_ahead):
-    """Returns (step (n, 3) float32, heading (n,) float32, cancelled)."""
+    """Agents resolved one by one in ``order``; returns (step (n, 3) float32, heading (n,) float32, cancelled)."""
     step, heading = step.copy(), heading.copy()
     nz, nx = grid_shape
     inv = 1.0 / gcell
@@ -38,7 +47,6 @@ def resolve(position, step, heading, radius, grid_shape, gx0, gz0, gcell, hm, ma
             holder[c] = r
     registered = set(holder.values())
     where = {r: np.array([position[r, 0], position[r, 2]], np.float64) for r in registered}
-    order = range(len(position) - 1, -1, -1) if reverse else range(len(position))
     cancelled = 0
     for r in order:
         sx, sz = float(step[r, 0]), float(step[r, 2])

@@ -5,8 +5,10 @@ holding the id of the agent in each cell. An agent does not enter a cell
 held by another (nor, with look-ahead, one held a step further), and an
 agent does not come closer to a neighbour that is already nearer than the
 sum of their radii. Refused steps try small side-steps (rotated, checked
-on the heightmap) before being cancelled. The sweep alternates direction
-every step so no row is always first.
+on the heightmap) before being cancelled. Agents are resolved one by one
+inside 8 m tiles, the tiles of one of four colours in parallel (a tile
+apart, their agents cannot interact), and the order inside a tile
+alternates every step so no agent always goes first.
 
 Agents sharing a cell at the start (all spawned in one spot) are not all
 registered: the lowest row holds the cell and the others become visible
@@ -39,6 +41,7 @@ class CollisionGrid:
     nx: int
     sidestep: np.ndarray = field(default_factory=lambda: np.radians([35.0, 70.0]))
     look_ahead: bool = False
+    tile: float = 8.0  # m; tiles of one colour are resolved in parallel, a tile apart
     cells: np.ndarray = field(init=False, repr=False)
     held: np.ndarray = field(init=False, repr=False)  # (capacity,) flat cells written, for clearing
     cancelled: int = 0
@@ -49,6 +52,10 @@ class CollisionGrid:
                                     f"{self.nz} x {self.nx}")
         self.cells = np.full((self.nz, self.nx), -1, np.int32)
         self.held = np.full(0, -1, np.int64)
+        if not self.tile >= 4.0:
+            raise InvalidValueError(f"collision tiles must be at least 4 m (agents interact over ~2 m), got {self.tile}")
+        self.tiles = (max(1, math.ceil(self.nz * self.cell / self.tile)), max(1, math.ceil(self.nx * self.cell / self.tile)))
+        self.starts = np.zeros(4 * self.tiles[0] * self.tiles[1] + 1, np.int64)
         self.sidestep = np.asarray(self.sidestep, np.float64).reshape(-1)
 
     @classmethod
@@ -77,7 +84,10 @@ class InterCollision(System):
         inv = 1.0 / grid.cell
         if grid.held.size < agents.count:  # grow off the hot path; old entries still get cleared
             grid.held = np.concatenate([grid.held, np.full(agents.capacity - grid.held.size, -1, np.int64)])
-        register(agents["position"], grid.cells, grid.held, grid.x0, grid.z0, inv)
-        grid.cancelled = resolve(agents["position"], agents["step"], agents["heading"], agents["radius"], grid.cells,
-                                 grid.held, grid.x0, grid.z0, inv, hm.heights, hm.x0, hm.z0, 1.0 / hm.cell, s.max_step,
+        position = agents["position"]
+        order, done = np.empty(agents.count, np.int64), np.empty(agents.count, np.uint8)
+        register(position, grid.cells, grid.held, grid.x0, grid.z0, inv, 1.0 / grid.tile, *grid.tiles, order,
+                 grid.starts)
+        grid.cancelled = resolve(position, agents["step"], agents["heading"], agents["radius"], grid.cells,
+                                 grid.held, order, grid.starts, done, grid.x0, grid.z0, inv, hm.heights, hm.x0, hm.z0, 1.0 / hm.cell, s.max_step,
                                  grid.sidestep, self.world.frame % 2 == 1, grid.look_ahead)

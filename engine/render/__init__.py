@@ -1,0 +1,1 @@
+"""Rendering with moderngl: camera, palettes, city, impostor and polygon crowds."""

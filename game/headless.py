@@ -1,0 +1,72 @@
+"""Headless runs of the demo: frames along a camera path to PNG (and MP4), and a metrics JSON."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+from tqdm import tqdm
+
+from engine.atomic import atomic_write
+from engine.city.model import City
+from engine.render.view import Camera
+from engine.world import World
+from game.camera_paths import place
+from systems.crowd_draw import RenderTarget
+from systems.impostor_select import DrawList
+from systems.navigation_metrics import CrowdMetrics
+
+
+def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: float = 1 / 30,
+                 video: bool = True, progress: bool = True) -> dict:
+    """Render ``frames`` frames to ``out``/frame_NNNN.png; write ``out``/metrics.json; return the metrics."""
+    out.mkdir(parents=True, exist_ok=True)
+    camera, target, draw = world.resource(Camera), world.resource(RenderTarget), world.resource(DrawList)
+    size = max(world.resource(City).size)
+    crowd = CrowdMetrics(world)
+    crowd()  # the baseline for the progress figure
+    records, images = [], []
+    for k in tqdm(range(frames), desc="frames", unit="frame", disable=not progress, leave=False):
+        place(camera, path, k / max(frames, 1), size)
+        start = time.perf_counter()
+        world.step(dt)
+        image = target.read()
+        frame_ms = (time.perf_counter() - start) * 1e3
+        Image.fromarray(image).save(out / f"frame_{k:04d}.png")
+        if video:
+            images.append(image)
+        records.append({"frame": k, "frame_ms": frame_ms, "systems_ms": dict(world.timings),
+                        "impostors": draw.n_impostors, "polygons": draw.n_polygons, "culled": draw.culled})
+    summary = {
+        "agents": world.agents.count,
+        "frames": frames,
+        "width": target.width,
+        "height": target.height,
+        "path": path,
+        "mean_frame_ms": float(np.mean([r["frame_ms"] for r in records])) if records else 0.0,
+        "crowd": crowd(),
+        "per_frame": records,
+    }
+    with atomic_write(out / "metrics.json") as handle:
+        handle.write(json.dumps(summary, indent=1).encode())
+    if video and images:
+        summary["video"] = write_video(images, out / "frames.mp4")
+    return summary
+
+
+def write_video(images: list[np.ndarray], path: Path) -> str | None:
+    """Write an MP4 when the optional ``video`` extra (imageio-ffmpeg) is installed; return its path or None."""
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        return None
+    try:
+        with imageio.get_writer(path, fps=30, codec="libx264", quality=7) as writer:
+            for image in images:
+                writer.append_data(image)
+    except Exception:  # no ffmpeg backend: the PNG frames are still there
+        return None
+    return str(path)

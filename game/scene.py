@@ -1,0 +1,63 @@
+"""Building the demo's scene: a city crowd that walks and is drawn.
+
+:func:`build_scene` makes the world the city demo, the GL tests and the
+frame benchmark share: NavigationPlugin (procedural city or ``city``),
+RenderPlugin (procedural walker or ``character``, impostors from the bake
+cache), agents spawned and painted, user plugins added.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import moderngl
+
+from engine import World, load_plugin
+from engine.character import load_template
+from engine.city.model import load_city
+from engine.impostor.baker import BakeParams
+from systems.impostor_select import RenderSettings
+from systems.navigation import NavigationPlugin
+from systems.rendering import RenderPlugin
+
+
+@dataclass
+class SceneOptions:
+    """What the demo is asked for (command line or TOML config)."""
+
+    agents: int = 10_000
+    seed: int = 0
+    width: int = 1024
+    height: int = 768
+    character: str = "default"
+    city: Path | None = None
+    plugins: list[str] = field(default_factory=list)
+    keyframes: int | None = None
+    activation: float = 12.0
+    per_pixel_depth: bool = True
+
+
+def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
+                framebuffer: moderngl.Framebuffer | None = None, progress: bool = True):
+    """(world, navigation plugin, render plugin), finalised and ready to step."""
+    world = World(seed=options.seed, capacity=max(options.agents, 1))
+    navigation = NavigationPlugin(city=load_city(options.city) if options.city else None)
+    world.add_plugin(navigation)
+    model = load_template(options.character)
+    render = RenderPlugin(width=options.width, height=options.height, model=model,
+                          bake=BakeParams(keyframes=options.keyframes),
+                          settings=RenderSettings(activation=options.activation,
+                                                  per_pixel_depth=options.per_pixel_depth),
+                          ctx=ctx, framebuffer=framebuffer, progress=progress)
+    world.add_plugin(render)
+    if model.cycle_length > 0:
+        from systems.locomotion import Gait
+
+        world.insert(Gait(model.cycle_length))
+    for spec in options.plugins:
+        world.add_plugin(load_plugin(spec))
+    navigation.spawn(world, options.agents)
+    render.paint(world)
+    world.finalize()
+    return world, navigation, render

@@ -1,0 +1,154 @@
+"""The interactive window: glfw, an orbit camera and a fly camera, toggles, screenshots.
+
+Keys: Tab switches orbit/fly camera; orbit: drag with the left button to
+turn, scroll to zoom; fly: W A S D to move, Q E down/up, drag to look,
+Shift to run. I toggles impostors, P polygons, D per-pixel depth, F12
+saves a screenshot, Esc quits. The title shows fps, agents, visible
+impostors and polygons, and the slowest systems.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from pathlib import Path
+
+import glfw
+import moderngl
+import numpy as np
+from PIL import Image
+
+from engine.city.model import City
+from engine.render.view import Camera
+from game.scene import SceneOptions, build_scene
+from systems.crowd_draw import RenderTarget
+from systems.impostor_select import DrawList, RenderSettings
+
+
+def display_available() -> bool:
+    """Whether glfw can open a window here (quietly: no display is an expected answer)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", glfw.GLFWError)
+        if not glfw.init():
+            return False
+        return _probe_window()
+
+
+def _probe_window() -> bool:
+    glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
+    probe = glfw.create_window(16, 16, "probe", None, None)
+    if not probe:
+        glfw.terminate()
+        return False
+    glfw.destroy_window(probe)
+    return True
+
+
+class CameraController:
+    """Orbit (yaw, pitch, distance around a target) or fly (position, yaw, pitch) camera."""
+
+    def __init__(self, size: float) -> None:
+        self.mode = "orbit"
+        self.target = np.zeros(3)
+        self.yaw, self.pitch, self.distance = 0.6, 0.5, 0.5 * size
+        self.position = np.array([0.0, 1.7, -0.3 * size])
+
+    def forward(self) -> np.ndarray:
+        cp = math.cos(self.pitch)
+        return np.array([cp * math.sin(self.yaw), -math.sin(self.pitch), cp * math.cos(self.yaw)])
+
+    def apply(self, camera: Camera) -> None:
+        if self.mode == "orbit":
+            camera.eye = self.target - self.distance * self.forward()
+            camera.target = self.target.copy()
+        else:
+            camera.eye = self.position.copy()
+            camera.target = self.position + self.forward()
+
+
+def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Path("out")) -> int:
+    """Open the window and run until it is closed."""
+    glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
+    glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+    glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+    glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+    glfw.window_hint(glfw.VISIBLE, glfw.TRUE)
+    window = glfw.create_window(options.width, options.height, "Throng city demo", None, None)
+    if not window:
+        raise RuntimeError("glfw could not open a window")
+    glfw.make_context_current(window)
+    glfw.swap_interval(0)
+    ctx = moderngl.create_context()
+    width, height = glfw.get_framebuffer_size(window)
+    options.width, options.height = width, height
+    world, _, _ = build_scene(options, ctx=ctx, framebuffer=ctx.detect_framebuffer())
+    camera, settings = world.resource(Camera), world.resource(RenderSettings)
+    draw, target = world.resource(DrawList), world.resource(RenderTarget)
+    controller = CameraController(max(world.resource(City).size))
+    state = {"drag": None, "shots": 0}
+
+    def on_key(win, key, scancode, action, mods):
+        if action != glfw.PRESS:
+            return
+        if key == glfw.KEY_ESCAPE:
+            glfw.set_window_should_close(win, True)
+        elif key == glfw.KEY_TAB:
+            if controller.mode == "orbit":
+                controller.position = camera.eye.copy()
+            controller.mode = "fly" if controller.mode == "orbit" else "orbit"
+        elif key == glfw.KEY_I:
+            settings.impostors = not settings.impostors
+        elif key == glfw.KEY_P:
+            settings.polygons = not settings.polygons
+        elif key == glfw.KEY_D:
+            settings.per_pixel_depth = not settings.per_pixel_depth
+        elif key == glfw.KEY_F12:
+            screenshots.mkdir(parents=True, exist_ok=True)
+            path = screenshots / f"screenshot_{state['shots']:03d}.png"
+            Image.fromarray(target.read()).save(path)
+            state["shots"] += 1
+
+    def on_button(win, button, action, mods):
+        if button == glfw.MOUSE_BUTTON_LEFT:
+            state["drag"] = glfw.get_cursor_pos(win) if action == glfw.PRESS else None
+
+    def on_move(win, x, y):
+        if state["drag"] is not None:
+            x0, y0 = state["drag"]
+            controller.yaw -= (x - x0) * 0.005
+            controller.pitch = float(np.clip(controller.pitch + (y - y0) * 0.005, -1.5, 1.5))
+            state["drag"] = (x, y)
+
+    def on_scroll(win, dx, dy):
+        controller.distance = float(np.clip(controller.distance * (0.9 ** dy), 2.0, 5000.0))
+
+    glfw.set_key_callback(window, on_key)
+    glfw.set_mouse_button_callback(window, on_button)
+    glfw.set_cursor_pos_callback(window, on_move)
+    glfw.set_scroll_callback(window, on_scroll)
+    last, frames, fps = time.perf_counter(), 0, 0.0
+    while not glfw.window_should_close(window):
+        glfw.poll_events()
+        if controller.mode == "fly":
+            speed = (20.0 if glfw.get_key(window, glfw.KEY_LEFT_SHIFT) == glfw.PRESS else 5.0) * dt
+            f = controller.forward()
+            right = np.array([-f[2], 0.0, f[0]]) / max(math.hypot(f[0], f[2]), 1e-9)
+            for key, move in ((glfw.KEY_W, f), (glfw.KEY_S, -f), (glfw.KEY_D, -right), (glfw.KEY_A, right),
+                              (glfw.KEY_E, np.array([0.0, 1.0, 0.0])), (glfw.KEY_Q, np.array([0.0, -1.0, 0.0]))):
+                if glfw.get_key(window, key) == glfw.PRESS:
+                    controller.position = controller.position + speed * move
+        controller.apply(camera)
+        world.step(dt)
+        glfw.swap_buffers(window)
+        frames += 1
+        now = time.perf_counter()
+        if now - last > 0.5:
+            fps, last, frames = frames / (now - last), now, 0
+            slowest = sorted(world.timings.items(), key=lambda kv: -kv[1])[:3]
+            glfw.set_window_title(window, f"Throng | {fps:.1f} fps | {world.agents.count} agents | "
+                                  f"{draw.n_impostors} impostors {draw.n_polygons} polygons | "
+                                  + " ".join(f"{k} {v:.1f}ms" for k, v in slowest))
+    world.close()
+    glfw.terminate()
+    return 0

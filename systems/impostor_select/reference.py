@@ -1,0 +1,32 @@
+"""Plain numpy reference of impostor selection, for tests."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from systems.impostor_select.kernels import CULLED, IMPOSTOR, POLYGON
+
+
+def select(position, heading, anim_phase, eye, planes, centre_y, radius, activation, lod_d2, layout, keyframes,
+           record_page):
+    """Returns (kind (n,) int8, choice (n,) int32) as :func:`kernels.select` does."""
+    rel = position.astype(np.float64) - eye
+    rel[:, 1] += centre_y
+    visible = ((rel @ planes[:, :3].T + planes[:, 3]) >= -radius).all(axis=1)
+    frame = (anim_phase.astype(np.float64) * keyframes).astype(np.int64) % keyframes
+    d2 = (rel ** 2).sum(axis=1)
+    near = d2 < activation ** 2
+    c, s = np.cos(heading.astype(np.float64)), np.sin(heading.astype(np.float64))
+    v = -rel
+    local = np.stack([v[:, 0] * c - v[:, 2] * s, v[:, 1], v[:, 0] * s + v[:, 2] * c], axis=1)
+    far = (d2[:, None] > np.asarray(lod_d2)[None]).sum(axis=1)
+    level = len(lod_d2) - far
+    view = np.empty(len(position), np.int64)
+    for lod in np.unique(level):
+        sel = level == lod
+        view[sel] = layout.encode(local[sel], lod=int(lod)) if layout.kind == "latlong" else layout.encode(local[sel])
+    record = frame * layout.count + view
+    kind = np.where(near, POLYGON, np.where(record_page[record] < 0, CULLED, IMPOSTOR)).astype(np.int8)
+    kind[~visible] = CULLED
+    choice = np.where(near, frame, record).astype(np.int32)
+    return kind, choice

@@ -1,0 +1,212 @@
+"""Crowd rendering (headless GL, small framebuffers): palettes, occlusion, headings, selection, switch, hard cases."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from engine import World
+from engine.city.model import City
+from engine.character.procedural import WalkerSpec, make_walker
+from engine.impostor.baker import BakeParams, bake
+from engine.impostor.layouts import LatLongLayout
+from engine.render.lighting import Sunlight
+from engine.render.view import Camera
+from systems.crowd_draw import SKY, RenderTarget
+from systems.impostor_select import DrawList, RenderSettings
+from systems.rendering import RenderPlugin
+
+W, H = 160, 120
+
+
+@pytest.fixture(scope="module")
+def template():
+    model = make_walker(WalkerSpec(detail=12, keyframes=4))
+    return model, bake(model, LatLongLayout(16, 4), BakeParams(image_size=64, distance=12.0), progress=False)
+
+
+def scene(template, city=None, n=0, activation=5.0, palettes=4, eye=(0.0, 1.0, 9.0), target=(0.0, 1.0, 0.0),
+          per_pixel_depth=True):
+    model, db = template
+    world = World(seed=0, capacity=max(n, 1))
+    if city is not None:
+        world.insert(city)
+    plugin = RenderPlugin(width=W, height=H, model=model, db=db, palettes=palettes,
+                          settings=RenderSettings(activation=activation, per_pixel_depth=per_pixel_depth))
+    world.add_plugin(plugin)
+    camera = world.resource(Camera)
+    camera.eye, camera.target = np.array(eye, float), np.array(target, float)
+    return world, plugin
+
+
+def frame(world):
+    world.step(0.0)
+    return world.resource(RenderTarget).read().astype(np.int64)
+
+
+def crowd_pixels(image):
+    sky = np.round(np.array(SKY) * 255).astype(np.int64)
+    return np.abs(image - sky).sum(axis=2) > 6
+
+
+def test_region_colour_comes_from_the_agents_palette(template):
+    world, _ = scene(template)
+    world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.0)
+    gpu = world.resource(RenderTarget).crowd
+    for colour, channel in (((1.0, 0.0, 0.0), 0), ((0.0, 1.0, 0.0), 1)):
+        table = np.zeros((4, 5, 3), np.float32)
+        table[0, 2] = colour  # the shirt of palette 0
+        rgba = np.concatenate([table, np.ones((4, 5, 1), np.float32)], axis=2)
+        gpu.palettes.write((rgba * 255).astype(np.uint8).tobytes())
+        image = frame(world)
+        pixels = image[crowd_pixels(image)]
+        assert len(pixels) > 50
+        strong = pixels[:, channel] > 2 * (pixels.sum(axis=1) - pixels[:, channel]) + 10
+        assert strong.sum() > 20, "shirt pixels take the palette's colour"
+        other = 1 - channel
+        assert not (pixels[:, other] > 2 * (pixels.sum(axis=1) - pixels[:, other]) + 10).any()
+    world.close()
+
+
+def test_agent_behind_a_building_is_hidden(template):
+    wall = City([np.array([[-3.0, 8.0], [3.0, 8.0], [3.0, 9.0], [-3.0, 9.0]])], [6.0], [-30, -30, 30, 30])
+    open_ground = City([], [], [-30, -30, 30, 30])
+    counts = []
+    for city in (open_ground, wall):
+        world, _ = scene(template, city=city, eye=(0.0, 1.5, 12.0))
+        world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.0)
+        image = frame(world)
+        empty_world, _ = scene(template, city=city, eye=(0.0, 1.5, 12.0))
+        background = frame(empty_world)
+        counts.append(int((np.abs(image - background).sum(axis=2) > 6).sum()))
+        world.close()
+        empty_world.close()
+    assert counts[0] > 50 and counts[1] == 0, counts
+
+
+def projected_box(camera, points):
+    clip = np.c_[points - camera.eye, np.ones(len(points))] @ camera.view_proj_rel().T
+    ndc = clip[:, :2] / clip[:, 3:4]
+    x = (ndc[:, 0] * 0.5 + 0.5) * W
+    y = (1 - (ndc[:, 1] * 0.5 + 0.5)) * H
+    return x.min(), x.max(), y.min(), y.max()
+
+
+@pytest.mark.parametrize("heading", [0.0, 0.9, math.pi / 2, 4.0])
+def test_quad_turns_with_the_heading(template, heading):
+    world, _ = scene(template, eye=(6.0, 4.0, 16.0))
+    world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=heading)
+    image = frame(world)
+    draw = world.resource(DrawList)
+    assert draw.n_impostors == 1
+    record = int(draw.impostors[0, 4])
+    corners = template[1].corners[record].astype(np.float64)
+    c, s = math.cos(heading), math.sin(heading)
+    turned = np.c_[c * corners[:, 0] + s * corners[:, 2], corners[:, 1], -s * corners[:, 0] + c * corners[:, 2]]
+    x0, x1, y0, y1 = projected_box(world.resource(Camera), turned)
+    ys, xs = np.nonzero(crowd_pixels(image))
+    assert abs(xs.min() - x0) <= 2 and abs(xs.max() + 1 - x1) <= 2
+    assert abs(ys.min() - y0) <= 2 and abs(ys.max() + 1 - y1) <= 2
+    world.close()
+
+
+def test_nearest_mode_shows_the_sample_that_encode_picks(template):
+    model, db = template
+    world, _ = scene(template, eye=(5.0, 6.0, 14.0))
+    heading = 0.7
+    world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=heading)
+    image = frame(world)
+    camera, draw = world.resource(Camera), world.resource(DrawList)
+    v = camera.eye - np.array([0.0, db.centre[1], 0.0])
+    c, s = math.cos(heading), math.sin(heading)
+    local = np.array([v[0] * c - v[2] * s, v[1], v[0] * s + v[2] * c])
+    expected = db.layout.encode(local[None])[0]
+    assert int(draw.impostors[0, 4]) == expected  # keyframe 0 at phase 0
+    gpu, target = world.resource(RenderTarget).crowd, world.resource(RenderTarget)
+    for record, same in ((expected, True), ((expected + 1) % db.layout.count, False)):
+        instance = draw.impostors[:1].copy()
+        instance[0, 4] = record
+        target.framebuffer.use()
+        target.framebuffer.clear(*SKY, 1.0, depth=1.0)
+        gpu.draw_impostors(instance, camera, world.resource(Sunlight), True)
+        direct = target.read().astype(np.int64)
+        assert np.array_equal(direct, image) == same
+    world.close()
+
+
+def test_polygons_switch_to_impostors_at_the_activation_distance(template):
+    for distance, polygons in ((4.9, 1), (5.1, 0)):
+        world, _ = scene(template, activation=5.0, eye=(0.0, template[1].centre[1], distance),
+                         target=(0.0, template[1].centre[1], 0.0))
+        world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.0)
+        image = frame(world)
+        draw = world.resource(DrawList)
+        assert (draw.n_polygons, draw.n_impostors) == (polygons, 1 - polygons)
+        assert crowd_pixels(image).sum() > 200
+        world.close()
+
+
+def test_camera_straight_above_and_inside_an_agent(template):
+    for eye, target in (((0.0, 8.0, 0.0), (0.0, 0.0, 0.0)), ((0.0, 1.0, 0.0), (0.0, 1.0, 5.0))):
+        world, _ = scene(template, eye=eye, target=target, activation=0.0)
+        world.spawn(3, position=[[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.0, 0.5]], heading=[0.0, 1.0, 2.0])
+        image = frame(world)
+        assert np.isfinite(world.resource(DrawList).impostors).all()
+        assert crowd_pixels(image).sum() > (30 if eye[1] > 10 else 0)
+        world.close()
+
+
+def test_zero_agents_draws_only_the_city(template):
+    city = City([np.array([[-3.0, -3.0], [3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]])], [4.0], [-30, -30, 30, 30])
+    world, _ = scene(template, city=city, eye=(10.0, 8.0, 14.0))
+    image = frame(world)
+    draw = world.resource(DrawList)
+    assert (draw.n_impostors, draw.n_polygons) == (0, 0)
+    assert crowd_pixels(image).sum() > 500, "the building is drawn"
+    world.close()
+
+
+def test_far_from_the_origin_renders_without_jitter(template):
+    images = []
+    for shift in (0.0, 131072.0):  # 2^17: positions stay exactly representable in float32
+        offset = np.array([shift, 0.0, shift])
+        world, _ = scene(template, eye=offset + [3.0, 2.0, 12.0], target=offset + [0.0, 1.0, 0.0])
+        world.spawn(4, position=offset + np.array([[0.0, 0, 0], [1.25, 0, -1.0], [-1.5, 0, 0.5], [0.5, 0, 2.0]]),
+                    heading=[0.0, 1.0, 2.0, 3.0])
+        images.append(frame(world))
+        world.close()
+    assert np.array_equal(images[0], images[1])
+
+
+def test_a_million_agents_do_not_fail(template):
+    n = 1_000_000
+    world, _ = scene(template, n=n, eye=(0.0, 150.0, 600.0), target=(0.0, 0.0, 0.0))
+    rng = np.random.default_rng(0)
+    position = np.zeros((n, 3), np.float32)
+    position[:, [0, 2]] = rng.uniform(-500, 500, size=(n, 2))
+    world.spawn(n, position=position, heading=rng.uniform(0, 6.28, n), anim_phase=rng.uniform(0, 1, n))
+    image = frame(world)
+    draw = world.resource(DrawList)
+    assert draw.n_impostors + draw.n_polygons + draw.culled == n and draw.n_impostors > 100_000
+    assert crowd_pixels(image).mean() > 0.05
+    world.close()
+
+
+def test_headless_demo_writes_frames_and_metrics(tmp_path, monkeypatch):
+    from game.city_demo import main
+
+    monkeypatch.setenv("THRONG_CACHE_DIR", str(tmp_path / "cache"))
+    out = tmp_path / "demo"
+    rc = main(["--headless", "--frames", "3", "--agents", "300", "--width", "96", "--height", "64",
+               "--keyframes", "2", "--out", str(out)])
+    assert rc == 0
+    assert sorted(p.name for p in out.glob("frame_*.png")) == ["frame_0000.png", "frame_0001.png", "frame_0002.png"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["agents"] == 300 and metrics["frames"] == 3 and len(metrics["per_frame"]) == 3
+    first = metrics["per_frame"][0]
+    assert first["frame_ms"] > 0 and {"ImpostorSelect", "CrowdDraw", "Goals"} <= set(first["systems_ms"])
+    assert first["impostors"] + first["polygons"] + first["culled"] == 300
+    assert metrics["crowd"]["inside_buildings"] == 0
