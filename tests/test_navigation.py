@@ -391,13 +391,13 @@ def test_arriving_agents_get_another_goal_and_walk_cycles_follow_distance(small_
     world.spawn(1, position=[[gx, 0.0, gz]], heading=0.0, speed=1.2, goal=0, anim_phase=0.0)
     world.step(0.1)
     assert world.agents["goal"][0] != 0, "an agent at its goal is given another"
-    walked, phase = 0.0, 0.0
+    walked, start = 0.0, float(world.agents["anim_phase"][0])
     for _ in range(20):
         world.step(0.1)
         walked += float(world.agents["moved"][0])
     phase = float(world.agents["anim_phase"][0])
     assert walked > 1.0
-    assert phase == pytest.approx((walked / 1.3) % 1.0, abs=1e-4), "one cycle per 1.3 m walked: no sliding feet"
+    assert phase == pytest.approx((start + walked / 1.3) % 1.0, abs=1e-4), "a cycle per 1.3 m: no sliding feet"
     world.close()
 
 
