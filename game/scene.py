@@ -8,6 +8,7 @@ cache), agents spawned and painted, user plugins added.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import moderngl
 from engine import World, load_plugin
 from engine.character import load_template
 from engine.city.model import load_city
+from engine.city.procedural import make_city
 from engine.impostor.baker import BakeParams
 from systems.impostor_select import RenderSettings
 from systems.navigation import NavigationPlugin
@@ -36,13 +38,19 @@ class SceneOptions:
     keyframes: int | None = None
     activation: float = 12.0
     per_pixel_depth: bool = True
+    city_size: float | None = None  # m; default: 240 m a side per 10,000 agents (at least 240 m)
 
 
 def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
                 framebuffer: moderngl.Framebuffer | None = None, progress: bool = True):
     """(world, navigation plugin, render plugin), finalised and ready to step."""
     world = World(seed=options.seed, capacity=max(options.agents, 1))
-    navigation = NavigationPlugin(city=load_city(options.city) if options.city else None)
+    if options.city:
+        city = load_city(options.city)
+    else:
+        size = options.city_size or 240.0 * math.sqrt(max(options.agents, 10_000) / 10_000)
+        city = make_city(seed=options.seed, size=size)
+    navigation = NavigationPlugin(city=city)
     world.add_plugin(navigation)
     model = load_template(options.character)
     render = RenderPlugin(width=options.width, height=options.height, model=model,

@@ -48,26 +48,29 @@ def test_truncated_file_is_rejected(db, tmp_path):
         ImpostorDatabase.load(path)
 
 
-def test_corrupt_array_is_caught_by_its_checksum(db, tmp_path):
-    path = tmp_path / "w.npz"
+def saved_and_edited(db, path, edit):
+    """Save ``db`` to ``path``, then rewrite it as a consistent zip with ``edit(arrays)`` applied."""
     db.save(path)
     with np.load(path) as data:
         arrays = {k: data[k] for k in data.files}
-    arrays["corners"] = arrays["corners"] + 1e-3  # a consistent zip with altered content
+    edit(arrays)
     np.savez_compressed(path, **arrays)
+    return path
+
+
+def test_corrupt_array_is_caught_by_its_checksum(db, tmp_path):
+    path = saved_and_edited(db, tmp_path / "w.npz", lambda a: a.update(corners=a["corners"] + 1e-3))
     with pytest.raises(DatabaseError, match="checksum of 'corners'"):
         ImpostorDatabase.load(path)
 
 
 def test_wrong_version_and_foreign_files_are_rejected(db, tmp_path):
-    path = tmp_path / "w.npz"
-    db.save(path)
-    with np.load(path) as data:
-        arrays = {k: data[k] for k in data.files}
-    header = json.loads(bytes(arrays["header"]).decode())
-    header["version"] = 999
-    arrays["header"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
-    np.savez_compressed(path, **arrays)
+    def bump_version(arrays):
+        header = json.loads(bytes(arrays["header"]).decode())
+        header["version"] = 999
+        arrays["header"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+
+    path = saved_and_edited(db, tmp_path / "w.npz", bump_version)
     with pytest.raises(DatabaseError, match="version 999"):
         ImpostorDatabase.load(path)
     np.savez(tmp_path / "other.npz", x=np.zeros(3))

@@ -168,13 +168,10 @@ class CrowdGPU:
             tex = ctx.texture_array((width, height, layers), 4, stack.tobytes())
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)  # region ids must not be interpolated
             self.pages.append(tex)
-        # uv were normalised to each page's own height: rescale to the common array height
+        # uv were normalised to each page's own size: rescale to the texture array's common size
         table = sample_table(db)
-        page_h = np.array([p.shape[0] for p in db.albedo_pages], np.float32)[np.maximum(db.page, 0)]
-        table[:, 4, 1] *= page_h / height
-        table[:, 4, 3] *= page_h / height
-        table[:, 4, 0] *= np.array([p.shape[1] for p in db.albedo_pages], np.float32)[np.maximum(db.page, 0)] / width
-        table[:, 4, 2] *= np.array([p.shape[1] for p in db.albedo_pages], np.float32)[np.maximum(db.page, 0)] / width
+        sizes = np.array([p.shape[1::-1] for p in db.albedo_pages], np.float32)[np.maximum(db.page, 0)]  # (N, 2) w, h
+        table[:, 4] *= np.tile(sizes / np.array([width, height], np.float32), 2)
         self.samples = ctx.texture((7, db.count), 4, table.tobytes(), dtype="f4")
         self.samples.filter = (moderngl.NEAREST, moderngl.NEAREST)
         palettes = np.asarray(palettes, np.float32)

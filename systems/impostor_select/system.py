@@ -93,9 +93,9 @@ class ImpostorSelect(System):
             out.polygons = np.zeros((agents.capacity, 8), np.float32)
         kind, choice = self._kind[:n], self._choice[:n]
         layout = db.layout
-        levels = layout.lod_levels
-        lod = np.array(sorted(settings.lod_distances, reverse=True)[: levels - 1], np.float64)[::-1] ** 2
-        lod = np.sort(lod)
+        levels = layout.lod_levels  # the farthest levels - 1 thresholds, squared and increasing
+        thresholds = np.sort(np.asarray(settings.lod_distances, np.float64))
+        lod = thresholds[len(thresholds) - min(levels - 1, len(thresholds)):] ** 2
         centre_y, radius = template.sphere
         activation = settings.activation if settings.polygons else 0.0
         eye = camera.eye.astype(np.float64)

@@ -44,6 +44,8 @@ class CollisionGrid:
     tile: float = 8.0  # m; tiles of one colour are resolved in parallel, a tile apart
     cells: np.ndarray = field(init=False, repr=False)
     held: np.ndarray = field(init=False, repr=False)  # (capacity,) flat cells written, for clearing
+    order: np.ndarray = field(init=False, repr=False)
+    done: np.ndarray = field(init=False, repr=False)
     cancelled: int = 0
 
     def __post_init__(self) -> None:
@@ -52,6 +54,8 @@ class CollisionGrid:
                                     f"{self.nz} x {self.nx}")
         self.cells = np.full((self.nz, self.nx), -1, np.int32)
         self.held = np.full(0, -1, np.int64)
+        self.order = np.empty(0, np.int64)  # scratch of the sweep, grown with the store
+        self.done = np.empty(0, np.uint8)
         if not self.tile >= 4.0:
             raise InvalidValueError(f"collision tiles must be at least 4 m (agents interact over ~2 m), got {self.tile}")
         self.tiles = (max(1, math.ceil(self.nz * self.cell / self.tile)), max(1, math.ceil(self.nx * self.cell / self.tile)))
@@ -82,10 +86,12 @@ class InterCollision(System):
         agents, grid = self.world.agents, self.world.resource(CollisionGrid)
         hm, s = self.world.resource(Heightmap), self.world.resource(NavigationSettings)
         inv = 1.0 / grid.cell
-        if grid.held.size < agents.count:  # grow off the hot path; old entries still get cleared
+        if grid.held.size < agents.count:  # grow with the store; old entries still get cleared
             grid.held = np.concatenate([grid.held, np.full(agents.capacity - grid.held.size, -1, np.int64)])
+            grid.order = np.empty(agents.capacity, np.int64)
+            grid.done = np.empty(agents.capacity, np.uint8)
         position = agents["position"]
-        order, done = np.empty(agents.count, np.int64), np.empty(agents.count, np.uint8)
+        order, done = grid.order[: agents.count], grid.done[: agents.count]
         register(position, grid.cells, grid.held, grid.x0, grid.z0, inv, 1.0 / grid.tile, *grid.tiles, order,
                  grid.starts)
         grid.cancelled = resolve(position, agents["step"], agents["heading"], agents["radius"], grid.cells,
