@@ -108,7 +108,9 @@ def compare(world) -> None:
     for label, settings in (("impostors only", {"activation": 0.0}),
                             ("hybrid, polygons within 12 m", {"activation": 12.0}),
                             ("hybrid, polygons within 30 m", {"activation": 30.0}),
-                            ("impostors only, no per-pixel depth", {"activation": 0.0, "per_pixel_depth": False})):
+                            ("impostors only, no per-pixel depth", {"activation": 0.0, "per_pixel_depth": False}),
+                            ("impostors only, blended", {"activation": 0.0, "blend": True}),
+                            ("hybrid within 12 m, blended", {"activation": 12.0, "blend": True})):
         image, ms = still(world, **settings)
         mask = (np.abs(reference - empty).sum(axis=2) > 1e-3) | (np.abs(image - empty).sum(axis=2) > 1e-3)
         print(f"  {label:<34} {ms:>8.1f} {poly_ms / ms:>8.0f}x {psnr(image, reference, mask):>8.2f} "

@@ -49,9 +49,9 @@ def build(n: int, seed: int = 0) -> tuple[World, NavigationPlugin]:
     return world, plugin
 
 
-def world_metrics(world: World, x, z, moved, goal, before, elapsed):
-    return measure(x, z, world.agents["radius"], moved, goal, world.agents["speed"], elapsed, before,
-                   world.resource(Heightmap), world.resource(Walkable).mask, world.resource(FlowField))
+def world_metrics(world: World, x, z, radius, speed, moved, goal, before, elapsed):
+    return measure(x, z, radius, moved, goal, speed, elapsed, before, world.resource(Heightmap),
+                   world.resource(Walkable).mask, world.resource(FlowField))
 
 
 def run_ours(world: World, steps: int, timed: int) -> dict:
@@ -73,13 +73,14 @@ def run_ours(world: World, steps: int, timed: int) -> dict:
     return result
 
 
-def run_orca(world: World, start: np.ndarray, goal: np.ndarray, steps: int, seed: int) -> dict:
-    """ORCA from ``start`` (n, 2) with goals ``goal`` (n,), steered along the same flow fields."""
+def run_orca(world: World, start: np.ndarray, goal: np.ndarray, speed: np.ndarray, radii: np.ndarray, steps: int,
+             seed: int) -> dict:
+    """ORCA from ``start`` (n, 2) with goals, speeds and radii (n,) as ours began, along the same flow fields."""
     import pyrvo
 
     field, settings = world.resource(FlowField), world.resource(NavigationSettings)
-    speed = world.agents["speed"].astype(np.float64)
-    radius = float(world.agents["radius"].max())
+    speed = np.asarray(speed, np.float64)
+    radius = float(radii.max())
     sim = pyrvo.RVOSimulator()
     sim.set_time_step(DT)
     sim.set_agent_defaults(2.0, 10, 2.0, 1.0, radius, float(speed.max()))
@@ -93,7 +94,7 @@ def run_orca(world: World, start: np.ndarray, goal: np.ndarray, steps: int, seed
     rng = np.random.default_rng(seed)
     goal = goal.copy()
     pos = start.astype(np.float64).copy()
-    _, before = world_metrics(world, pos[:, 0], pos[:, 1], np.ones(len(pos)), goal, None, 0.0)
+    _, before = world_metrics(world, pos[:, 0], pos[:, 1], radii, speed, np.ones(len(pos)), goal, None, 0.0)
     goal0 = goal.copy()
     nz, nx = field.heading.shape[1:]
     orca_s, last = 0.0, pos.copy()
@@ -117,7 +118,7 @@ def run_orca(world: World, start: np.ndarray, goal: np.ndarray, steps: int, seed
     moved = np.hypot(*(pos - last).T)
     moved[moved < 1e-6] = 0.0
     before = np.where(goal == goal0, before, np.nan)
-    metrics, _ = world_metrics(world, pos[:, 0], pos[:, 1], moved, goal, before, steps * DT)
+    metrics, _ = world_metrics(world, pos[:, 0], pos[:, 1], radii, speed, moved, goal, before, steps * DT)
     metrics["orca_ms"] = orca_s * 1e3 / steps
     return metrics
 
@@ -153,13 +154,13 @@ def main(argv: list[str] | None = None) -> int:
         started = time.perf_counter()
         world, _ = build(n)
         setup = time.perf_counter() - started
-        start = world.agents["position"][:, [0, 2]].astype(np.float64).copy()
-        goal = world.agents["goal"].copy()
+        start = world.agents["position"][:, [0, 2]].astype(np.float64).copy()  # before our rows are re-sorted
+        goal, speed, radii = (world.agents[c].copy() for c in ("goal", "speed", "radius"))
         ours = run_ours(world, args.steps, timed=16 * max(1, int(2e6 // n // 16)))  # whole sort periods
         print(row("ours", n, ours["simulate_ms"], ours) + f"   (setup {setup:.1f} s, wall {ours['wall_ms']:.2f} ms/step: "
               + ", ".join(f"{k} {v:.2f}" for k, v in ours["per_system"].items()) + ")")
         if have_orca and n <= args.orca_max:
-            orca = run_orca(world, start, goal, args.steps, seed=1)
+            orca = run_orca(world, start, goal, speed, radii, args.steps, seed=1)
             print(row("orca", n, orca["orca_ms"], orca) + f"   (ours is {orca['orca_ms'] / ours['simulate_ms']:.0f}x "
                   "faster per agent-step)")
         world.close()

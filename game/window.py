@@ -2,7 +2,8 @@
 
 Keys: Tab switches orbit/fly camera; orbit: drag with the left button to
 turn, scroll to zoom; fly: W A S D to move, Q E down/up, drag to look,
-Shift to run. I toggles impostors, P polygons, D per-pixel depth, F12
+Shift to run. I toggles impostors, P polygons, B blending, Z per-pixel
+depth, F12
 saves a screenshot, Esc quits. The title shows fps, agents, visible
 impostors and polygons, and the slowest systems.
 """
@@ -101,7 +102,9 @@ def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Pa
             settings.impostors = not settings.impostors
         elif key == glfw.KEY_P:
             settings.polygons = not settings.polygons
-        elif key == glfw.KEY_D:
+        elif key == glfw.KEY_B:
+            settings.blend = not settings.blend
+        elif key == glfw.KEY_Z:
             settings.per_pixel_depth = not settings.per_pixel_depth
         elif key == glfw.KEY_F12:
             screenshots.mkdir(parents=True, exist_ok=True)

@@ -72,4 +72,5 @@ class CrowdDraw(System):
         if settings.polygons:
             target.crowd.draw_polygons(draw.polygons[: draw.n_polygons], draw.frame_starts, camera, light)
         if settings.impostors:
-            target.crowd.draw_impostors(draw.impostors[: draw.n_impostors], camera, light, settings.per_pixel_depth)
+            target.crowd.draw_impostors(draw.impostors[: draw.n_impostors], camera, light, settings.per_pixel_depth,
+                                        settings.blend)

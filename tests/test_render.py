@@ -210,3 +210,25 @@ def test_headless_demo_writes_frames_and_metrics(tmp_path, monkeypatch):
     assert first["frame_ms"] > 0 and {"ImpostorSelect", "CrowdDraw", "Goals"} <= set(first["systems_ms"])
     assert first["impostors"] + first["polygons"] + first["culled"] == 300
     assert metrics["crowd"]["inside_buildings"] == 0
+
+
+def test_blended_mode_equals_nearest_on_a_sample_and_blends_between_samples(template):
+    model, db = template
+    layout = db.layout
+    centre = np.array([0.0, db.centre[1], 0.0])
+    step = 2 * math.pi / layout.azimuths
+    images = {}
+    for label, angle in (("on", 3 * step), ("between", 3.5 * step)):
+        eye = centre + 12.0 * np.array([math.sin(angle), 0.0, math.cos(angle)])
+        for blend in (False, True):
+            world, _ = scene(template, eye=eye, target=centre, activation=0.0)
+            world.resource(RenderSettings).blend = blend
+            world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.0)
+            images[label, blend] = frame(world)
+            assert np.isfinite(images[label, blend]).all()
+            world.close()
+    on = np.abs(images["on", True] - images["on", False])
+    assert on.max() <= 3, "on a sample direction the blend is that sample"
+    between = np.abs(images["between", True] - images["between", False]).sum(axis=2)
+    assert (between > 12).sum() > 10, "halfway between samples the blend differs from the nearest sample"
+    assert crowd_pixels(images["between", True]).sum() > 0.6 * crowd_pixels(images["between", False]).sum()

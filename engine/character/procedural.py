@@ -100,22 +100,13 @@ def lathe(profile: list[tuple[float, float]], segments: int, sx: float = 1.0, sz
 
 
 def _rounded(length: float, r0: float, r1: float, rings: int) -> list[tuple[float, float]]:
-    """Profile of a limb from 0 down to -length, radius r0 -> r1, with hemispherical ends."""
+    """Profile [(t, radius)] of a limb from 0 down to -length, radius r0 -> r1, with rounded ends, top first."""
     cap = 5
-    prof = []
-    for k in range(cap):  # top cap
-        a = (k + 1) / (cap + 1) * (np.pi / 2)
-        prof.append((r0 * math.cos(a) * 0.999, r0 * math.sin(a)))
-    prof = prof[::-1]
-    prof = [(p, r) for p, r in prof]
-    for k in range(rings):
-        s = k / (rings - 1)
-        prof.append((-s * length, r0 + (r1 - r0) * s))
-    for k in range(cap):
-        a = (k + 1) / (cap + 1) * (np.pi / 2)
-        prof.append((-length - r1 * math.sin(a), r1 * math.cos(a)))
-    prof = sorted(prof, key=lambda q: -q[0])
-    return prof
+    angles = [(k + 1) / (cap + 1) * (np.pi / 2) for k in range(cap)]
+    top = [(r0 * math.cos(a) * 0.999, r0 * math.sin(a)) for a in angles]  # 0.999: no tie with the t = 0 ring
+    body = [(-k / (rings - 1) * length, r0 + (r1 - r0) * k / (rings - 1)) for k in range(rings)]
+    bottom = [(-length - r1 * math.sin(a), r1 * math.cos(a)) for a in angles]
+    return sorted(top + body + bottom, key=lambda q: -q[0])
 
 
 def _rot_x(a: float) -> np.ndarray:

@@ -9,6 +9,10 @@ camera-facing billboard); the fragment shader alpha-tests, looks the
 region up in the agent's palette (one pass for every region), lights the
 baked normal, and optionally moves the fragment's depth by the baked
 per-pixel depth so impostors meet buildings and each other correctly.
+In blended mode (lat-long layouts) the four samples around the eye
+direction are weighted bilinearly in azimuth and elevation; each is read
+where the eye ray meets its own quad, and the colours are blended after
+the palette and the light, so colour variety survives the blend.
 
 Polygons: each keyframe mesh is drawn instanced for the agents in that
 keyframe, with the same palette and light.
@@ -37,17 +41,48 @@ vec3 turn(vec3 p, float h) {  // rotation about +Y by h: +Z goes to (sin h, 0, c
 IMPOSTOR_VERTEX = """
 #version 330
 uniform mat4 view_proj;
-uniform sampler2D samples;  // per record: 4 corners, uv rect, (normal, mirrored)
+uniform sampler2D samples;  // per record: 4 corners, uv rect, (normal, page), (mirrored, depth)
+uniform bool blend;         // blended mode: the 4 lat-long samples around the view, weighted
+uniform ivec2 rings;        // azimuths, elevations of the lat-long layout (0, 0: no blending)
+uniform float centre_y;     // template centre above the feet, m
 in vec4 in_instance_a;      // x, y, z, heading
 in vec4 in_instance_b;      // record, palette, -, -
 out vec2 v_uv;
 flat out int v_record;
 flat out int v_palette;
 flat out float v_heading;
+flat out ivec4 v_blend_records;
+flat out vec4 v_blend_weights;
+flat out vec3 v_offset;
 out vec3 v_position;
 """ + TURN_GLSL + """
+void blend_neighbours(int record, vec3 offset, float heading) {
+    // bilinear weights in (azimuth, elevation) over the 4 samples around the eye direction
+    int views = rings.x * rings.y;
+    int frame = record / views;
+    vec3 v = -(offset + vec3(0.0, centre_y, 0.0));
+    vec3 local = turn(v, -heading);
+    float phi = atan(local.x, local.z);
+    if (phi < 0.0) phi += 6.283185307;
+    float theta = atan(max(local.y, 0.0), length(local.xz));
+    float fa = phi / (6.283185307 / float(rings.x));
+    float fr = clamp(theta / (1.570796327 / float(rings.y - 1)), 0.0, float(rings.y - 1));
+    int a0 = int(floor(fa)) % rings.x;
+    int a1 = (a0 + 1) % rings.x;
+    int r0 = min(int(floor(fr)), rings.y - 1);
+    int r1 = min(r0 + 1, rings.y - 1);
+    float wa = fract(fa), wr = fr - float(r0);
+    int base = frame * views;
+    v_blend_records = ivec4(base + r0 * rings.x + a0, base + r0 * rings.x + a1,
+                            base + r1 * rings.x + a0, base + r1 * rings.x + a1);
+    v_blend_weights = vec4((1.0 - wa) * (1.0 - wr), wa * (1.0 - wr), (1.0 - wa) * wr, wa * wr);
+}
 void main() {
     int record = int(in_instance_b.x + 0.5);
+    v_blend_records = ivec4(record, record, record, record);
+    v_blend_weights = vec4(1.0, 0.0, 0.0, 0.0);
+    v_offset = in_instance_a.xyz;
+    if (blend && rings.x > 0) blend_neighbours(record, in_instance_a.xyz, in_instance_a.w);
     int corner = gl_VertexID == 2 ? 3 : (gl_VertexID == 3 ? 2 : gl_VertexID);  // strip order 0 1 3 2
     vec3 local = texelFetch(samples, ivec2(corner, record), 0).xyz;
     vec4 rect = texelFetch(samples, ivec2(4, record), 0);
@@ -68,29 +103,75 @@ uniform sampler2D samples;
 uniform sampler2D palettes;   // (regions, palettes) RGBA8
 uniform mat4 view_proj;
 uniform bool per_pixel_depth;
+uniform bool blend;
 uniform float template_radius;
 in vec2 v_uv;
 flat in int v_record;
 flat in int v_palette;
 flat in float v_heading;
+flat in ivec4 v_blend_records;
+flat in vec4 v_blend_weights;
+flat in vec3 v_offset;
 in vec3 v_position;
 out vec4 colour;
 """ + LIGHT_GLSL + TURN_GLSL + """
-void main() {
-    float page = texelFetch(samples, ivec2(5, v_record), 0).w;
-    vec4 albedo = texture(albedo_pages, vec3(v_uv, page));
-    if (albedo.a == 0.0) discard;
+vec4 sample_colour(int record, vec2 uv, out float towards_eye) {
+    // lit colour of one record at uv (alpha 0 where the record shows nothing)
+    float page = texelFetch(samples, ivec2(5, record), 0).w;
+    vec4 albedo = texture(albedo_pages, vec3(uv, page));
+    towards_eye = 0.0;
+    if (albedo.a == 0.0) return vec4(0.0);
     int region = int(albedo.a * 255.0 + 0.5) - 1;
     vec3 base = albedo.rgb * texelFetch(palettes, ivec2(region, v_palette), 0).rgb;
-    vec4 baked = texture(normal_pages, vec3(v_uv, page));
-    vec4 info = texelFetch(samples, ivec2(5, v_record), 0);  // plane normal xyz, page; mirrored in texel 6
-    vec4 extra = texelFetch(samples, ivec2(6, v_record), 0); // mirrored, plane depth, -, -
+    vec4 baked = texture(normal_pages, vec3(uv, page));
+    vec4 extra = texelFetch(samples, ivec2(6, record), 0);  // mirrored, plane depth
     vec3 n = baked.xyz * 2.0 - 1.0;
     if (extra.x > 0.5) n.x = -n.x;
-    colour = vec4(shade(base, turn(n, v_heading)), 1.0);
+    towards_eye = (baked.w * 2.0 - 1.0) * template_radius - extra.y;
+    return vec4(shade(base, turn(n, v_heading)), 1.0);
+}
+vec2 uv_on(int record) {
+    // where the eye ray through this fragment meets the record's quad, as uv (outside: < 0 or > 1 in st)
+    vec3 c0 = v_offset + turn(texelFetch(samples, ivec2(0, record), 0).xyz, v_heading);
+    vec3 e1 = turn(texelFetch(samples, ivec2(1, record), 0).xyz, v_heading) + v_offset - c0;
+    vec3 e3 = turn(texelFetch(samples, ivec2(3, record), 0).xyz, v_heading) + v_offset - c0;
+    vec3 normal = cross(e1, e3);
+    vec3 ray = v_position;  // camera-relative: the eye is at the origin
+    float denom = dot(ray, normal);
+    if (abs(denom) < 1e-12) return vec2(-1.0);
+    vec3 q = ray * (dot(c0, normal) / denom) - c0;
+    vec2 st = vec2(dot(q, e1) / dot(e1, e1), dot(q, e3) / dot(e3, e3));
+    if (any(lessThan(st, vec2(0.0))) || any(greaterThan(st, vec2(1.0)))) return vec2(-1.0);
+    vec4 rect = texelFetch(samples, ivec2(4, record), 0);
+    return mix(rect.xy, rect.zw, st);
+}
+void main() {
+    float towards_eye;
+    vec4 result;
+    if (blend) {
+        result = vec4(0.0);
+        float depth_sum = 0.0;
+        for (int k = 0; k < 4; ++k) {
+            float w = v_blend_weights[k];
+            if (w <= 0.0) continue;
+            int record = v_blend_records[k];
+            vec2 uv = record == v_record ? v_uv : uv_on(record);
+            if (uv.x < 0.0) continue;
+            float d;
+            vec4 c = sample_colour(record, uv, d);
+            result += w * c;  // colours blended after the palette and the light
+            depth_sum += w * c.a * d;
+        }
+        if (result.a < 0.5) discard;
+        towards_eye = depth_sum / result.a;
+        result = vec4(result.rgb / result.a, 1.0);
+    } else {
+        result = sample_colour(v_record, v_uv, towards_eye);
+        if (result.a == 0.0) discard;
+    }
+    colour = result;
     if (per_pixel_depth) {
-        float towards_eye = (baked.w * 2.0 - 1.0) * template_radius - extra.y;
-        vec3 surface = v_position + turn(info.xyz, v_heading) * towards_eye;
+        vec3 surface = v_position + turn(texelFetch(samples, ivec2(5, v_record), 0).xyz, v_heading) * towards_eye;
         vec4 clip = view_proj * vec4(surface, 1.0);
         gl_FragDepth = clamp(clip.z / clip.w * 0.5 + 0.5, 0.0, 1.0);
     } else {
@@ -218,8 +299,9 @@ class CrowdGPU:
             ]
         return self._polygon_vaos[frame]
 
-    def draw_impostors(self, instances: np.ndarray, camera: Camera, light: Sunlight, per_pixel_depth: bool) -> None:
-        """Draw impostor instance rows (m, 8) float32 in one instanced call."""
+    def draw_impostors(self, instances: np.ndarray, camera: Camera, light: Sunlight, per_pixel_depth: bool,
+                       blend: bool = False) -> None:
+        """Draw impostor instance rows (m, 8) float32 in one instanced call (``blend``: lat-long layouts only)."""
         if len(instances) == 0:
             return
         self._reserve(len(instances))
@@ -228,6 +310,11 @@ class CrowdGPU:
         program["view_proj"].write(gl_bytes(camera.view_proj_rel()))
         program["per_pixel_depth"].value = bool(per_pixel_depth)
         program["template_radius"].value = float(self.db.radius)
+        layout = self.db.layout
+        latlong = layout.kind == "latlong"
+        program["blend"].value = bool(blend and latlong)
+        program["rings"].value = (int(layout.azimuths), int(layout.elevations)) if latlong else (0, 0)
+        program["centre_y"].value = float(self.db.centre[1])
         light.apply(program)
         for unit, (name, tex) in enumerate((("albedo_pages", self.pages[0]), ("normal_pages", self.pages[1]),
                                             ("samples", self.samples), ("palettes", self.palettes))):

@@ -41,11 +41,13 @@ class CrowdTemplate:
 @dataclass
 class RenderSettings:
     """activation : m, nearer agents are polygons; lod_distances : m, beyond each one fewer azimuth group is
-    used (increasing; one per group after the first); per_pixel_depth : move impostor depth by the baked depth."""
+    used (one per group after the first); per_pixel_depth : move impostor depth by the baked depth; blend :
+    blended mode (4 neighbouring samples weighted by angle) instead of the nearest sample."""
 
     activation: float = 12.0
     lod_distances: tuple[float, ...] = (120.0, 60.0, 30.0)
     per_pixel_depth: bool = True
+    blend: bool = False
     impostors: bool = True
     polygons: bool = True
 
