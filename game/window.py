@@ -28,7 +28,7 @@ from systems.impostor_select import DrawList, RenderSettings
 
 
 def display_available() -> bool:
-    """Whether glfw can open a window here (quietly: no display is an expected answer)."""
+    """Whether glfw can open the demo's window here (quietly: no display is an expected answer)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", glfw.GLFWError)
         if not glfw.init():
@@ -36,8 +36,17 @@ def display_available() -> bool:
         return _probe_window()
 
 
+def _context_hints(visible: bool) -> None:
+    """The window the demo needs: an OpenGL 3.3 core context."""
+    glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
+    glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+    glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+    glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+    glfw.window_hint(glfw.VISIBLE, glfw.TRUE if visible else glfw.FALSE)
+
+
 def _probe_window() -> bool:
-    glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
+    _context_hints(visible=False)
     probe = glfw.create_window(16, 16, "probe", None, None)
     if not probe:
         glfw.terminate()
@@ -70,11 +79,7 @@ class CameraController:
 
 def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Path("out")) -> int:
     """Open the window and run until it is closed."""
-    glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
-    glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
-    glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
-    glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
-    glfw.window_hint(glfw.VISIBLE, glfw.TRUE)
+    _context_hints(visible=True)
     window = glfw.create_window(options.width, options.height, "Throng city demo", None, None)
     if not window:
         raise RuntimeError("glfw could not open a window")
