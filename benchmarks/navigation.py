@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from engine import World  # noqa: E402
 from engine.city.heightmap import Heightmap  # noqa: E402
+from engine.city.model import City  # noqa: E402
 from engine.city.procedural import make_city  # noqa: E402
 from systems.goals import FlowField  # noqa: E402
 from systems.navigation import NavigationPlugin, Walkable  # noqa: E402
@@ -86,7 +87,7 @@ def run_orca(world: World, start: np.ndarray, goal: np.ndarray, speed: np.ndarra
     sim.set_agent_defaults(2.0, 10, 2.0, 1.0, radius, float(speed.max()))
     for x, z in start:
         sim.add_agent((float(x), float(z)))
-    city = _city(world)
+    city = world.resource(City)
     for ring, height in zip(city.footprints, city.heights):
         if height > settings.max_step:
             sim.add_obstacle([(float(a), float(b)) for a, b in ring])
@@ -121,12 +122,6 @@ def run_orca(world: World, start: np.ndarray, goal: np.ndarray, speed: np.ndarra
     metrics, _ = world_metrics(world, pos[:, 0], pos[:, 1], radii, speed, moved, goal, before, steps * DT)
     metrics["orca_ms"] = orca_s * 1e3 / steps
     return metrics
-
-
-def _city(world: World):
-    from engine.city.model import City
-
-    return world.resource(City)
 
 
 def row(name: str, n: int, ms: float, m: dict) -> str:

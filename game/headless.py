@@ -28,18 +28,23 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
     size = max(world.resource(City).size)
     crowd = CrowdMetrics(world)
     crowd()  # the baseline for the progress figure
-    records, images = [], []
-    for k in tqdm(range(frames), desc="frames", unit="frame", disable=not progress, leave=False):
-        place(camera, path, k / max(frames, 1), size)
-        start = time.perf_counter()
-        world.step(dt)
-        image = target.read()
-        frame_ms = (time.perf_counter() - start) * 1e3
-        Image.fromarray(image).save(out / f"frame_{k:04d}.png")
-        if video:
-            images.append(image)
-        records.append({"frame": k, "frame_ms": frame_ms, "systems_ms": dict(world.timings),
-                        "impostors": draw.n_impostors, "polygons": draw.n_polygons, "culled": draw.culled})
+    writer = open_video(out / "frames.mp4") if video and frames else None
+    records = []
+    try:
+        for k in tqdm(range(frames), desc="frames", unit="frame", disable=not progress, leave=False):
+            place(camera, path, k / max(frames, 1), size)
+            start = time.perf_counter()
+            world.step(dt)
+            image = target.read()
+            frame_ms = (time.perf_counter() - start) * 1e3
+            Image.fromarray(image).save(out / f"frame_{k:04d}.png")
+            if writer is not None:
+                writer.append_data(image)
+            records.append({"frame": k, "frame_ms": frame_ms, "systems_ms": dict(world.timings),
+                            "impostors": draw.n_impostors, "polygons": draw.n_polygons, "culled": draw.culled})
+    finally:
+        if writer is not None:
+            writer.close()
     summary = {
         "agents": world.agents.count,
         "frames": frames,
@@ -47,26 +52,20 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
         "height": target.height,
         "path": path,
         "mean_frame_ms": float(np.mean([r["frame_ms"] for r in records])) if records else 0.0,
+        "video": str(out / "frames.mp4") if writer is not None else None,
         "crowd": crowd(),
         "per_frame": records,
     }
     with atomic_write(out / "metrics.json") as handle:
         handle.write(json.dumps(summary, indent=1).encode())
-    if video and images:
-        summary["video"] = write_video(images, out / "frames.mp4")
     return summary
 
 
-def write_video(images: list[np.ndarray], path: Path) -> str | None:
-    """Write an MP4 when the optional ``video`` extra (imageio-ffmpeg) is installed; return its path or None."""
+def open_video(path: Path):
+    """An MP4 writer when the optional ``video`` extra (imageio-ffmpeg) is installed, else None."""
     try:
         import imageio.v2 as imageio
-    except ImportError:
+
+        return imageio.get_writer(path, fps=30, codec="libx264", quality=7)
+    except Exception:  # no imageio, or no ffmpeg backend: the PNG frames are still written
         return None
-    try:
-        with imageio.get_writer(path, fps=30, codec="libx264", quality=7) as writer:
-            for image in images:
-                writer.append_data(image)
-    except Exception:  # no ffmpeg backend: the PNG frames are still there
-        return None
-    return str(path)

@@ -10,6 +10,7 @@ INPUT is a folder of keyframe meshes, a character ``.npz``, or ``default``
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     seconds = time.perf_counter() - started
     mb = args.out.stat().st_size / 1e6
     print(f"{model.name}: {model.triangles} triangles, {db.keyframes} keyframes x {layout.count} views "
-          f"({layout.kind}, worst view error {layout.max_error() * 57.29578:.2f} deg)")
+          f"({layout.kind}, worst view error {math.degrees(layout.max_error()):.2f} deg)")
     print(f"samples {db.count} (stored {db.info['stored']}), pages {len(db.albedo_pages)}, "
           f"tight {db.tight_bytes / 1e6:.1f} MB vs grid {db.grid_bytes / 1e6:.1f} MB "
           f"({100 * db.tight_bytes / db.grid_bytes:.0f}%), file {mb:.1f} MB, {seconds:.1f} s -> {args.out}")
