@@ -11,12 +11,11 @@ every column holds exactly the float32 sum of its adds. The engine's own
 cost is the "(step - runs)" column; at 1M agents "engine minus bare" is
 within the memory-bandwidth noise that the bare-vs-bare column shows.
 
-    python -m benchmarks.engine_overhead [--counts 10000 100000 1000000]
+    python -m benchmarks.engine_overhead [--counts 10000 100000 1000000] [--json PATH] [--quick]
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -25,6 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.protocol import Report, arguments  # noqa: E402
 from components import Column  # noqa: E402
 from engine import Phase, System, World  # noqa: E402
 
@@ -101,18 +101,22 @@ def measure(n: int, repeats: int) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="engine overhead per step with 10 trivial systems")
+    parser = arguments("engine overhead per step with 10 trivial systems")
     parser.add_argument("--counts", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
+    if args.quick:
+        args.counts, args.repeats = [10_000], 3
+    report = Report("benchmarks.engine_overhead")
     print(f"{N_SYSTEMS} trivial systems (one float32 add each) vs a bare numpy loop, best of {args.repeats} batches")
-    print(f"{'agents':>9} {'steps':>6} {'engine ms':>10} {'bare ms':>9} {'ratio':>6} "
-          f"{'overhead/system us':>19} {'(step - runs)/system us':>24} {'bare-vs-bare noise us':>22} {'state exact':>12}")
     for n in args.counts:
         r = measure(n, args.repeats)
-        print(f"{r['n']:>9} {r['steps']:>6} {r['engine_ms']:>10.3f} {r['bare_ms']:>9.3f} "
-              f"{r['engine_ms'] / r['bare_ms']:>6.2f} {r['vs_bare_us']:>19.2f} {r['outside_run_us']:>24.2f} "
-              f"{r['noise_us']:>22.2f} {'yes' if r['exact'] else 'NO':>12}")
+        report.add(agents=r["n"], steps=r["steps"], engine_ms=r["engine_ms"], bare_ms=r["bare_ms"],
+                   ratio=r["engine_ms"] / r["bare_ms"], overhead_per_system_us=r["vs_bare_us"],
+                   step_minus_runs_per_system_us=r["outside_run_us"], bare_noise_us=r["noise_us"],
+                   state_exact=r["exact"])
+    report.print()
+    report.write(args.json)
     return 0
 
 

@@ -1,21 +1,22 @@
-"""Whole frames at 1024 x 768: simulation, selection and drawing, impostors against polygons.
+"""Whole frames: simulation, selection and drawing, impostors against polygons, speed beside error.
 
 For each agent count (default city scaled to keep the density of 10,000
-agents per 240 m square) the frame (every system, then ``ctx.finish()`` so
-the GPU work is counted) is timed along the orbit camera, with the time
-per system. For the first count the same crowd, from the same camera, is
-also drawn with polygons only (activation distance infinite), from the
-orbit and from a street view; the image error of the impostor frames (all
-impostors, and the hybrid at several activation distances) against that
-polygon-only frame is printed as PSNR and SSIM over the pixels where either
-shows an agent.
+agents per 240 m square) frames along the orbit camera path are timed
+(every system, then ``ctx.finish()`` so the GPU work is counted), with the
+time per system; table 1 gives the median and spread. For the first count
+the same crowd, from the same camera, is drawn still (dt = 0) with every
+variant, the variants interleaved by the protocol (benchmarks/protocol.py):
+polygons only (activation distance infinite: the baseline), impostors only,
+hybrids, no per-pixel depth, blended; table 2 gives each one's median ms,
+speed-up over the polygon-only frame, and image error against it (PSNR and
+SSIM over the pixels where either shows an agent), from the orbit and
+from a street view.
 
-    python -m benchmarks.frame [--counts 10000 100000] [--frames 20]
+    python -m benchmarks.frame [--counts 10000 100000] [--frames 20] [--json PATH] [--quick]
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -24,17 +25,27 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.protocol import Report, arguments, interleaved  # noqa: E402
+from engine.city.heightmap import Heightmap  # noqa: E402
 from engine.city.model import City  # noqa: E402
+from engine.gl import headless_context  # noqa: E402
 from engine.image_metrics import psnr, ssim  # noqa: E402
-from engine.render.view import Camera  # noqa: E402
-from game.camera_paths import place  # noqa: E402
+from engine.render.crowd import RenderSettings  # noqa: E402
+from game.camera_paths import CameraGuide, place  # noqa: E402
 from game.scene import SceneOptions, build_scene  # noqa: E402
-from systems.crowd_draw import RenderTarget  # noqa: E402
-from systems.impostor_select import DrawList, RenderSettings  # noqa: E402
+from systems.rendering import main_view  # noqa: E402
+
+VARIANTS = (("polygons only", {"activation": 1e9, "impostors": False}),
+            ("impostors only", {"activation": 0.0}),
+            ("hybrid, polygons within 12 m", {"activation": 12.0}),
+            ("hybrid, polygons within 30 m", {"activation": 30.0}),
+            ("impostors, no per-pixel depth", {"activation": 0.0, "per_pixel_depth": False}),
+            ("impostors, blended", {"activation": 0.0, "blend": True}),
+            ("hybrid within 12 m, blended", {"activation": 12.0, "blend": True}))
 
 
 def timed_frame(world) -> float:
-    target = world.resource(RenderTarget)
+    target = main_view(world).target
     start = time.perf_counter()
     world.step(1 / 30)
     target.ctx.finish()
@@ -47,7 +58,7 @@ def still(world, **settings) -> tuple[np.ndarray, float]:
     saved = {k: getattr(render, k) for k in settings}
     for k, v in settings.items():
         setattr(render, k, v)
-    target = world.resource(RenderTarget)
+    target = main_view(world).target
     start = time.perf_counter()
     world.step(0.0)
     target.ctx.finish()
@@ -59,68 +70,80 @@ def still(world, **settings) -> tuple[np.ndarray, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="frame time and image error at 1024 x 768")
+    parser = arguments("frame time and image error")
     parser.add_argument("--counts", type=int, nargs="+", default=[10_000, 100_000])
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--width", type=int, default=1024)
     parser.add_argument("--height", type=int, default=768)
     args = parser.parse_args(argv)
-    print(f"{args.width} x {args.height}, orbit camera, headless GL: {end_renderer()}")
+    keyframes = None
+    if args.quick:
+        args.counts, args.frames, args.width, args.height, keyframes = [1000], 4, 320, 240, 2
+    report = Report("benchmarks.frame")
+    print(f"{args.width} x {args.height}, orbit camera, headless GL: {headless_context().info['GL_RENDERER']}")
+    frames_rows, variant_rows = [], []
     for index, n in enumerate(args.counts):
-        world, navigation, _ = build_scene(SceneOptions(agents=n, width=args.width, height=args.height),
-                                           progress=False)
-        size = max(world.resource(City).size)
-        camera, draw = world.resource(Camera), world.resource(DrawList)
+        world, navigation, _ = build_scene(SceneOptions(agents=n, width=args.width, height=args.height,
+                                                        keyframes=keyframes), progress=False)
+        bounds, guide = world.resource(City).bounds, CameraGuide(world.resource(Heightmap))
+        view = main_view(world)
         for k in range(3):
-            place(camera, "orbit", 0.1 + 0.001 * k, size)
+            place(view.camera, "orbit", 0.1 + 0.001 * k, bounds, guide)
             timed_frame(world)
         per_system = {s.label(): 0.0 for s in world.active_systems}
         frames = []
         for k in range(args.frames):
-            place(camera, "orbit", 0.1 + 0.2 * k / max(args.frames, 1), size)
+            place(view.camera, "orbit", 0.1 + 0.2 * k / max(args.frames, 1), bounds, guide)
             frames.append(timed_frame(world))
             for name, ms in world.timings.items():
                 per_system[name] += ms / args.frames
-        print(f"\n{n} agents in {navigation.city.name}: {np.mean(frames):.1f} ms per frame "
-              f"(median {np.median(frames):.1f}; {draw.n_impostors} impostors, {draw.n_polygons} polygons, "
-              f"{draw.culled} culled in the last)")
-        waiting = np.mean(frames) - sum(per_system.values())
-        print("  where the time goes: " + ", ".join(f"{k} {v:.2f} ms" for k, v in per_system.items())
-              + f", waiting for the GPU (llvmpipe) {waiting:.2f} ms")
+        systems_ms = sum(per_system.values())
+        frames_rows.append(report.add(
+            table="frames", agents=n, city=navigation.city.name, frame_ms=float(np.median(frames)),
+            frame_min_ms=float(np.min(frames)), frame_max_ms=float(np.max(frames)), mean_frame_ms=float(np.mean(frames)),
+            gpu_wait_ms=float(np.mean(frames) - systems_ms), impostors=view.draw.n_impostors,
+            polygons=view.draw.n_polygons, culled=view.draw.culled,
+            **{f"{k}_ms": round(v, 3) for k, v in per_system.items()}))
         if index == 0:
-            print("  orbit view:")
-            compare(world)
+            variant_rows += compare(world, report, "orbit", n)
             agent = world.agents["position"][world.agents.count // 2].astype(np.float64)
-            camera.eye, camera.target = agent + [0.0, 6.0, 0.0], agent + [8.0, 0.0, 8.0]
-            print("  street view, 6 m above an agent:")
-            compare(world)
+            view.camera.eye, view.camera.target = agent + [0.0, 6.0, 0.0], agent + [8.0, 0.0, 8.0]
+            variant_rows += compare(world, report, "street, 6 m above an agent", n)
         world.close()
+    print("\n1. frames along the orbit (median and spread over the frames; gpu_wait = frame - systems)")
+    report.print(frames_rows, ["agents", "frame_ms", "frame_min_ms", "frame_max_ms", "gpu_wait_ms", "impostors",
+                               "polygons", "culled"])
+    print("\n   per system, ms:")
+    report.print(frames_rows, ["agents"] + [k for k in frames_rows[0] if k.endswith("_ms") and k[0].isupper()])
+    print("\n2. variants of one still frame, interleaved 3 rounds: median ms, speed-up and error against polygons only")
+    report.print(variant_rows, ["camera", "variant", "frame_ms", "spread_ms", "speedup", "psnr_db", "ssim"])
+    report.write(args.json)
     return 0
 
 
-def compare(world) -> None:
-    """Impostor frames against the polygon-only frame of the same crowd and camera."""
+def compare(world, report: Report, camera: str, n: int) -> list[dict]:
+    """Every variant of the current frame, timed interleaved, with its error against polygons only."""
     empty, _ = still(world, impostors=False, polygons=False)
-    reference, poly_ms = still(world, activation=1e9, impostors=False)
-    print(f"  polygon-only frame: {poly_ms:.0f} ms ({world.resource(DrawList).n_polygons} agents as "
-          f"{world.resource(RenderTarget).crowd.db.info.get('triangles', 0)}-triangle meshes)")
-    print(f"  {'variant':<34} {'ms':>8} {'speed-up':>9} {'PSNR dB':>8} {'SSIM':>7}")
-    for label, settings in (("impostors only", {"activation": 0.0}),
-                            ("hybrid, polygons within 12 m", {"activation": 12.0}),
-                            ("hybrid, polygons within 30 m", {"activation": 30.0}),
-                            ("impostors only, no per-pixel depth", {"activation": 0.0, "per_pixel_depth": False}),
-                            ("impostors only, blended", {"activation": 0.0, "blend": True}),
-                            ("hybrid within 12 m, blended", {"activation": 12.0, "blend": True})):
-        image, ms = still(world, **settings)
+    images = {}
+
+    def run(label, settings):
+        def go():
+            images[label], ms = still(world, **settings)
+            return ms
+        return go
+
+    timings = interleaved({label: run(label, settings) for label, settings in VARIANTS}, rounds=3)
+    reference = images["polygons only"]
+    base = timings["polygons only"].median
+    rows = []
+    for label, _ in VARIANTS:
+        image = images[label]
         mask = (np.abs(reference - empty).sum(axis=2) > 1e-3) | (np.abs(image - empty).sum(axis=2) > 1e-3)
-        print(f"  {label:<34} {ms:>8.1f} {poly_ms / ms:>8.0f}x {psnr(image, reference, mask):>8.2f} "
-              f"{ssim(image, reference, mask):>7.4f}")
-
-
-def end_renderer() -> str:
-    from engine.gl import headless_context
-
-    return headless_context().info["GL_RENDERER"]
+        rows.append(report.add(table="variants", camera=camera, agents=n, variant=label,
+                               frame_ms=timings[label].median, spread_ms=timings[label].spread,
+                               speedup=base / timings[label].median, psnr_db=psnr(image, reference, mask),
+                               ssim=ssim(image, reference, mask)))
+    return rows
 
 
 if __name__ == "__main__":

@@ -12,12 +12,11 @@ Prints three tables, all measured in this run on this machine:
    angular error;
 3. the three impostor planes (displaced, origin, PCA) at 256 views.
 
-    python -m benchmarks.impostor_bake [--quick]
+    python -m benchmarks.impostor_bake [--quick] [--json PATH]
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.protocol import Report, arguments  # noqa: E402
 from engine.character.procedural import make_walker  # noqa: E402
 from engine.impostor.accuracy import AccuracyRenderer, ViewCamera  # noqa: E402
 from engine.impostor.baker import BakeParams, bake  # noqa: E402
@@ -55,10 +55,10 @@ def image_error(model, db, views: np.ndarray) -> tuple[float, float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="impostor bake speed, memory and error")
-    parser.add_argument("--quick", action="store_true", help="4 keyframes in table 1, fewer views in table 2")
+    parser = arguments("impostor bake speed, memory and error (--quick: 4 keyframes in table 1, fewer views)")
     parser.add_argument("--views", type=int, default=60, help="random off-sample views per keyframe (default 60)")
     args = parser.parse_args(argv)
+    report = Report("benchmarks.impostor_bake")
     model = make_walker()
     frames = 4 if args.quick else None
 
@@ -69,6 +69,9 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         db = bake(model, LatLongLayout(), BakeParams(mirror=mirror, keyframes=frames), progress=False)
         seconds = time.perf_counter() - start
+        report.add(table="bake", mirror=mirror, samples=db.count, stored=db.info["stored"],
+                   pages=len(db.albedo_pages), bake_s=seconds, tight_mb=db.tight_bytes / 1e6,
+                   grid_mb=db.grid_bytes / 1e6, tight_over_grid=db.tight_bytes / db.grid_bytes)
         print(f"{str(mirror):>7} {db.count:>8} {db.info['stored']:>7} {len(db.albedo_pages):>6} {seconds:>8.1f} "
               f"{db.info['stored'] / seconds:>8.0f} {db.tight_bytes / 1e6:>9.1f} {db.grid_bytes / 1e6:>8.1f} "
               f"{db.tight_bytes / db.grid_bytes:>10.1%}")
@@ -83,6 +86,9 @@ def main(argv: list[str] | None = None) -> int:
             db = bake(model, layout, BakeParams(keyframes=2), progress=False)
             seconds = time.perf_counter() - start
             mean_psnr, mean_ssim, worst = image_error(model, db, views)
+            report.add(table="budget", views=budget, layout=repr(layout),
+                       worst_angle_deg=float(np.degrees(layout.max_error())), psnr_db=mean_psnr,
+                       worst_psnr_db=worst, ssim=mean_ssim, bake_s=seconds)
             print(f"{budget:>6} {repr(layout):<42} {np.degrees(layout.max_error()):>15.2f} {mean_psnr:>13.2f} "
                   f"{worst:>11.2f} {mean_ssim:>10.4f} {seconds:>7.1f}")
 
@@ -91,7 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     for plane in ("displaced", "origin", "pca"):
         db = bake(model, LatLongLayout(), BakeParams(keyframes=2, plane=plane), progress=False)
         mean_psnr, mean_ssim, worst = image_error(model, db, views)
+        report.add(table="plane", plane=plane, psnr_db=mean_psnr, worst_psnr_db=worst, ssim=mean_ssim)
         print(f"{plane:<10} {mean_psnr:>13.2f} {worst:>11.2f} {mean_ssim:>10.4f}")
+    report.write(args.json)
     return 0
 
 

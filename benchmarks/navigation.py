@@ -11,12 +11,11 @@ ORCA's favour). Both are measured after the same number of steps:
 agents inside buildings, overlapping pairs, minimum separation over the
 sum of radii, stuck fraction and progress towards goals.
 
-    python -m benchmarks.navigation [--counts 10000 100000 1000000] [--orca-max 100000]
+    python -m benchmarks.navigation [--counts 10000 100000 1000000] [--orca-max 100000] [--json PATH] [--quick]
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -26,6 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.protocol import Report, arguments  # noqa: E402
 from engine import World  # noqa: E402
 from engine.city.heightmap import Heightmap  # noqa: E402
 from engine.city.model import City  # noqa: E402
@@ -130,12 +130,21 @@ def row(name: str, n: int, ms: float, m: dict) -> str:
             f"{m['mean_progress']:>9.3f}")
 
 
+def metrics_row(name: str, n: int, ms: float, m: dict) -> dict:
+    return {"method": name, "agents": n, "step_ms": ms, "ns_per_agent_step": ms * 1e6 / n,
+            "inside_buildings": m["inside_buildings"], "overlapping_pairs": m["overlapping_pairs"],
+            "min_separation": m["min_separation"], "stuck_frac": m["stuck"] / n, "progress": m["mean_progress"]}
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="navigation speed and collision quality against ORCA")
+    parser = arguments("navigation speed and collision quality against ORCA")
     parser.add_argument("--counts", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
     parser.add_argument("--orca-max", type=int, default=100_000, help="largest count ORCA is run at")
     parser.add_argument("--steps", type=int, default=30, help="steps before the metrics (both methods)")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.counts, args.steps = [2000], 10
+    report = Report("benchmarks.navigation")
     try:
         import pyrvo  # noqa: F401
         have_orca = True
@@ -152,13 +161,17 @@ def main(argv: list[str] | None = None) -> int:
         start = world.agents["position"][:, [0, 2]].astype(np.float64).copy()  # before our rows are re-sorted
         goal, speed, radii = (world.agents[c].copy() for c in ("goal", "speed", "radius"))
         ours = run_ours(world, args.steps, timed=16 * max(1, int(2e6 // n // 16)))  # whole sort periods
+        report.add(**metrics_row("ours", n, ours["simulate_ms"], ours), setup_s=setup, wall_ms=ours["wall_ms"])
         print(row("ours", n, ours["simulate_ms"], ours) + f"   (setup {setup:.1f} s, wall {ours['wall_ms']:.2f} ms/step: "
               + ", ".join(f"{k} {v:.2f}" for k, v in ours["per_system"].items()) + ")")
         if have_orca and n <= args.orca_max:
             orca = run_orca(world, start, goal, speed, radii, args.steps, seed=1)
+            report.add(**metrics_row("orca", n, orca["orca_ms"], orca),
+                       ours_speedup=orca["orca_ms"] / ours["simulate_ms"])
             print(row("orca", n, orca["orca_ms"], orca) + f"   (ours is {orca['orca_ms'] / ours['simulate_ms']:.0f}x "
                   "faster per agent-step)")
         world.close()
+    report.write(args.json)
     return 0
 
 

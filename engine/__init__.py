@@ -5,13 +5,15 @@ from engine.errors import (
     InvalidValueError,
     MissingResourceError,
     ScheduleError,
+    ScheduleWarning,
+    ShaderError,
     SnapshotError,
     UnknownColumnError,
     WriteGuardError,
 )
 from engine.plugins import load_plugin
 from engine.store import AgentStore
-from engine.system import Phase, System
+from engine.system import Phase, System, optional
 from engine.timing import format_timings
 from engine.world import Plugin, World
 
@@ -23,6 +25,8 @@ __all__ = [
     "Phase",
     "Plugin",
     "ScheduleError",
+    "ScheduleWarning",
+    "ShaderError",
     "SnapshotError",
     "System",
     "UnknownColumnError",
@@ -30,4 +34,5 @@ __all__ = [
     "WriteGuardError",
     "format_timings",
     "load_plugin",
+    "optional",
 ]

@@ -51,6 +51,17 @@ def perspective(fovy: float, aspect: float, near: float, far: float) -> np.ndarr
     return proj
 
 
+def orthographic(half_width: float, half_height: float, near: float, far: float) -> np.ndarray:
+    """Orthographic projection (4, 4) of the box |x| <= half_width, |y| <= half_height, near <= -z <= far."""
+    if not (half_width > 0 and half_height > 0 and 0 <= near < far):
+        raise InvalidValueError(f"bad orthographic box {half_width} x {half_height}, near={near} far={far}")
+    proj = np.eye(4)
+    proj[0, 0], proj[1, 1] = 1.0 / half_width, 1.0 / half_height
+    proj[2, 2] = -2.0 / (far - near)
+    proj[2, 3] = -(far + near) / (far - near)
+    return proj
+
+
 def gl_bytes(matrix: np.ndarray) -> bytes:
     """Column-major float32 bytes of a row-major matrix, for a GLSL ``mat4`` uniform."""
     return np.ascontiguousarray(np.asarray(matrix, dtype=np.float32).T).tobytes()

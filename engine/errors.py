@@ -22,6 +22,14 @@ class ScheduleError(EngineError):
     """Systems that cannot be ordered or declared inconsistently."""
 
 
+class ScheduleWarning(UserWarning):
+    """An optional ordering target that is not in the world (the edge is dropped)."""
+
+
+class ShaderError(EngineError):
+    """A GLSL program that does not compile or link; the message names the file and line."""
+
+
 class MissingResourceError(EngineError, LookupError):
     """A resource type that the world does not hold."""
 

@@ -16,6 +16,7 @@ import json
 import math
 import os
 import time
+import warnings
 from collections.abc import Iterable
 from typing import Any, Protocol, TypeVar
 
@@ -24,7 +25,9 @@ import numpy as np
 
 from components.agent import CORE_COLUMNS
 from components.column import Column
-from engine.errors import InvalidValueError, MissingResourceError, ScheduleError, SnapshotError, WriteGuardError
+from engine.errors import (InvalidValueError, MissingResourceError, ScheduleError, ScheduleWarning, SnapshotError,
+                           WriteGuardError)
+from engine.guard import fingerprint
 from engine.schedule import check_columns, order_systems
 from engine.store import AgentStore, load_npz, save_npz
 from engine.system import System
@@ -65,6 +68,8 @@ class World:
         self.name = f"throng-world-{next(_world_numbers)}"
         self._resources: dict[type, Any] = {}
         self._systems: list[System] = []
+        self._chains: list[tuple[str, str]] = []
+        self.schedule_notes: list[str] = []
         self._plugins: list[object] = []
         self._active: list[System] = []
         self._dormant: dict[str, tuple[str, ...]] = {}
@@ -157,6 +162,13 @@ class World:
         self._systems.append(system)
         self._dirty = True
 
+    def add_chain(self, *systems: System) -> None:
+        """Add systems that run in the given order (each after the one before it), e.g. a plugin's passes."""
+        for system in systems:
+            self.add_system(system)
+        for first, second in zip(systems, systems[1:]):
+            self._chains.append((first.label(), second.label()))
+
     def system(self, kind: type[System]) -> System:
         """The added system of class ``kind``."""
         for s in self._systems:
@@ -172,11 +184,16 @@ class World:
         Called by :meth:`step` whenever systems or resources changed.
         """
         self._check_open()
-        ordered = order_systems(self._systems)
+        notes: list[str] = []
+        ordered = order_systems(self._systems, self._chains, notes)
         check_columns(ordered, self.agents.schema)
+        for line in notes:
+            if line not in self.schedule_notes:
+                warnings.warn(line, ScheduleWarning, stacklevel=2)
+        self.schedule_notes = notes
         active, dormant = [], {}
         for s in ordered:
-            missing = tuple(k.__name__ for k in s.needs if k not in self._resources)
+            missing = tuple(k.__name__ for k in s.resources() if k not in self._resources)
             if missing:
                 dormant[s.label()] = missing
             else:
@@ -228,7 +245,7 @@ class World:
         if not system.run_if():
             self.timings[name] = 0.0
             return
-        before = self._capture() if self.guard_writes else None
+        before = self._capture(system) if self.guard_writes else None
         start = time.perf_counter()
         system.run(dt)
         ms = (time.perf_counter() - start) * 1e3
@@ -238,18 +255,25 @@ class World:
         self.total_ms[name] = self.total_ms.get(name, 0.0) + ms
         self.runs[name] = self.runs.get(name, 0) + 1
 
-    def _capture(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        return self.agents.ids.copy(), {n: self.agents[n].copy() for n in self.agents.schema}
+    def _capture(self, system: System) -> tuple[np.ndarray, dict[str, np.ndarray], dict[type, object]]:
+        read_only = {k: fingerprint(self._resources[k]) for k in system.needs if k in self._resources}
+        return self.agents.ids.copy(), {n: self.agents[n].copy() for n in self.agents.schema}, read_only
 
-    def _check_writes(self, system: System, ids: np.ndarray, columns: dict[str, np.ndarray]) -> None:
+    def _check_writes(self, system: System, ids: np.ndarray, columns: dict[str, np.ndarray],
+                      read_only: dict[type, object]) -> None:
         """Raise :class:`WriteGuardError` if ``system`` changed undeclared state."""
+        for kind, before in read_only.items():
+            if fingerprint(self._resources.get(kind)) != before:
+                raise WriteGuardError(f"{system.label()} changed the resource {kind.__name__}, which it declares "
+                                      f"in needs (read-only); declare it in needs_mut")
         now = self.agents.ids  # reordering rows is allowed; adding or removing agents must be declared
         if (now.size != ids.size or not np.array_equal(np.sort(now), np.sort(ids))) and not system.changes_population:
             raise WriteGuardError(f"{system.label()} changed the population but does not declare changes_population")
         alive = self.agents.is_alive(ids)
         rows_now = self.agents.rows_of(ids[alive])
+        written = system.write_names()
         for name, old in columns.items():
-            if name in system.writes:
+            if name in written:
                 continue
             new = self.agents[name][rows_now]
             if old[alive].tobytes() != new.tobytes():

@@ -11,28 +11,28 @@ from PIL import Image
 from tqdm import tqdm
 
 from engine.atomic import atomic_write
+from engine.city.heightmap import Heightmap
 from engine.city.model import City
-from engine.render.view import Camera
 from engine.world import World
-from game.camera_paths import place
-from systems.crowd_draw import RenderTarget
-from systems.impostor_select import DrawList
+from game.camera_paths import CameraGuide, place
 from systems.navigation_metrics import CrowdMetrics
+from systems.rendering import main_view
 
 
 def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: float = 1 / 30,
                  video: bool = True, progress: bool = True) -> dict:
     """Render ``frames`` frames to ``out``/frame_NNNN.png; write ``out``/metrics.json; return the metrics."""
     out.mkdir(parents=True, exist_ok=True)
-    camera, target, draw = world.resource(Camera), world.resource(RenderTarget), world.resource(DrawList)
-    size = max(world.resource(City).size)
+    view = main_view(world)
+    camera, target, draw = view.camera, view.target, view.draw
+    bounds, guide = world.resource(City).bounds, CameraGuide(world.resource(Heightmap))
     crowd = CrowdMetrics(world)
     crowd()  # the baseline for the progress figure
     writer = open_video(out / "frames.mp4") if video and frames else None
     records = []
     try:
         for k in tqdm(range(frames), desc="frames", unit="frame", disable=not progress, leave=False):
-            place(camera, path, k / max(frames, 1), size)
+            place(camera, path, k / max(frames, 1), bounds, guide)
             start = time.perf_counter()
             world.step(dt)
             image = target.read()

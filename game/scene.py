@@ -19,7 +19,7 @@ from engine.character import load_template
 from engine.city.model import load_city
 from engine.city.procedural import make_city
 from engine.impostor.baker import BakeParams
-from systems.impostor_select import RenderSettings
+from engine.render.crowd import RenderSettings
 from systems.navigation import NavigationPlugin
 from systems.rendering import RenderPlugin
 

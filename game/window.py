@@ -1,10 +1,9 @@
 """The interactive window: glfw, an orbit camera and a fly camera, toggles, screenshots.
 
-Keys: Tab switches orbit/fly camera; orbit: drag with the left button to
-turn, scroll to zoom; fly: W A S D to move, Q E down/up, drag to look,
-Shift to run. I toggles impostors, P polygons, B blending, Z per-pixel
-depth, F12
-saves a screenshot, Esc quits. The title shows fps, agents, visible
+The keys are declared once in :mod:`game.keys` (H prints them); this
+module binds each action name to what it does. Orbit camera: drag with the
+left button to turn, scroll to zoom; fly camera: W A S D to move, Q E
+down/up, drag to look, Shift to run. The title shows fps, agents, visible
 impostors and polygons, and the slowest systems.
 """
 
@@ -21,10 +20,10 @@ import numpy as np
 from PIL import Image
 
 from engine.city.model import City
-from engine.render.view import Camera
+from engine.render.crowd import RenderSettings
+from game.keys import KEYS, help_text
 from game.scene import SceneOptions, build_scene
-from systems.crowd_draw import RenderTarget
-from systems.impostor_select import DrawList, RenderSettings
+from systems.rendering import main_view
 
 
 def display_available() -> bool:
@@ -89,33 +88,32 @@ def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Pa
     width, height = glfw.get_framebuffer_size(window)
     options.width, options.height = width, height
     world, _, _ = build_scene(options, ctx=ctx, framebuffer=ctx.detect_framebuffer())
-    camera, settings = world.resource(Camera), world.resource(RenderSettings)
-    draw, target = world.resource(DrawList), world.resource(RenderTarget)
+    view, settings = main_view(world), world.resource(RenderSettings)
+    camera, draw, target = view.camera, view.draw, view.target
     controller = CameraController(max(world.resource(City).size))
     state = {"drag": None, "shots": 0}
 
+    def toggle(name: str):
+        return lambda: setattr(settings, name, not getattr(settings, name))
+
+    def switch_camera() -> None:
+        if controller.mode == "orbit":
+            controller.position = camera.eye.copy()
+        controller.mode = "fly" if controller.mode == "orbit" else "orbit"
+
+    def screenshot() -> None:
+        screenshots.mkdir(parents=True, exist_ok=True)
+        Image.fromarray(target.read()).save(screenshots / f"screenshot_{state['shots']:03d}.png")
+        state["shots"] += 1
+
+    actions = {"help": lambda: print(help_text()), "camera": switch_camera, "impostors": toggle("impostors"),
+               "polygons": toggle("polygons"), "blend": toggle("blend"), "depth": toggle("per_pixel_depth"),
+               "screenshot": screenshot, "quit": lambda: glfw.set_window_should_close(window, True)}
+    bindings = {getattr(glfw, f"KEY_{k.key}"): actions[k.action] for k in KEYS}
+
     def on_key(win, key, scancode, action, mods):
-        if action != glfw.PRESS:
-            return
-        if key == glfw.KEY_ESCAPE:
-            glfw.set_window_should_close(win, True)
-        elif key == glfw.KEY_TAB:
-            if controller.mode == "orbit":
-                controller.position = camera.eye.copy()
-            controller.mode = "fly" if controller.mode == "orbit" else "orbit"
-        elif key == glfw.KEY_I:
-            settings.impostors = not settings.impostors
-        elif key == glfw.KEY_P:
-            settings.polygons = not settings.polygons
-        elif key == glfw.KEY_B:
-            settings.blend = not settings.blend
-        elif key == glfw.KEY_Z:
-            settings.per_pixel_depth = not settings.per_pixel_depth
-        elif key == glfw.KEY_F12:
-            screenshots.mkdir(parents=True, exist_ok=True)
-            path = screenshots / f"screenshot_{state['shots']:03d}.png"
-            Image.fromarray(target.read()).save(path)
-            state["shots"] += 1
+        if action == glfw.PRESS and key in bindings:
+            bindings[key]()
 
     def on_button(win, button, action, mods):
         if button == glfw.MOUSE_BUTTON_LEFT:

@@ -1,9 +1,11 @@
-"""The rendering plugin: the crowd's template, palettes, camera, light, selection and drawing.
+"""The rendering plugin: the crowd's template, palettes, views, selection, instance gather and the passes.
 
 ``RenderPlugin(width, height).build(world)`` bakes (or loads from the
-cache) the template's impostors, makes a palette table, and adds
-ImpostorSelect (VISIBILITY) and CrowdDraw (DRAW) with an offscreen target
-in the headless GL context, or the given framebuffer (a window's).
+cache) the template's impostors, makes a palette table, inserts the main
+view (a perspective camera into an offscreen target in the headless GL
+context, or the given framebuffer: a window's), the instance layout and
+the shader hooks, and adds ImpostorSelect and GatherInstances
+(VISIBILITY) and the DRAW passes, in the order listed in :data:`PASSES`.
 """
 
 from __future__ import annotations
@@ -23,12 +25,21 @@ from engine.impostor.baker import BakeParams
 from engine.impostor.cache import cached_bake
 from engine.impostor.database import ImpostorDatabase
 from engine.impostor.layouts import LatLongLayout, ViewLayout
+from engine.render.city_gpu import CityGPU
+from engine.render.crowd import CrowdTemplate, RenderSettings
+from engine.render.crowd_gpu import CrowdGPU
+from engine.render.frame import RenderTarget, View, Views
+from engine.render.instances import InstanceLayout
 from engine.render.lighting import Sunlight
 from engine.render.palette import make_palettes
+from engine.render.scene_gpu import SceneGPU
+from engine.render.shader_library import ShaderHooks
 from engine.render.view import Camera
 from engine.world import World
-from systems.crowd_draw import CrowdDraw, RenderTarget
-from systems.impostor_select import CrowdTemplate, DrawList, ImpostorSelect, RenderSettings
+from systems.impostor_select import GatherInstances, ImpostorSelect
+from systems.render_passes import CityPass, ClearPass, ImpostorPass, PolygonPass
+
+PASSES = (ClearPass, CityPass, PolygonPass, ImpostorPass)  # the DRAW phase, in order
 
 
 @dataclass
@@ -54,18 +65,28 @@ class RenderPlugin:
         world.declare(PALETTE, ANIM_PHASE)
         ctx = self.ctx or headless_context()
         city = world.resource(City) if world.has(City) else None
+        instance_layout, hooks = InstanceLayout(), ShaderHooks()
         world.insert(template)
         world.insert(self.settings)
-        world.insert(DrawList())
-        if not world.has(Camera):
-            world.insert(Camera(width=self.width, height=self.height))
+        world.insert(instance_layout)
+        world.insert(hooks)
         if not world.has(Sunlight):
             world.insert(Sunlight())
-        world.insert(RenderTarget(ctx, self.width, self.height, template, city, self.framebuffer))
-        world.add_system(ImpostorSelect())
-        world.add_system(CrowdDraw())
+        views = Views()
+        views.add(View("main", Camera(width=self.width, height=self.height),
+                       RenderTarget(ctx, self.width, self.height, self.framebuffer)))
+        world.insert(views)
+        world.insert(SceneGPU(ctx, CrowdGPU(ctx, db, model, template.palettes, instance_layout, hooks),
+                              CityGPU(ctx, city, hooks) if city is not None else None))
+        world.add_chain(ImpostorSelect(), GatherInstances())
+        world.add_chain(*(p() for p in PASSES))
 
     def paint(self, world: World) -> None:
         """Give every agent a random palette row (world.rng)."""
         agents = world.agents
         agents["palette"] = world.rng.integers(0, self.palettes, agents.count).astype(np.int32)
+
+
+def main_view(world: World) -> View:
+    """The world's first view (the camera the demo moves)."""
+    return world.resource(Views).main

@@ -15,9 +15,10 @@ from engine.impostor.baker import BakeParams, bake
 from engine.impostor.layouts import LatLongLayout
 from engine.render.lighting import Sunlight
 from engine.render.view import Camera
-from systems.crowd_draw import SKY, RenderTarget
-from systems.impostor_select import DrawList, RenderSettings
-from systems.rendering import RenderPlugin
+from engine.render.crowd import RenderSettings
+from engine.render.frame import SKY
+from engine.render.scene_gpu import SceneGPU
+from systems.rendering import RenderPlugin, main_view
 
 W, H = 160, 120
 
@@ -37,14 +38,14 @@ def scene(template, city=None, n=0, activation=5.0, palettes=4, eye=(0.0, 1.0, 9
     plugin = RenderPlugin(width=W, height=H, model=model, db=db, palettes=palettes,
                           settings=RenderSettings(activation=activation, per_pixel_depth=per_pixel_depth))
     world.add_plugin(plugin)
-    camera = world.resource(Camera)
+    camera = main_view(world).camera
     camera.eye, camera.target = np.array(eye, float), np.array(target, float)
     return world, plugin
 
 
 def frame(world):
     world.step(0.0)
-    return world.resource(RenderTarget).read().astype(np.int64)
+    return main_view(world).target.read().astype(np.int64)
 
 
 def crowd_pixels(image):
@@ -55,7 +56,7 @@ def crowd_pixels(image):
 def test_region_colour_comes_from_the_agents_palette(template):
     world, _ = scene(template)
     world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.0)
-    gpu = world.resource(RenderTarget).crowd
+    gpu = world.resource(SceneGPU).crowd
     for colour, channel in (((1.0, 0.0, 0.0), 0), ((0.0, 1.0, 0.0), 1)):
         table = np.zeros((4, 5, 3), np.float32)
         table[0, 2] = colour  # the shirt of palette 0
@@ -100,13 +101,13 @@ def test_quad_turns_with_the_heading(template, heading):
     world, _ = scene(template, eye=(6.0, 4.0, 16.0))
     world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=heading)
     image = frame(world)
-    draw = world.resource(DrawList)
+    draw = main_view(world).draw
     assert draw.n_impostors == 1
-    record = int(draw.impostors[0, 4])
+    record = int(draw.choice[draw.impostor_rows[0]])
     corners = template[1].corners[record].astype(np.float64)
     c, s = math.cos(heading), math.sin(heading)
     turned = np.c_[c * corners[:, 0] + s * corners[:, 2], corners[:, 1], -s * corners[:, 0] + c * corners[:, 2]]
-    x0, x1, y0, y1 = projected_box(world.resource(Camera), turned)
+    x0, x1, y0, y1 = projected_box(main_view(world).camera, turned)
     ys, xs = np.nonzero(crowd_pixels(image))
     assert abs(xs.min() - x0) <= 2 and abs(xs.max() + 1 - x1) <= 2
     assert abs(ys.min() - y0) <= 2 and abs(ys.max() + 1 - y1) <= 2
@@ -119,16 +120,16 @@ def test_nearest_mode_shows_the_sample_that_encode_picks(template):
     heading = 0.7
     world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=heading)
     image = frame(world)
-    camera, draw = world.resource(Camera), world.resource(DrawList)
+    camera, draw = main_view(world).camera, main_view(world).draw
     v = camera.eye - np.array([0.0, db.centre[1], 0.0])
     c, s = math.cos(heading), math.sin(heading)
     local = np.array([v[0] * c - v[2] * s, v[1], v[0] * s + v[2] * c])
     expected = db.layout.encode(local[None])[0]
-    assert int(draw.impostors[0, 4]) == expected  # keyframe 0 at phase 0
-    gpu, target = world.resource(RenderTarget).crowd, world.resource(RenderTarget)
+    assert int(draw.choice[draw.impostor_rows[0]]) == expected  # keyframe 0 at phase 0
+    gpu, target = world.resource(SceneGPU).crowd, main_view(world).target
     for record, same in ((expected, True), ((expected + 1) % db.layout.count, False)):
         instance = draw.impostors[:1].copy()
-        instance[0, 4] = record
+        instance.view(np.int32)[0, 4] = record  # the sample lane holds int32 bits
         target.framebuffer.use()
         target.framebuffer.clear(*SKY, 1.0, depth=1.0)
         gpu.draw_impostors(instance, camera, world.resource(Sunlight), True)
@@ -143,7 +144,7 @@ def test_polygons_switch_to_impostors_at_the_activation_distance(template):
                          target=(0.0, template[1].centre[1], 0.0))
         world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.0)
         image = frame(world)
-        draw = world.resource(DrawList)
+        draw = main_view(world).draw
         assert (draw.n_polygons, draw.n_impostors) == (polygons, 1 - polygons)
         assert crowd_pixels(image).sum() > 200
         world.close()
@@ -154,7 +155,7 @@ def test_camera_straight_above_and_inside_an_agent(template):
         world, _ = scene(template, eye=eye, target=target, activation=0.0)
         world.spawn(3, position=[[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.0, 0.5]], heading=[0.0, 1.0, 2.0])
         image = frame(world)
-        assert np.isfinite(world.resource(DrawList).impostors).all()
+        assert np.isfinite(main_view(world).draw.impostors).all()
         assert crowd_pixels(image).sum() > (30 if eye[1] > 10 else 0)
         world.close()
 
@@ -163,7 +164,7 @@ def test_zero_agents_draws_only_the_city(template):
     city = City([np.array([[-3.0, -3.0], [3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]])], [4.0], [-30, -30, 30, 30])
     world, _ = scene(template, city=city, eye=(10.0, 8.0, 14.0))
     image = frame(world)
-    draw = world.resource(DrawList)
+    draw = main_view(world).draw
     assert (draw.n_impostors, draw.n_polygons) == (0, 0)
     assert crowd_pixels(image).sum() > 500, "the building is drawn"
     world.close()
@@ -189,7 +190,7 @@ def test_a_million_agents_do_not_fail(template):
     position[:, [0, 2]] = rng.uniform(-500, 500, size=(n, 2))
     world.spawn(n, position=position, heading=rng.uniform(0, 6.28, n), anim_phase=rng.uniform(0, 1, n))
     image = frame(world)
-    draw = world.resource(DrawList)
+    draw = main_view(world).draw
     assert draw.n_impostors + draw.n_polygons + draw.culled == n and draw.n_impostors > 100_000
     assert crowd_pixels(image).mean() > 0.05
     world.close()
@@ -207,7 +208,7 @@ def test_headless_demo_writes_frames_and_metrics(tmp_path, monkeypatch):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["agents"] == 300 and metrics["frames"] == 3 and len(metrics["per_frame"]) == 3
     first = metrics["per_frame"][0]
-    assert first["frame_ms"] > 0 and {"ImpostorSelect", "CrowdDraw", "Goals"} <= set(first["systems_ms"])
+    assert first["frame_ms"] > 0 and {"ImpostorSelect", "GatherInstances", "ImpostorPass", "Goals"} <= set(first["systems_ms"])
     assert first["impostors"] + first["polygons"] + first["culled"] == 300
     assert metrics["crowd"]["inside_buildings"] == 0
 

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import esper
+import numpy as np
 import pytest
 
-from engine import Phase, ScheduleError, System, UnknownColumnError
+from engine import Phase, ScheduleError, ScheduleWarning, System, UnknownColumnError, optional
 
 
 def make_system(name, phase=Phase.SIMULATE, after=(), reads=(), writes=(), needs=(), log=None):
@@ -137,3 +140,89 @@ def test_one_instance_per_system_class(world):
     world.add_system(cls())
     with pytest.raises(ScheduleError, match="already has a Once"):
         world.add_system(cls())
+
+
+def test_before_orders_a_system_ahead_of_its_target(world):
+    log = []
+    a = make_system("A", log=log)
+    b = make_system("B", log=log)
+    b.before = (a,)
+    for cls in (a, b):
+        world.add_system(cls())
+    world.step(0.0)
+    assert log == ["B", "A"]
+
+
+def test_targets_by_name_and_chains_order_without_imports(world):
+    log = []
+    first, second, third = (make_system(n, log=log) for n in ("First", "Second", "Third"))
+    late = make_system("Late", log=log)
+    late.after = ("First",)  # by name: no import of the target's class
+    world.add_system(late())
+    world.add_chain(third(), second(), first())
+    world.step(0.0)
+    assert log == ["Third", "Second", "First", "Late"]
+
+
+def test_an_absent_required_target_is_an_error_at_finalise(world):
+    lonely = make_system("Lonely")
+    lonely.after = ("Missing",)
+    world.add_system(lonely())
+    with pytest.raises(ScheduleError, match="Lonely is declared after Missing, which is not in the world"):
+        world.finalize()
+
+
+def test_an_absent_optional_target_is_a_warning_and_a_note(world):
+    log = []
+    relaxed = make_system("Relaxed", log=log)
+    relaxed.before = (optional("Missing"),)
+    world.add_system(relaxed())
+    with pytest.warns(ScheduleWarning, match="Relaxed is declared before Missing"):
+        world.step(0.0)
+    assert log == ["Relaxed"] and world.schedule_notes == ["Relaxed is declared before Missing, which is not in the world"]
+
+
+def test_columns_as_objects_and_optional_reads(world):
+    from components import POSITION, Column
+
+    tint = Column("tint", np.float32, (3,), 1.0, "RGB")
+    reader = make_system("Reader", reads=(POSITION, optional(tint)), writes=(POSITION,))
+    world.add_system(reader())
+    world.finalize()  # the optional column is absent: no error
+    assert reader.read_names() == ("position", "tint") and reader.write_names() == ("position",)
+    strict = make_system("Strict", reads=(tint,))
+    world.add_system(strict())
+    with pytest.raises(UnknownColumnError, match=r"Strict reads unknown columns \['tint'\]"):
+        world.finalize()
+
+
+def test_writing_a_read_only_resource_is_caught_by_the_guard(world):
+    from engine.errors import WriteGuardError
+    from engine.testing import step_guarded
+
+    @dataclass
+    class Budget:
+        left: float = 10.0
+        history: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def spend(self, dt):
+        self.world.resource(Budget).history[0] += 1.0
+
+    honest = type("Honest", (System,), {"needs_mut": (Budget,), "run": spend})
+    sneaky = type("Sneaky", (System,), {"needs": (Budget,), "run": spend})
+    world.insert(Budget())
+    world.add_system(honest())
+    step_guarded(world, 0.1)
+    assert world.resource(Budget).history[0] == 1.0
+    world.add_system(sneaky())
+    with pytest.raises(WriteGuardError, match="Sneaky changed the resource Budget, which it declares in needs"):
+        step_guarded(world, 0.1)
+
+
+def test_needs_mut_alone_makes_a_system_dormant_without_its_resource(world):
+    class Grid:
+        pass
+
+    world.add_system(type("Writer", (System,), {"needs_mut": (Grid,), "run": lambda self, dt: None})())
+    world.step(0.0)
+    assert world.dormant == {"Writer": ("Grid",)}

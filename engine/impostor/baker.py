@@ -138,7 +138,7 @@ def _packing_order(layout: ViewLayout, stored: np.ndarray, heights: np.ndarray) 
     view = stored % layout.count
     frame = stored // layout.count
     group = layout.groups()[view]
-    ring = view // getattr(layout, "azimuths", layout.count)
+    ring = layout.ring_of(view)
     return np.lexsort((-heights, ring, frame, group))
 
 

@@ -17,6 +17,12 @@ Two layouts, both with ``encode`` (directions -> sample index), ``decode``
   L1 projection onto the ground diamond, rotated 45 degrees into the square
   [-1, 1]^2. Index = row * n + column.
 
+What selection and drawing need from a layout comes from its methods, so a
+new layout touches only its own class: ``encode_far`` (the selection's
+per-agent encode, a kernel where the layout has one), ``blend_glsl`` and
+``shader_uniforms`` (the samples blended mode mixes, and their weights),
+``ring_of`` (packing order).
+
 Straight down (the eye above the character): the azimuth is undefined, so
 every direction within ``POLE_EPS`` of the vertical takes azimuth 0; float
 noise around the pole therefore never flips the sample. A zero or
@@ -107,6 +113,64 @@ def _encode_octahedral(directions, n, out):
         out[i] = octahedral_encode_one(directions[i, 0], directions[i, 1], directions[i, 2], n)
 
 
+@nb.njit(cache=True, parallel=True)
+def _encode_latlong_far(local, far, selected, azimuths, elevations, out):
+    for i in nb.prange(local.shape[0]):
+        if selected[i]:
+            out[i] = latlong_encode_one(local[i, 0], local[i, 1], local[i, 2], azimuths, elevations, 2 ** far[i])
+
+
+@nb.njit(cache=True, parallel=True)
+def _encode_octahedral_far(local, selected, n, out):
+    for i in nb.prange(local.shape[0]):
+        if selected[i]:
+            out[i] = octahedral_encode_one(local[i, 0], local[i, 1], local[i, 2], n)
+
+
+NEAREST_ONLY_GLSL = """
+#define LAYOUT_BLENDS 0
+void layout_blend(vec3 local, out ivec4 views, out vec4 weights) { views = ivec4(0); weights = vec4(1.0, 0.0, 0.0, 0.0); }
+"""
+
+LATLONG_BLEND_GLSL = """
+#define LAYOUT_BLENDS 1
+uniform ivec2 layout_rings;  // azimuths, elevations
+void layout_blend(vec3 local, out ivec4 views, out vec4 weights) {
+    // bilinear in (azimuth, elevation) over the 4 samples around the direction; azimuth wraps
+    float phi = atan(local.x, local.z);
+    if (phi < 0.0) phi += 6.283185307;
+    float theta = atan(max(local.y, 0.0), length(local.xz));
+    float fa = phi / (6.283185307 / float(layout_rings.x));
+    float fr = clamp(theta / (1.570796327 / float(layout_rings.y - 1)), 0.0, float(layout_rings.y - 1));
+    int a0 = int(floor(fa)) % layout_rings.x;
+    int a1 = (a0 + 1) % layout_rings.x;
+    int r0 = min(int(floor(fr)), layout_rings.y - 1);
+    int r1 = min(r0 + 1, layout_rings.y - 1);
+    float wa = fract(fa), wr = fr - float(r0);
+    views = ivec4(r0 * layout_rings.x + a0, r0 * layout_rings.x + a1, r1 * layout_rings.x + a0, r1 * layout_rings.x + a1);
+    weights = vec4((1.0 - wa) * (1.0 - wr), wa * (1.0 - wr), (1.0 - wa) * wr, wa * wr);
+}
+"""
+
+OCTAHEDRAL_BLEND_GLSL = """
+#define LAYOUT_BLENDS 1
+uniform int layout_n;
+void layout_blend(vec3 local, out ivec4 views, out vec4 weights) {
+    // bilinear over the grid of cell centres in the rotated square; clamped at the square's edge
+    vec3 d = normalize(vec3(local.x, max(local.y, 0.0), local.z) + vec3(0.0, 1e-9, 0.0));
+    float l1 = abs(d.x) + abs(d.y) + abs(d.z);
+    vec2 p = d.xz / l1;
+    vec2 uw = vec2(p.x + p.y, p.x - p.y);
+    vec2 f = clamp((uw + 1.0) * 0.5 * float(layout_n) - 0.5, 0.0, float(layout_n - 1));
+    ivec2 c0 = ivec2(floor(f));
+    ivec2 c1 = min(c0 + 1, ivec2(layout_n - 1));
+    vec2 w = f - vec2(c0);
+    views = ivec4(c0.y * layout_n + c0.x, c0.y * layout_n + c1.x, c1.y * layout_n + c0.x, c1.y * layout_n + c1.x);
+    weights = vec4((1.0 - w.x) * (1.0 - w.y), w.x * (1.0 - w.y), (1.0 - w.x) * w.y, w.x * w.y);
+}
+"""
+
+
 def _as_directions(directions: object) -> np.ndarray:
     d = np.asarray(directions, dtype=np.float64)
     if d.ndim == 1:
@@ -136,12 +200,30 @@ def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.arctan2(cross, dot)
 
 
+_KINDS: dict[str, type] = {}
+
+
 class ViewLayout(abc.ABC):
-    """Common interface: ``count`` samples, ``encode``, ``decode``, ``max_error``."""
+    """Common interface: ``count`` samples, ``encode``, ``decode``, ``max_error``.
+
+    A subclass with a ``kind`` string is registered under it, so
+    :func:`layout_from_params` rebuilds it from a database header.
+    """
 
     kind: str
     count: int
     lod_levels: int
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        kind = cls.__dict__.get("kind")
+        if isinstance(kind, str):
+            _KINDS[kind] = cls
+
+    @classmethod
+    def from_params(cls, params: dict) -> ViewLayout:
+        """The layout described by :meth:`params` (integer parameters by name)."""
+        return cls(**{k: int(v) for k, v in params.items() if k != "kind"})
 
     @abc.abstractmethod
     def encode(self, directions: object, lod: int | None = None) -> np.ndarray:
@@ -166,6 +248,37 @@ class ViewLayout(abc.ABC):
     @abc.abstractmethod
     def mirror(self, indices: object) -> np.ndarray:
         """Sample indices (n,) of the directions mirrored in x ((x, y, z) -> (-x, y, z))."""
+
+    def lod_of_far(self, far: int) -> int:
+        """Texture-group level used by an agent beyond ``far`` LOD thresholds (0 = farthest level)."""
+        return max(self.lod_levels - 1 - int(far), 0)
+
+    def encode_far(self, local: np.ndarray, far: np.ndarray, selected: np.ndarray, out: np.ndarray) -> None:
+        """Per agent, ``out[i]`` = sample of direction ``local[i]`` at LOD ``far[i]``, where ``selected[i]``.
+
+        local : (n, 3) float32 directions towards the eye in the agent frame;
+        far : (n,) int8 LOD thresholds passed; selected : (n,) bool; out : (n,) int32.
+        This default goes through :meth:`encode` level by level (numpy
+        speed); layouts override it with a kernel.
+        """
+        for level in np.unique(far[selected]):
+            rows = np.flatnonzero(selected & (far == level))
+            out[rows] = self.encode(local[rows], lod=self.lod_of_far(level))
+
+    def ring_of(self, indices: object) -> np.ndarray:
+        """Elevation group (n,) of samples, for packing order (one group unless a layout has rings)."""
+        return np.zeros(np.asarray(indices).reshape(-1).shape, np.int64)
+
+    def blend_glsl(self) -> str:
+        """GLSL defining ``layout_blend(local, out views, out weights)``: the samples to blend and their weights.
+
+        The default blends nothing (``LAYOUT_BLENDS`` 0: blended mode shows the nearest sample).
+        """
+        return NEAREST_ONLY_GLSL
+
+    def shader_uniforms(self) -> dict[str, object]:
+        """Values of the uniforms :meth:`blend_glsl` declares."""
+        return {}
 
     def camera_up(self, indices: object) -> np.ndarray:
         """Bake-camera up vectors (n, 3): the direction of increasing elevation.
@@ -291,6 +404,18 @@ class LatLongLayout(ViewLayout):
     def params(self) -> dict:
         return {"kind": self.kind, "azimuths": int(self.azimuths), "elevations": int(self.elevations)}
 
+    def encode_far(self, local: np.ndarray, far: np.ndarray, selected: np.ndarray, out: np.ndarray) -> None:
+        _encode_latlong_far(local, far, selected, self.azimuths, self.elevations, out)
+
+    def ring_of(self, indices: object) -> np.ndarray:
+        return np.asarray(indices, np.int64).reshape(-1) // self.azimuths
+
+    def blend_glsl(self) -> str:
+        return LATLONG_BLEND_GLSL
+
+    def shader_uniforms(self) -> dict[str, object]:
+        return {"layout_rings": (int(self.azimuths), int(self.elevations))}
+
     def mirror(self, indices: object) -> np.ndarray:
         ring, a = np.divmod(self._check(indices), self.azimuths)
         return (ring * self.azimuths + (self.azimuths - a) % self.azimuths).astype(np.int32)
@@ -358,6 +483,15 @@ class OctahedralLayout(ViewLayout):
     def params(self) -> dict:
         return {"kind": self.kind, "n": int(self.n)}
 
+    def encode_far(self, local: np.ndarray, far: np.ndarray, selected: np.ndarray, out: np.ndarray) -> None:
+        _encode_octahedral_far(local, selected, self.n, out)
+
+    def blend_glsl(self) -> str:
+        return OCTAHEDRAL_BLEND_GLSL
+
+    def shader_uniforms(self) -> dict[str, object]:
+        return {"layout_n": int(self.n)}
+
     def mirror(self, indices: object) -> np.ndarray:
         idx = np.asarray(indices, dtype=np.int64).reshape(-1)
         if ((idx < 0) | (idx >= self.count)).any():
@@ -369,8 +503,10 @@ class OctahedralLayout(ViewLayout):
 def layout_from_params(params: dict) -> ViewLayout:
     """Rebuild a layout from :meth:`ViewLayout.params`."""
     kind = params.get("kind")
-    if kind == LatLongLayout.kind:
-        return LatLongLayout(int(params["azimuths"]), int(params["elevations"]))
-    if kind == OctahedralLayout.kind:
-        return OctahedralLayout(int(params["n"]))
-    raise InvalidValueError(f"unknown view layout kind {kind!r}")
+    cls = _KINDS.get(kind) if isinstance(kind, str) else None
+    if cls is None:
+        raise InvalidValueError(f"unknown view layout kind {kind!r}; known: {sorted(_KINDS)}")
+    try:
+        return cls.from_params(params)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise InvalidValueError(f"bad {kind} layout parameters {params}: {exc}") from None

@@ -1,45 +1,24 @@
-"""Drawing the city mesh: flat-shaded triangles with sun and ambient light."""
+"""Drawing the city mesh: flat-shaded triangles lit by the shared light (shaders city.vert / city.frag)."""
 
 from __future__ import annotations
 
 import moderngl
 import numpy as np
 
-from engine.camera import gl_bytes
 from engine.city.model import City
-from engine.render.lighting import LIGHT_GLSL, Sunlight
+from engine.render.crowd_gpu import set_view_uniforms
+from engine.render.lighting import Sunlight
+from engine.render.shader_library import ShaderHooks, build_program
 from engine.render.view import Camera
 
-VERTEX = """
-#version 330
-uniform mat4 view_proj;    // camera-relative
-uniform vec3 eye_offset;   // model origin minus eye, m
-in vec3 in_position;
-in vec3 in_normal;
-in vec3 in_colour;
-out vec3 v_normal;
-out vec3 v_colour;
-void main() {
-    v_normal = in_normal;
-    v_colour = in_colour;
-    gl_Position = view_proj * vec4(in_position + eye_offset, 1.0);
-}
-"""
-
-FRAGMENT = """
-#version 330
-""" + LIGHT_GLSL + """
-in vec3 v_normal;
-in vec3 v_colour;
-out vec4 colour;
-void main() { colour = vec4(shade(v_colour, v_normal), 1.0); }
-"""
+GROUND, STEP, WALL_TOP = (0.52, 0.52, 0.50), (0.62, 0.58, 0.52), (0.78, 0.74, 0.68)
 
 
 class CityGPU:
     """The city's triangles, each with its face normal and a colour by height (ground, steps, walls, roofs)."""
 
-    def __init__(self, ctx: moderngl.Context, city: City) -> None:
+    def __init__(self, ctx: moderngl.Context, city: City, hooks: ShaderHooks | None = None) -> None:
+        self.ctx, self.hooks = ctx, hooks or ShaderHooks()
         mesh = city.mesh()
         tri = np.asarray(mesh.vertices, np.float64)[np.asarray(mesh.faces)]  # (T, 3, 3)
         normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -47,22 +26,33 @@ class CityGPU:
         normal = np.where(length > 0, normal / np.where(length > 0, length, 1), [0.0, 1.0, 0.0])
         normal[normal[:, 1] < -0.99] *= -1  # downward faces (from either winding) are seen from above
         top = tri[:, :, 1].max(axis=1)
-        colour = np.where(top[:, None] < 0.05, [0.52, 0.52, 0.50],
-                          np.where(top[:, None] < 1.5, [0.62, 0.58, 0.52], [0.78, 0.74, 0.68]))
+        colour = np.where(top[:, None] < 0.05, GROUND, np.where(top[:, None] < 1.5, STEP, WALL_TOP))
         wall = np.abs(normal[:, 1]) < 0.5
         colour[wall] *= 0.92
         data = np.concatenate([tri.reshape(-1, 3), np.repeat(normal, 3, axis=0), np.repeat(colour, 3, axis=0)], axis=1)
-        self.program = ctx.program(vertex_shader=VERTEX, fragment_shader=FRAGMENT)
         self.vbo = ctx.buffer(data.astype(np.float32).tobytes())
-        self.vao = ctx.vertex_array(self.program, [(self.vbo, "3f 3f 3f", "in_position", "in_normal", "in_colour")])
         self.triangles = len(tri)
+        self._built_for = None
+        self.vao = None
+
+    def _ensure(self) -> None:
+        key = tuple(self.hooks.hooks)
+        if key == self._built_for:
+            return
+        if self.vao is not None:
+            self.vao.release()
+        self.program = build_program(self.ctx, "city", "city.vert", "city.frag", hooks=self.hooks)
+        self.vao = self.ctx.vertex_array(self.program, [(self.vbo, "3f 3f 3f", "in_vertex", "in_normal", "in_colour")])
+        self._built_for = key
 
     def draw(self, camera: Camera, light: Sunlight) -> None:
-        self.program["view_proj"].write(gl_bytes(camera.view_proj_rel()))
+        self._ensure()
+        set_view_uniforms(self.program, camera)
         self.program["eye_offset"].value = tuple(float(c) for c in -camera.eye)
         light.apply(self.program)
         self.vao.render(moderngl.TRIANGLES)
 
     def release(self) -> None:
-        for obj in (self.vao, self.vbo, self.program):
-            obj.release()
+        for obj in (self.vao, self.vbo):
+            if obj is not None:
+                obj.release()

@@ -1,4 +1,10 @@
-"""Light of a scene (a resource) and the GLSL that every draw shares, so polygons and impostors match."""
+"""Light of a scene (a resource): the one lighting model every draw and every accuracy render uses.
+
+``colour = albedo * (ambient + sun_colour * max(N.L, 0))``. The GLSL is
+``engine/render/shaders/lighting.glsl``; :meth:`Sunlight.shade` is its
+numpy reference, used by the accuracy tools, so an accuracy figure and the
+demo light things the same way.
+"""
 
 from __future__ import annotations
 
@@ -7,16 +13,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from engine.errors import InvalidValueError
-
-LIGHT_GLSL = """
-uniform vec3 sun_direction;   // towards the sun, unit
-uniform vec3 sun_colour;
-uniform vec3 ambient_colour;
-vec3 shade(vec3 albedo, vec3 normal) {
-    float diffuse = max(dot(normalize(normal), sun_direction), 0.0);
-    return albedo * (ambient_colour + sun_colour * diffuse);
-}
-"""
 
 
 @dataclass
@@ -33,9 +29,18 @@ class Sunlight:
         if not (np.isfinite(d).all() and n > 0):
             raise InvalidValueError(f"sun direction {self.direction} must be finite and non-zero")
         self.direction = d / n
+        self.colour = np.asarray(self.colour, np.float64).reshape(3)
+        self.ambient = np.asarray(self.ambient, np.float64).reshape(3)
 
     def apply(self, program) -> None:
-        """Set the LIGHT_GLSL uniforms of ``program``."""
+        """Set the uniforms of ``lighting.glsl`` in ``program``."""
         program["sun_direction"].value = tuple(float(c) for c in self.direction)
         program["sun_colour"].value = tuple(float(c) for c in self.colour)
         program["ambient_colour"].value = tuple(float(c) for c in self.ambient)
+
+    def shade(self, albedo: np.ndarray, normal: np.ndarray) -> np.ndarray:
+        """Reference of the GLSL ``shade``: albedo (..., 3), normals (..., 3) (normalised here) -> (..., 3)."""
+        n = np.asarray(normal, np.float64)
+        n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+        diffuse = np.maximum(n @ self.direction, 0.0)[..., None]
+        return np.asarray(albedo, np.float64) * (self.ambient + self.colour * diffuse)

@@ -1,4 +1,4 @@
-"""The camera resource: where the eye is, and the camera-relative matrices.
+"""Cameras (perspective and orthographic): where the eye is, and the camera-relative matrices.
 
 Rendering is camera-relative: every position is taken relative to the eye
 in float64 before it becomes float32, so precision does not depend on how
@@ -13,13 +13,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from engine.camera import look_at, perspective
+from engine.camera import look_at, orthographic, perspective
 from engine.errors import InvalidValueError
 
 
 @dataclass
 class Camera:
     """Perspective camera: eye and target (3,) float64, vertical fov (rad), image size in pixels."""
+
+    orthographic = False
 
     eye: np.ndarray = field(default_factory=lambda: np.array([0.0, 40.0, -80.0]))
     target: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -56,6 +58,10 @@ class Camera:
     def projection(self) -> np.ndarray:
         return perspective(self.fovy, self.aspect, self.near, self.far)
 
+    def towards_eye(self, offset: np.ndarray) -> np.ndarray:
+        """Directions (n, 3) from camera-relative points ``offset`` towards the eye."""
+        return -np.asarray(offset, np.float64)
+
     def view_proj_rel(self) -> np.ndarray:
         """Projection times camera-relative view (4, 4)."""
         return self.projection() @ self.view_rel()
@@ -73,3 +79,28 @@ def orbit(centre: np.ndarray, radius: float, height: float, angle: float, width:
     centre = np.asarray(centre, np.float64)
     eye = centre + np.array([radius * math.sin(angle), height, radius * math.cos(angle)])
     return Camera(eye=eye, target=centre, width=width, height=height_px)
+
+
+@dataclass
+class OrthoCamera(Camera):
+    """Orthographic camera (a light's or a map's view): ``half_height`` m of world above and below the axis.
+
+    Every point sees the eye along the same direction, ``-direction()``;
+    ``eye`` is where the view volume starts (the near plane is ``near`` m
+    in front of it).
+    """
+
+    half_height: float = 100.0
+    near: float = 0.0
+    orthographic = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (math.isfinite(self.half_height) and self.half_height > 0):
+            raise InvalidValueError(f"orthographic half height must be positive, got {self.half_height}")
+
+    def projection(self) -> np.ndarray:
+        return orthographic(self.half_height * self.aspect, self.half_height, self.near, self.far)
+
+    def towards_eye(self, offset: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(-self.direction(), np.shape(offset)).copy()

@@ -1,5 +1,5 @@
-"""Impostor selection: culling, polygon/impostor choice, sample choice, instance packing."""
+"""Impostor selection per view: culling, polygon/impostor choice, sample choice; then the instance gather."""
 
-from systems.impostor_select.system import CrowdTemplate, DrawList, ImpostorSelect, RenderSettings
+from systems.impostor_select.system import GatherInstances, ImpostorSelect
 
-__all__ = ["CrowdTemplate", "DrawList", "ImpostorSelect", "RenderSettings"]
+__all__ = ["GatherInstances", "ImpostorSelect"]

@@ -7,9 +7,9 @@ import numpy as np
 from systems.impostor_select.kernels import CULLED, IMPOSTOR, POLYGON
 
 
-def select(position, heading, anim_phase, eye, planes, centre_y, radius, activation, lod_d2, layout, keyframes,
-           record_page):
-    """Returns (kind (n,) int8, choice (n,) int32) as :func:`kernels.select` does."""
+def select(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, radius, activation, lod_d2, layout,
+           keyframes, record_page):
+    """(kind (n,) int8, choice (n,) int32: record or keyframe) as classify + encode_far + group give them."""
     rel = position.astype(np.float64) - eye
     rel[:, 1] += centre_y
     visible = ((rel @ planes[:, :3].T + planes[:, 3]) >= -radius).all(axis=1)
@@ -17,14 +17,13 @@ def select(position, heading, anim_phase, eye, planes, centre_y, radius, activat
     d2 = (rel ** 2).sum(axis=1)
     near = d2 < activation ** 2
     c, s = np.cos(heading.astype(np.float64)), np.sin(heading.astype(np.float64))
-    v = -rel
-    local = np.stack([v[:, 0] * c - v[:, 2] * s, v[:, 1], v[:, 0] * s + v[:, 2] * c], axis=1)
+    v = np.broadcast_to(ortho_towards, rel.shape) if np.any(ortho_towards) else -rel
+    local = np.stack([v[:, 0] * c - v[:, 2] * s, v[:, 1], v[:, 0] * s + v[:, 2] * c], axis=1).astype(np.float32)
     far = (d2[:, None] > np.asarray(lod_d2)[None]).sum(axis=1)
-    level = len(lod_d2) - far
-    view = np.empty(len(position), np.int64)
-    for lod in np.unique(level):
-        sel = level == lod
-        view[sel] = layout.encode(local[sel], lod=int(lod)) if layout.kind == "latlong" else layout.encode(local[sel])
+    view = np.zeros(len(position), np.int64)
+    for level in np.unique(far):
+        sel = far == level
+        view[sel] = layout.encode(local[sel], lod=layout.lod_of_far(level))
     record = frame * layout.count + view
     kind = np.where(near, POLYGON, np.where(record_page[record] < 0, CULLED, IMPOSTOR)).astype(np.int8)
     kind[~visible] = CULLED

@@ -77,7 +77,8 @@ class InterCollision(System):
     after = (HeightmapAvoidance,)
     reads = ("position", "step", "heading", "radius")
     writes = ("step", "heading")
-    needs = (CollisionGrid, Heightmap, NavigationSettings)
+    needs = (Heightmap, NavigationSettings)
+    needs_mut = (CollisionGrid,)
 
     def run_if(self) -> bool:
         return self.world.agents.count > 0

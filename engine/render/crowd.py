@@ -1,0 +1,51 @@
+"""The crowd's rendering resources: its template and the render settings."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from engine.character.model import CharacterModel
+from engine.errors import InvalidValueError
+from engine.impostor.database import ImpostorDatabase
+
+
+@dataclass
+class CrowdTemplate:
+    """The crowd's template: polygon model, its impostor database, and the palette table (P, regions, 3)."""
+
+    model: CharacterModel
+    db: ImpostorDatabase
+    palettes: np.ndarray
+
+    @property
+    def sphere(self) -> tuple[float, float]:
+        """Bounding sphere (height of the centre above the feet, radius), m."""
+        return float(self.db.centre[1]), float(self.db.radius) + float(np.abs(self.db.centre[[0, 2]]).max())
+
+
+@dataclass
+class RenderSettings:
+    """activation : m, nearer agents are polygons; lod_distances : m, beyond each one fewer azimuth group is
+    used (one per group after the first); per_pixel_depth : move impostor depth by the baked depth; blend :
+    blended mode (the layout's neighbouring samples, weighted by angle) instead of the nearest sample."""
+
+    activation: float = 12.0
+    lod_distances: tuple[float, ...] = (120.0, 60.0, 30.0)
+    per_pixel_depth: bool = True
+    blend: bool = False
+    impostors: bool = True
+    polygons: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.activation) and self.activation >= 0):
+            raise InvalidValueError(f"activation distance must be finite and >= 0, got {self.activation}")
+        if any(not (math.isfinite(d) and d > 0) for d in self.lod_distances):
+            raise InvalidValueError(f"lod distances must be positive, got {self.lod_distances}")
+
+    def lod_d2(self, levels: int) -> np.ndarray:
+        """Squared distances (increasing) beyond which one more azimuth group is dropped, for a layout of ``levels``."""
+        thresholds = np.sort(np.asarray(self.lod_distances, np.float64))
+        return thresholds[len(thresholds) - min(levels - 1, len(thresholds)):] ** 2

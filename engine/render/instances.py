@@ -1,0 +1,167 @@
+"""The per-instance layout, declared once: row dtype, VAO format, GLSL inputs and the gather.
+
+An :class:`InstanceAttribute` names one per-instance value: its GLSL name,
+its source (an agent column, or ``selection.sample``: the impostor record or
+polygon keyframe the selection picked), its component count and type. The
+:class:`InstanceLayout` generates from the list:
+
+- the numpy row (``floats`` 4-byte lanes per instance; int attributes are
+  stored as int32 bits in their lanes);
+- the VAO format for any program (attributes a program does not use
+  become padding);
+- the GLSL: ``in`` declarations ``in_<name>`` for vertex shaders, flat
+  varyings ``i_<name>`` carrying every attribute to the fragment shader,
+  and ``forward_instance()``, which the vertex shader calls to fill them;
+- the gather of a view's selected rows into instance rows (numba, no
+  per-agent Python).
+
+The ``position`` attribute is camera-relative: the column minus the view's
+eye, in float64, then float32, so precision does not depend on the distance
+from the origin. A plugin adds an attribute with :meth:`InstanceLayout.add`
+before the first frame; shaders then read ``in_<name>`` / ``i_<name>``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from engine.errors import InvalidValueError
+
+SELECTION_SAMPLE = "selection.sample"
+_GLSL = {("f", 1): "float", ("f", 2): "vec2", ("f", 3): "vec3", ("f", 4): "vec4",
+         ("i", 1): "int", ("i", 2): "ivec2", ("i", 3): "ivec3", ("i", 4): "ivec4"}
+
+
+@dataclass(frozen=True)
+class InstanceAttribute:
+    """One per-instance value: ``name`` (GLSL in_<name>), ``source`` column, ``components`` 1-4, kind "f" or "i"."""
+
+    name: str
+    source: str
+    components: int = 1
+    kind: str = "f"
+    relative: bool = False  # subtract the view's eye (positions)
+    doc: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.name.isidentifier():
+            raise InvalidValueError(f"instance attribute name {self.name!r} is not an identifier")
+        if (self.kind, self.components) not in _GLSL:
+            raise InvalidValueError(f"instance attribute {self.name!r}: kind {self.kind!r} with "
+                                    f"{self.components} components is not supported (f or i, 1-4)")
+        if self.relative and (self.kind != "f" or self.components != 3):
+            raise InvalidValueError(f"instance attribute {self.name!r}: only 3-float positions can be relative")
+
+    @property
+    def glsl_type(self) -> str:
+        return _GLSL[self.kind, self.components]
+
+
+DEFAULT_ATTRIBUTES = (
+    InstanceAttribute("position", "position", 3, "f", relative=True, doc="feet, camera-relative, m"),
+    InstanceAttribute("heading", "heading", 1, "f", doc="rotation about +Y, rad"),
+    InstanceAttribute("sample", SELECTION_SAMPLE, 1, "i", doc="impostor record, or polygon keyframe"),
+    InstanceAttribute("palette", "palette", 1, "i", doc="row of the palette table"),
+)
+
+
+@dataclass
+class InstanceLayout:
+    """The world's instance attribute list (a resource); see the module docstring."""
+
+    attributes: list[InstanceAttribute] = field(default_factory=lambda: list(DEFAULT_ATTRIBUTES))
+
+    def add(self, attribute: InstanceAttribute) -> None:
+        if any(a.name == attribute.name for a in self.attributes):
+            raise InvalidValueError(f"instance attribute {attribute.name!r} is declared twice")
+        self.attributes.append(attribute)
+
+    @property
+    def floats(self) -> int:
+        """4-byte lanes per instance row."""
+        return sum(a.components for a in self.attributes)
+
+    def offsets(self) -> dict[str, int]:
+        out, lane = {}, 0
+        for a in self.attributes:
+            out[a.name] = lane
+            lane += a.components
+        return out
+
+    def columns(self) -> tuple[str, ...]:
+        """Agent columns the gather reads."""
+        return tuple(a.source for a in self.attributes if a.source != SELECTION_SAMPLE)
+
+    def empty(self, rows: int) -> np.ndarray:
+        """An (rows, floats) float32 instance array."""
+        return np.zeros((rows, self.floats), np.float32)
+
+    def vao_format(self, program) -> tuple[str, list[str]]:
+        """moderngl buffer format and attribute names for ``program`` (unused attributes as padding)."""
+        parts, names = [], []
+        for a in self.attributes:
+            if f"in_{a.name}" in program:
+                parts.append(f"{a.components}{a.kind}")
+                names.append(f"in_{a.name}")
+            else:
+                parts.append(f"{4 * a.components}x")
+        return " ".join(parts) + "/i", names
+
+    def vertex_glsl(self) -> str:
+        """Inputs, flat varyings and ``forward_instance()`` for a vertex shader."""
+        lines = [f"in {a.glsl_type} in_{a.name};  // {a.doc or a.source}" for a in self.attributes]
+        lines += [f"flat out {a.glsl_type} i_{a.name};" for a in self.attributes]
+        lines.append("void forward_instance() {")
+        lines += [f"    i_{a.name} = in_{a.name};" for a in self.attributes]
+        lines.append("}")
+        return "\n".join(lines)
+
+    def fragment_glsl(self) -> str:
+        """The flat varyings ``i_<name>`` for a fragment shader."""
+        return "\n".join(f"flat in {a.glsl_type} i_{a.name};" for a in self.attributes)
+
+    def gather(self, agents, rows: np.ndarray, sample: np.ndarray, eye: np.ndarray, out: np.ndarray) -> None:
+        """Fill ``out[:len(rows)]`` with the instance rows of agent ``rows`` (see the module docstring).
+
+        rows : (m,) int32 live agent rows (checked against the live count);
+        sample : (n,) int32 per agent (the selection's choice); eye : (3,) float64.
+        """
+        m = len(rows)
+        if m == 0:
+            return
+        n = agents.count
+        if int(rows.min()) < 0 or int(rows.max()) >= n:
+            raise InvalidValueError(f"instance rows outside the live agents 0..{n - 1}")
+        as_int = out.view(np.int32)
+        for attribute, lane in zip(self.attributes, self.offsets().values()):
+            source = sample if attribute.source == SELECTION_SAMPLE else agents[attribute.source]
+            source = source.reshape(len(source), -1)
+            if source.shape[1] != attribute.components:
+                raise InvalidValueError(f"instance attribute {attribute.name!r} has {attribute.components} "
+                                        f"components but its source {attribute.source!r} has {source.shape[1]}")
+            if attribute.relative:
+                _gather_relative(rows, source, np.asarray(eye, np.float64), out, lane)
+            elif attribute.kind == "f":
+                _gather(rows, np.ascontiguousarray(source, np.float32), out, lane)
+            else:
+                _gather(rows, np.ascontiguousarray(source, np.int32), as_int, lane)
+
+
+@nb.njit(cache=True)
+def _gather(rows, source, out, lane):
+    k = source.shape[1]
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        for c in range(k):
+            out[i, lane + c] = source[r, c]
+
+
+@nb.njit(cache=True)
+def _gather_relative(rows, source, eye, out, lane):
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        for c in range(3):
+            out[i, lane + c] = np.float32(np.float64(source[r, c]) - eye[c])

@@ -1,0 +1,14 @@
+#version 330
+// The city, lit by the shared model.
+#include "lighting.glsl"
+in vec3 v_normal;
+in vec3 v_colour;
+in vec3 v_offset;
+out vec4 colour;
+#hook declarations
+void main() {
+    vec3 lit = shade(v_colour, v_normal);
+#hook modulate_colour
+    colour = vec4(lit, 1.0);
+#hook fragment_end
+}

@@ -1,0 +1,90 @@
+#version 330
+// Impostors: alpha test, region colour from the agent's palette (one pass for every region), the shared
+// light on the baked normal, optional per-pixel depth from the baked depth; blended mode mixes the layout's
+// neighbouring samples after palette and light, so colour variety survives the blend.
+uniform sampler2DArray albedo_pages;
+uniform sampler2DArray normal_pages;
+uniform sampler2D samples;
+uniform sampler2D palettes;   // (regions, palettes) RGBA8
+uniform mat4 view_proj;
+uniform bool per_pixel_depth;
+uniform bool blend;
+uniform float template_radius;
+uniform bool orthographic;
+uniform vec3 view_forward;
+#generated instance_varyings
+in vec2 v_uv;
+flat in ivec4 v_blend_records;
+flat in vec4 v_blend_weights;
+in vec3 v_position;
+out vec4 colour;
+#include "lighting.glsl"
+#include "common.glsl"
+#hook declarations
+vec4 sample_colour(int record, vec2 uv, out float towards_eye) {
+    // lit colour of one record at uv (alpha 0 where the record shows nothing)
+    float page = texelFetch(samples, ivec2(5, record), 0).w;
+    vec4 albedo = texture(albedo_pages, vec3(uv, page));
+    towards_eye = 0.0;
+    if (albedo.a == 0.0) return vec4(0.0);
+    int region = int(albedo.a * 255.0 + 0.5) - 1;
+    vec3 base = albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
+    vec4 baked = texture(normal_pages, vec3(uv, page));
+    vec4 extra = texelFetch(samples, ivec2(6, record), 0);  // mirrored, plane depth
+    vec3 n = baked.xyz * 2.0 - 1.0;
+    if (extra.x > 0.5) n.x = -n.x;
+    towards_eye = (baked.w * 2.0 - 1.0) * template_radius - extra.y;
+    vec3 lit = shade(base, turn(n, i_heading));
+#hook modulate_colour
+    return vec4(lit, 1.0);
+}
+vec2 uv_on(int record) {
+    // where the eye ray through this fragment meets the record's quad, as uv (outside the quad: -1)
+    vec3 c0 = i_position + turn(texelFetch(samples, ivec2(0, record), 0).xyz, i_heading);
+    vec3 e1 = turn(texelFetch(samples, ivec2(1, record), 0).xyz, i_heading) + i_position - c0;
+    vec3 e3 = turn(texelFetch(samples, ivec2(3, record), 0).xyz, i_heading) + i_position - c0;
+    vec3 normal = cross(e1, e3);
+    vec3 origin = orthographic ? v_position : vec3(0.0);  // camera-relative: a perspective eye is at 0
+    vec3 ray = orthographic ? view_forward : v_position;
+    float denom = dot(ray, normal);
+    if (abs(denom) < 1e-12) return vec2(-1.0);
+    vec3 q = origin + ray * (dot(c0 - origin, normal) / denom) - c0;
+    vec2 st = vec2(dot(q, e1) / dot(e1, e1), dot(q, e3) / dot(e3, e3));
+    if (any(lessThan(st, vec2(0.0))) || any(greaterThan(st, vec2(1.0)))) return vec2(-1.0);
+    vec4 rect = texelFetch(samples, ivec2(4, record), 0);
+    return mix(rect.xy, rect.zw, st);
+}
+void main() {
+    float towards_eye;
+    vec4 result;
+    if (blend) {
+        result = vec4(0.0);
+        float depth_sum = 0.0;
+        for (int k = 0; k < 4; ++k) {
+            float w = v_blend_weights[k];
+            if (w <= 0.0) continue;
+            int record = v_blend_records[k];
+            vec2 uv = record == i_sample ? v_uv : uv_on(record);
+            if (uv.x < 0.0) continue;
+            float d;
+            vec4 c = sample_colour(record, uv, d);
+            result += w * c;
+            depth_sum += w * c.a * d;
+        }
+        if (result.a < 0.5) discard;
+        towards_eye = depth_sum / result.a;
+        result = vec4(result.rgb / result.a, 1.0);
+    } else {
+        result = sample_colour(i_sample, v_uv, towards_eye);
+        if (result.a == 0.0) discard;
+    }
+    colour = result;
+    if (per_pixel_depth) {
+        vec3 surface = v_position + turn(texelFetch(samples, ivec2(5, i_sample), 0).xyz, i_heading) * towards_eye;
+        vec4 clip = view_proj * vec4(surface, 1.0);
+        gl_FragDepth = clamp(clip.z / clip.w * 0.5 + 0.5, 0.0, 1.0);
+    } else {
+        gl_FragDepth = gl_FragCoord.z;
+    }
+#hook fragment_end
+}

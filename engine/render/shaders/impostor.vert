@@ -1,0 +1,37 @@
+#version 330
+// Impostors: one instanced quad per agent; the quad comes from the sample table (turned by the heading),
+// it is not a camera-facing billboard.
+uniform mat4 view_proj;
+uniform sampler2D samples;  // per record: 4 corners, uv rect, (normal, page), (mirrored, depth)
+uniform bool blend;         // blended mode: the layout's neighbouring samples, weighted
+uniform int views;          // samples per keyframe
+uniform float centre_y;     // template centre above the feet, m
+uniform bool orthographic;
+uniform vec3 view_forward;  // the view's direction (orthographic views see every agent along it)
+#generated instance_inputs
+out vec2 v_uv;
+flat out ivec4 v_blend_records;
+flat out vec4 v_blend_weights;
+out vec3 v_position;
+#include "common.glsl"
+#generated layout_blend
+#hook declarations
+void main() {
+    forward_instance();
+    int record = i_sample;
+    v_blend_records = ivec4(record);
+    v_blend_weights = vec4(1.0, 0.0, 0.0, 0.0);
+    if (blend && LAYOUT_BLENDS == 1) {
+        vec3 towards = orthographic ? -view_forward : -(in_position + vec3(0.0, centre_y, 0.0));
+        ivec4 neighbours;
+        layout_blend(turn(towards, -in_heading), neighbours, v_blend_weights);
+        v_blend_records = neighbours + (record / views) * views;
+    }
+    int corner = gl_VertexID == 2 ? 3 : (gl_VertexID == 3 ? 2 : gl_VertexID);  // strip order 0 1 3 2
+    vec3 local = texelFetch(samples, ivec2(corner, record), 0).xyz;
+    vec4 rect = texelFetch(samples, ivec2(4, record), 0);
+    v_uv = vec2(corner == 1 || corner == 2 ? rect.z : rect.x, corner >= 2 ? rect.w : rect.y);
+    v_position = in_position + turn(local, in_heading);
+    gl_Position = view_proj * vec4(v_position, 1.0);
+#hook vertex_end
+}

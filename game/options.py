@@ -1,0 +1,146 @@
+"""The demo's options, each declared once: the command-line flags, the TOML config check and the README list.
+
+``OPTIONS`` is the table. :func:`parse_args` turns it into argparse flags,
+reads ``--config`` (a TOML file that may set any option but ``config``
+by its long name, with underscores or dashes), checks every config value's type against
+the table, and fills what is left with the defaults. :func:`markdown`
+writes the README's option list (``python -m game.options`` prints it; a
+test keeps the README in step with it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from engine.errors import InvalidValueError
+from game.camera_paths import PATHS
+
+
+@dataclass(frozen=True)
+class Option:
+    """One option: ``name`` (long flag, TOML key), ``kind`` (int, float, str, bool, list), default, help."""
+
+    name: str
+    kind: type
+    default: object
+    help: str
+    choices: tuple[str, ...] = ()
+    minimum: float | None = None
+    config: bool = True  # may be set from a TOML config
+
+    @property
+    def shown_default(self) -> str | None:
+        """The default as the help and the README show it (None: nothing worth showing)."""
+        if self.default is None or self.default is False or self.default == []:
+            return None
+        return str(self.default)
+
+    @property
+    def flag(self) -> str:
+        return "--" + self.name.replace("_", "-")
+
+    def check(self, value: object, where: str) -> object:
+        """``value`` if it fits this option, else InvalidValueError naming the option and ``where``."""
+        if self.kind is list:
+            items = [value] if isinstance(value, str) else value
+            if not isinstance(items, list) or not all(isinstance(v, str) for v in items):
+                raise InvalidValueError(f"{where}: {self.name} must be a string or a list of strings, got {value!r}")
+            return list(items)
+        ok = isinstance(value, self.kind) and not (self.kind is not bool and isinstance(value, bool))
+        if self.kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value, ok = float(value), True
+        if value is None and self.default is None:
+            return None
+        if not ok:
+            raise InvalidValueError(f"{where}: {self.name} must be {self.kind.__name__}, got {value!r}")
+        if self.kind is float and not math.isfinite(value):
+            raise InvalidValueError(f"{where}: {self.name} must be finite, got {value!r}")
+        if self.choices and value not in self.choices:
+            raise InvalidValueError(f"{where}: {self.name} must be one of {list(self.choices)}, got {value!r}")
+        if self.minimum is not None and value < self.minimum:
+            raise InvalidValueError(f"{where}: {self.name} must be >= {self.minimum}, got {value!r}")
+        return value
+
+
+OPTIONS: tuple[Option, ...] = (
+    Option("config", str, None, "TOML file setting any of these options by name", config=False),
+    Option("headless", bool, False, "render offscreen to files, no window"),
+    Option("agents", int, 10_000, "number of agents", minimum=0),
+    Option("frames", int, 120, "headless: frames to render", minimum=0),
+    Option("seed", int, 0, "random seed", minimum=0),
+    Option("character", str, "default", "keyframe folder, character .npz, or default[:tall|stocky|slim]"),
+    Option("city", str, None, "city mesh, GeoJSON or .npz (default: procedural)"),
+    Option("plugin", list, [], "add a user plugin, module:Name (repeatable)"),
+    Option("width", int, 1024, "image width, pixels", minimum=1),
+    Option("height", int, 768, "image height, pixels", minimum=1),
+    Option("path", str, "orbit", "headless camera path", choices=tuple(PATHS)),
+    Option("activation", float, 12.0, "polygon/impostor switch distance, m", minimum=0.0),
+    Option("keyframes", int, None, "keyframes kept in the impostor bake (default all)", minimum=1),
+    Option("out", str, "out/demo", "headless output folder"),
+)
+
+
+def _parser(description: str, epilog: str) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=description, epilog=epilog,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    for o in OPTIONS:
+        text = o.help + ("" if o.shown_default is None else f" (default {o.shown_default})")
+        if o.kind is bool:
+            parser.add_argument(o.flag, dest=o.name, action="store_true", default=None, help=text)
+        elif o.kind is list:
+            parser.add_argument(o.flag, dest=o.name, action="append", metavar="VALUE", help=text)
+        else:
+            parser.add_argument(o.flag, dest=o.name, type=o.kind, choices=o.choices or None, help=text)
+    return parser
+
+
+def read_config(path: Path) -> dict:
+    """The checked options of a TOML file (keys with dashes or underscores)."""
+    try:
+        raw = tomllib.loads(Path(path).read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise InvalidValueError(f"cannot read config {path}: {exc}") from None
+    known = {o.name: o for o in OPTIONS if o.config}
+    config = {}
+    for key, value in raw.items():
+        name = key.replace("-", "_")
+        if name not in known:
+            raise InvalidValueError(f"config {path} has an unknown key {key!r}; known: {sorted(known)}")
+        config[name] = known[name].check(value, f"config {path}")
+    return config
+
+
+def parse_args(argv: list[str] | None = None, description: str = "", epilog: str = "") -> argparse.Namespace:
+    """Flags, then the config, then the defaults; every value checked against the table."""
+    parser = _parser(description, epilog)
+    args = parser.parse_args(argv)
+    try:
+        config = read_config(Path(args.config)) if args.config else {}
+        for o in OPTIONS:
+            value = getattr(args, o.name)
+            if value is None:
+                value = config.get(o.name, o.default)
+            setattr(args, o.name, o.check(value, "option") if value is not None else None)
+    except InvalidValueError as exc:
+        parser.error(str(exc))
+    return args
+
+
+def markdown() -> str:
+    """The README's option list."""
+    rows = ["| option | default | meaning |", "|---|---|---|"]
+    for o in OPTIONS:
+        value = {bool: "", list: " VALUE"}.get(o.kind, f" {o.kind.__name__.upper()}")
+        value = " " + "\\|".join(o.choices) if o.choices else value
+        default = "" if o.shown_default is None else f"`{o.shown_default}`"
+        text = o.help.replace("|", "\\|")  # a bare | would end the table cell
+        rows.append(f"| `{o.flag}{value}` | {default} | {text} |")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    print(markdown())

@@ -1,0 +1,85 @@
+"""The DRAW phase as passes: each pass is a system that draws one thing into every view that takes it.
+
+The render plugin adds them as one chain, in the order of
+``systems.rendering.PASSES``: clear, city, polygons, impostors. A plugin
+adds its own pass as a :class:`RenderPass` subclass ordered by name
+(``after = ("CityPass",)``, ``before = ("ImpostorPass",)``), with no
+import of its neighbours needed. A pass draws into every view whose
+``passes`` is None or names it; the view's target is bound first.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import moderngl
+
+from engine.render.crowd import RenderSettings
+from engine.render.frame import View, Views
+from engine.render.lighting import Sunlight
+from engine.render.scene_gpu import SceneGPU
+from engine.system import Phase, System
+
+
+class RenderPass(System):
+    """Base of the passes: :meth:`draw` is called once per view that takes this pass."""
+
+    phase = Phase.DRAW
+    needs = (Views, SceneGPU)
+
+    def run(self, dt: float) -> None:
+        for view in self.world.resource(Views):
+            if view.draws(self.label()):
+                view.target.use()
+                self.draw(view)
+
+    @abc.abstractmethod
+    def draw(self, view: View) -> None:
+        """Draw this pass into ``view`` (its target is bound)."""
+
+
+class ClearPass(RenderPass):
+    """Clear colour and depth; depth test on, no face culling (impostor quads are seen from both sides)."""
+
+    def draw(self, view: View) -> None:
+        ctx = view.target.ctx
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE)
+        view.target.framebuffer.clear(*view.clear_colour, 1.0, depth=1.0)
+
+
+class CityPass(RenderPass):
+    """The city mesh, lit by the sun."""
+
+    needs = (Views, SceneGPU, Sunlight)
+
+    def draw(self, view: View) -> None:
+        city = self.world.resource(SceneGPU).city
+        if city is not None:
+            city.draw(view.camera, self.world.resource(Sunlight))
+
+
+class PolygonPass(RenderPass):
+    """Agents within the activation distance: instanced keyframe meshes."""
+
+    needs = (Views, SceneGPU, Sunlight, RenderSettings)
+
+    def draw(self, view: View) -> None:
+        if self.world.resource(RenderSettings).polygons:
+            d = view.draw
+            self.world.resource(SceneGPU).crowd.draw_polygons(d.polygons[: d.n_polygons], d.frame_starts, view.camera,
+                                                              self.world.resource(Sunlight))
+
+
+class ImpostorPass(RenderPass):
+    """Every other visible agent: one instanced draw of impostor quads."""
+
+    needs = (Views, SceneGPU, Sunlight, RenderSettings)
+
+    def draw(self, view: View) -> None:
+        settings = self.world.resource(RenderSettings)
+        if settings.impostors:
+            d = view.draw
+            self.world.resource(SceneGPU).crowd.draw_impostors(d.impostors[: d.n_impostors], view.camera,
+                                                               self.world.resource(Sunlight),
+                                                               settings.per_pixel_depth, settings.blend)

@@ -1,0 +1,49 @@
+"""The benchmark interface: the protocol's statistics, the JSON document, and quick smoke runs of the scripts."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from benchmarks import engine_overhead, frame, navigation
+from benchmarks.protocol import Report, Timing, differs, interleaved, ratio_text
+
+
+def test_interleaved_runs_variants_in_turn_and_needs_three_rounds():
+    calls = []
+    timings = interleaved({"a": lambda: calls.append("a") or 1.0, "b": lambda: calls.append("b") or 2.0}, rounds=4)
+    assert calls == ["a", "b"] * 4
+    assert timings["a"].median == 1.0 and timings["b"].samples == (2.0,) * 4
+    with pytest.raises(ValueError, match="at least 3"):
+        interleaved({"a": lambda: 1.0}, rounds=2)
+
+
+def test_a_difference_inside_the_spread_is_reported_as_none():
+    base, noisy = Timing((10.0, 12.0, 11.0)), Timing((10.5, 11.5, 11.2))
+    assert not differs(noisy, base) and ratio_text(noisy, base).startswith("same")
+    slow = Timing((20.0, 21.0, 20.5))
+    assert differs(slow, base) and ratio_text(slow, base) == f"{20.5 / 11.0:.3f}"
+
+
+def test_report_json_has_command_commit_machine_and_rows_without_nan(tmp_path):
+    report = Report("benchmarks.example")
+    report.add(frame_ms=1.5, psnr_db=math.nan, agents=3)
+    report.write(tmp_path / "r.json")
+    document = json.loads((tmp_path / "r.json").read_text())
+    assert set(document) >= {"command", "commit", "machine", "rows"}
+    assert document["rows"] == [{"frame_ms": 1.5, "psnr_db": None, "agents": 3}]
+    assert "frame_ms" in report.table() and "psnr_db" in report.table()
+
+
+@pytest.mark.parametrize("module, columns", [
+    (frame, {"frame_ms", "psnr_db", "ssim", "speedup"}),
+    (navigation, {"ns_per_agent_step", "overlapping_pairs", "stuck_frac"}),
+    (engine_overhead, {"engine_ms", "overhead_per_system_us"}),
+])
+def test_quick_runs_write_the_documented_columns(tmp_path, monkeypatch, module, columns):
+    monkeypatch.setenv("THRONG_CACHE_DIR", str(tmp_path / "cache"))
+    assert module.main(["--quick", "--json", str(tmp_path / "out.json")]) == 0
+    rows = json.loads((tmp_path / "out.json").read_text())["rows"]
+    assert rows and columns <= set().union(*rows)
