@@ -15,8 +15,6 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import os
 import platform
 import subprocess
@@ -31,6 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from engine.atomic import atomic_write  # noqa: E402
+from engine.jsonio import dumps  # noqa: E402
 
 
 def arguments(description: str) -> argparse.ArgumentParser:
@@ -131,10 +130,10 @@ class Report:
         if path is None:
             return
         document = {"command": self.command, "commit": commit(), "machine": machine(),
-                    "seconds": time.perf_counter() - self.started, "rows": [_jsonable(r) for r in self.rows]}
+                    "seconds": time.perf_counter() - self.started, "rows": self.rows}
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         with atomic_write(path) as handle:
-            handle.write(json.dumps(document, indent=1, allow_nan=False).encode())
+            handle.write(dumps(document).encode())  # a missing figure (NaN) is null
 
 
 def _cell(value: object) -> str:
@@ -144,16 +143,3 @@ def _cell(value: object) -> str:
         return f"{value:.4g}" if abs(value) < 1e4 else f"{value:.0f}"
     return str(value)
 
-
-def _jsonable(row: dict) -> dict:
-    out = {}
-    for k, v in row.items():
-        if isinstance(v, (np.floating, float)):
-            v = float(v)
-            v = v if math.isfinite(v) else None  # JSON has no NaN: a missing figure is null
-        elif isinstance(v, np.integer):
-            v = int(v)
-        elif isinstance(v, np.bool_):
-            v = bool(v)
-        out[k] = v
-    return out

@@ -33,6 +33,9 @@ class Column:
         ``shape``.
     doc : str
         One line with the meaning and unit, e.g. ``"walking speed, m/s"``.
+    low, high : float or None
+        Allowed range of every element (inclusive), checked wherever values
+        come in from outside (spawn, assignment, snapshots); None: unbounded.
     """
 
     name: str
@@ -40,6 +43,8 @@ class Column:
     shape: tuple[int, ...] = ()
     default: object = 0
     doc: str = ""
+    low: float | None = None
+    high: float | None = None
     default_row: np.ndarray = field(init=False, repr=False, compare=False)  # (*shape,) of dtype
 
     def __post_init__(self) -> None:

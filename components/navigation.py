@@ -6,7 +6,9 @@ import numpy as np
 
 from components.column import Column
 
-GOAL = Column("goal", np.int32, (), 0, "index of the agent's destination in the goal set")
+GOAL = Column("goal", np.int32, (), 0, "index of the agent's destination in the goal set (bounded by the plugin)",
+              low=0)
 STEP = Column("step", np.float32, (3,), 0.0, "displacement planned for this step, m (x, y, z)")
 MOVED = Column("moved", np.float32, (), 0.0, "distance walked in the last step, m")
-ANIM_PHASE = Column("anim_phase", np.float32, (), 0.0, "walk-cycle phase in [0, 1), advanced by distance walked")
+ANIM_PHASE = Column("anim_phase", np.float32, (), 0.0, "walk-cycle phase in [0, 1), advanced by distance walked",
+                    low=0.0, high=1.0)

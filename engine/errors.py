@@ -18,6 +18,14 @@ class UnknownColumnError(EngineError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
+class NonFiniteError(InvalidValueError):
+    """Agent state that is NaN or infinite; the message names the agents."""
+
+
+class PluginError(EngineError):
+    """A plugin that failed to build or load; the message names it."""
+
+
 class ScheduleError(EngineError):
     """Systems that cannot be ordered or declared inconsistently."""
 

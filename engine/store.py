@@ -27,6 +27,7 @@ from engine.errors import InvalidValueError, SnapshotError, UnknownColumnError
 
 SNAPSHOT_FORMAT = "throng-agents"
 SNAPSHOT_VERSION = 1
+MAX_IDS = 2**31  # ids ever issued by one store (the id -> row map is dense: 16 GiB at the limit)
 
 
 class AgentStore:
@@ -51,6 +52,8 @@ class AgentStore:
         self._next_id = 0
         self._frozen = False
         self._views: dict[str, np.ndarray] = {}  # live-row views, dropped whenever count or storage changes
+        self._bounds: dict[str, tuple[float | None, float | None]] = {}
+        self.row_version = 0  # bumped whenever rows move, appear or disappear (for undo by id)
         for column in columns:
             self.declare(column)
 
@@ -72,6 +75,59 @@ class AgentStore:
         self._schema[column.name] = column
         data = column.allocate(self._capacity)
         self._data[column.name] = data
+        self._views.clear()
+
+    def constrain(self, name: str, low: float | None = None, high: float | None = None) -> None:
+        """Allow only ``low <= value <= high`` in column ``name`` from now on (e.g. an index: 0..count-1).
+
+        Checked on spawn, on assignment through ``store[name] = ...`` and on
+        snapshot restore; the live values must already satisfy it.
+        """
+        if name not in self._schema:
+            raise UnknownColumnError(f"cannot constrain unknown column {name!r}; declared: {sorted(self._schema)}")
+        self._check_range(name, self.column(name), low, high, "live values")
+        self._bounds[name] = (low, high)
+
+    def bounds(self, name: str) -> tuple[float | None, float | None]:
+        """The allowed (low, high) of a column: its own, narrowed by :meth:`constrain`."""
+        column = self._schema[name]
+        low, high = self._bounds.get(name, (None, None))
+        lows = [v for v in (column.low, low) if v is not None]
+        highs = [v for v in (column.high, high) if v is not None]
+        return (max(lows) if lows else None), (min(highs) if highs else None)
+
+    def check(self, name: str, values: np.ndarray, where: str) -> None:
+        """Raise :class:`InvalidValueError` if ``values`` of column ``name`` are outside its bounds or not finite."""
+        values = np.asarray(values)
+        if values.dtype.kind == "f" and values.size and not np.isfinite(values).all():
+            bad = np.flatnonzero(~np.isfinite(values.reshape(len(values), -1)).all(axis=1))
+            raise InvalidValueError(f"{where}: column {name!r} has non-finite values at rows {bad[:5].tolist()}")
+        self._check_range(name, values, *self.bounds(name), where)
+
+    @staticmethod
+    def _check_range(name, values, low, high, where) -> None:
+        values = np.asarray(values)
+        if not values.size or (low is None and high is None):
+            return
+        flat = values.reshape(len(values), -1) if values.ndim else values.reshape(1, 1)
+        out = np.zeros(len(flat), bool)
+        if low is not None:
+            out |= (flat < low).any(axis=1)
+        if high is not None:
+            out |= (flat > high).any(axis=1)
+        if out.any():
+            rows = np.flatnonzero(out)
+            raise InvalidValueError(f"{where}: column {name!r} must stay within [{low}, {high}]; rows "
+                                    f"{rows[:5].tolist()} hold {flat[rows[:5]].reshape(-1)[:5].tolist()}")
+
+    def drop_columns(self, names: Iterable[str]) -> None:
+        """Forget columns declared since (a plugin that failed to build); refused once frozen."""
+        names = [n for n in names if n in self._schema]
+        if names and self._frozen:
+            raise InvalidValueError(f"cannot drop columns {names} of a finalised world")
+        for name in names:
+            del self._schema[name], self._data[name]
+            self._bounds.pop(name, None)
         self._views.clear()
 
     def freeze(self) -> None:
@@ -131,11 +187,15 @@ class AgentStore:
     def __setitem__(self, name: str, values: object) -> None:
         """Assign ``values`` (broadcast to ``(count, *shape)``) to the live rows of ``name``.
 
-        This makes ``store["heading"] += 1`` work; the values are not
-        validated (systems write trusted data); use :meth:`spawn` for input.
+        This makes ``store["heading"] += 1`` work. A column with bounds
+        (its own or from :meth:`constrain`) is checked before anything is
+        written; otherwise values are trusted (systems write them).
         """
         live = self.column(name)
         if values is not live:  # ``+=`` hands back the very view it was given
+            if self.bounds(name) != (None, None):
+                self._check_range(name, np.broadcast_to(np.asarray(values), live.shape), *self.bounds(name),
+                                  "assignment")
             live[...] = values
 
     @property
@@ -187,6 +247,8 @@ class AgentStore:
             coerced = {name: self._schema[name].coerce(v, n) for name, v in values.items()}
         except ValueError as exc:
             raise InvalidValueError(str(exc)) from None
+        for name, v in coerced.items():
+            self._check_range(name, v, *self.bounds(name), "spawn")
         start, stop = self._count, self._count + n
         if stop > self._capacity:
             self.reserve(max(stop, 2 * self._capacity, 16))
@@ -195,6 +257,8 @@ class AgentStore:
                 self._data[name][start:stop] = coerced[name]
             else:
                 self._data[name][start:stop] = column.default_row
+        if self._next_id + n > MAX_IDS:
+            raise InvalidValueError(f"spawn of {n} would pass the id limit {MAX_IDS}")
         new_ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64)
         self._grow_id_map(self._next_id + n)
         self._ids[start:stop] = new_ids
@@ -202,6 +266,7 @@ class AgentStore:
         self._next_id += n
         self._count = stop
         self._views.clear()
+        self.row_version += 1
         return new_ids
 
     def despawn(self, ids: object) -> None:
@@ -223,6 +288,7 @@ class AgentStore:
         self._row_of_id[self._ids[holes]] = holes
         self._count = new_count
         self._views.clear()
+        self.row_version += 1
 
     def permute(self, order: object) -> None:
         """Reorder the live rows: row ``k`` takes the agent at row ``order[k]``; ids follow their values.
@@ -240,12 +306,14 @@ class AgentStore:
             data[: self._count] = data[order]
         self._ids[: self._count] = self._ids[order]
         self._row_of_id[self._ids[: self._count]] = np.arange(self._count, dtype=np.int64)
+        self.row_version += 1
 
     def clear(self) -> None:
         """Remove every agent (ids are still never reused)."""
         self._row_of_id[self._ids[: self._count]] = -1
         self._count = 0
         self._views.clear()
+        self.row_version += 1
 
     def _grow_id_map(self, needed: int) -> None:
         if needed <= self._row_of_id.size:
@@ -303,8 +371,17 @@ class AgentStore:
         for name, dtype, shape in stored:
             if columns[name].shape != (n, *shape) or columns[name].dtype != dtype:
                 raise SnapshotError(f"snapshot column {name!r} has shape {columns[name].shape}, expected {(n, *shape)}")
+        if ids.ndim != 1:
+            raise SnapshotError(f"snapshot ids must be one-dimensional, got shape {ids.shape}")
         if n and (np.unique(ids).size != n or ids.min() < 0 or ids.max() >= next_id):
             raise SnapshotError("snapshot ids are not unique or exceed its next id")
+        if not 0 <= next_id <= MAX_IDS:
+            raise SnapshotError(f"snapshot next id {next_id} is outside 0..{MAX_IDS}")
+        for name in self._schema:
+            try:
+                self.check(name, columns[name], "snapshot")
+            except InvalidValueError as exc:
+                raise SnapshotError(str(exc)) from None
         self.reserve(n)
         for name in self._schema:
             self._data[name][:n] = columns[name]
@@ -314,6 +391,7 @@ class AgentStore:
         self._next_id = next_id
         self._count = n
         self._views.clear()
+        self.row_version += 1
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the live state to an ``.npz`` file atomically."""

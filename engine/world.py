@@ -25,12 +25,13 @@ import numpy as np
 
 from components.agent import CORE_COLUMNS
 from components.column import Column
-from engine.errors import (InvalidValueError, MissingResourceError, ScheduleError, ScheduleWarning, SnapshotError,
-                           WriteGuardError)
-from engine.guard import fingerprint
+from engine.errors import (EngineError, InvalidValueError, MissingResourceError, NonFiniteError, PluginError,
+                           ScheduleError, ScheduleWarning, SnapshotError, WriteGuardError)
+from engine.guard import fingerprint, first_non_finite
 from engine.schedule import check_columns, order_systems
 from engine.store import AgentStore, load_npz, save_npz
-from engine.system import System
+from engine.system import Phase, System
+from engine.undo import StepUndo
 
 R = TypeVar("R")
 
@@ -54,9 +55,14 @@ class World:
         Agent rows allocated up front; grows on demand in :meth:`spawn`.
     columns : iterable of Column
         Extra columns beside :data:`components.CORE_COLUMNS`.
+    rollback : bool
+        Undo a step that fails (an exception, or non-finite positions after
+        SIMULATE): the agents go back to their state before the step (see
+        :mod:`engine.undo`; costs a copy of the written columns per step).
     """
 
-    def __init__(self, seed: int = 0, capacity: int = 1024, columns: Iterable[Column] = ()) -> None:
+    def __init__(self, seed: int = 0, capacity: int = 1024, columns: Iterable[Column] = (),
+                 rollback: bool = True) -> None:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise InvalidValueError(f"seed must be a non-negative integer, got {seed!r}")
         self.agents = AgentStore((*CORE_COLUMNS, *columns), capacity)
@@ -65,6 +71,11 @@ class World:
         self.time = 0.0
         self.frame = 0
         self.guard_writes = False
+        self.rollback = bool(rollback)
+        self._undo: StepUndo | None = None  # the log of the step in progress
+        self._undo_log: StepUndo | None = None  # kept between steps for its buffers
+        self._ready: set[int] = set()  # ids of systems whose setup succeeded
+        self._last_simulate: System | None = None
         self.name = f"throng-world-{next(_world_numbers)}"
         self._resources: dict[type, Any] = {}
         self._systems: list[System] = []
@@ -145,11 +156,25 @@ class World:
 
     # -- systems and plugins --------------------------------------------
     def add_plugin(self, plugin: Plugin) -> None:
-        """Let ``plugin`` build itself into this world."""
+        """Let ``plugin`` build itself into this world; if it fails, the world is as before the call.
+
+        An engine error from the plugin passes through; any other exception
+        becomes a :class:`~engine.errors.PluginError` naming the plugin.
+        """
         build = getattr(plugin, "build", None)
         if not callable(build):
             raise InvalidValueError(f"plugin {plugin!r} has no build(world) method")
-        build(self)
+        saved = (dict(self._resources), list(self._systems), list(self._chains), set(self.agents.schema),
+                 self._dirty)
+        try:
+            build(self)
+        except Exception as exc:
+            self._resources, self._systems, self._chains = saved[0], saved[1], saved[2]
+            self.agents.drop_columns(set(self.agents.schema) - saved[3])
+            self._dirty = saved[4] or self._dirty
+            if isinstance(exc, EngineError):
+                raise
+            raise PluginError(f"plugin {type(plugin).__name__} failed to build: {type(exc).__name__}: {exc}") from exc
         self._plugins.append(plugin)
 
     def add_system(self, system: System) -> None:
@@ -198,17 +223,20 @@ class World:
                 dormant[s.label()] = missing
             else:
                 active.append(s)
+        for s in active:  # every setup before anything is committed: a failure leaves the world re-finalisable
+            if id(s) not in self._ready:
+                s.setup(self)
+                self._ready.add(id(s))
         esper.switch_world(self.name)
         for s in self._active:
             esper.remove_processor(type(s))
-        newly = [s for s in active if s not in self._active]
         for priority, s in enumerate(reversed(active)):
             esper.add_processor(s, priority=priority)
         self.agents.freeze()
         self._active, self._dormant = active, dormant
+        simulate = [s for s in active if s.phase == Phase.SIMULATE]
+        self._last_simulate = simulate[-1] if simulate else None
         self._finalized, self._dirty = True, False
-        for s in newly:
-            s.setup(self)
         return list(active)
 
     @property
@@ -235,7 +263,23 @@ class World:
             self.finalize()
         self.timings = {}
         esper.switch_world(self.name)
-        esper.process(dt)
+        if self.rollback:
+            if self._undo_log is None:
+                self._undo_log = StepUndo(self.agents)
+            else:
+                self._undo_log.start()
+        self._undo = self._undo_log if self.rollback else None
+        try:
+            esper.process(dt)
+        except BaseException as exc:
+            if self._undo is not None:
+                if self._undo.restore():
+                    exc.add_note(f"{self.name}: the step was undone; the agents are as before it")
+                else:
+                    exc.add_note(f"{self.name}: the population changed during the step, so it was not undone")
+            raise
+        finally:
+            self._undo = None
         self.time += dt
         self.frame += 1
 
@@ -246,14 +290,27 @@ class World:
             self.timings[name] = 0.0
             return
         before = self._capture(system) if self.guard_writes else None
+        if self._undo is not None and system.writes:
+            self._undo.before(system.write_names())
         start = time.perf_counter()
         system.run(dt)
         ms = (time.perf_counter() - start) * 1e3
+        if system is self._last_simulate:
+            self._check_finite(system)
         if before is not None:
             self._check_writes(system, *before)
         self.timings[name] = ms
         self.total_ms[name] = self.total_ms.get(name, 0.0) + ms
         self.runs[name] = self.runs.get(name, 0) + 1
+
+    def _check_finite(self, system: System) -> None:
+        """After SIMULATE: every position finite, else NonFiniteError naming the agents."""
+        position = self.agents["position"]
+        if first_non_finite(position) < 0:
+            return
+        rows = np.flatnonzero(~np.isfinite(position).all(axis=1))
+        raise NonFiniteError(f"after SIMULATE ({system.label()} last) agents {self.agents.ids_of(rows[:5]).tolist()} "
+                             f"have non-finite positions {position[rows[:3]].tolist()} ({len(rows)} in all)")
 
     def _capture(self, system: System) -> tuple[np.ndarray, dict[str, np.ndarray], dict[type, object]]:
         read_only = {k: fingerprint(self._resources[k]) for k in system.needs if k in self._resources}
@@ -290,15 +347,21 @@ class World:
     def load(self, path: str | os.PathLike) -> None:
         """Restore agents, clock and random state written by :meth:`save`."""
         arrays = load_npz(path)
-        try:
-            clock = json.loads(bytes(arrays.pop("_world")).decode())
+        try:  # everything is checked before anything is replaced
+            clock = json.loads(bytes(np.asarray(arrays.pop("_world"), np.uint8)).decode())
             bit_generator = type(self.rng.bit_generator)()
             bit_generator.state = clock["rng"]
-        except (KeyError, ValueError, TypeError) as exc:
+            when, frame, seed = float(clock["time"]), clock["frame"], clock["seed"]
+            if not (math.isfinite(when) and when >= 0):
+                raise ValueError(f"time {when!r} is not a finite, non-negative number of seconds")
+            for key, value in (("frame", frame), ("seed", seed)):
+                if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                    raise ValueError(f"{key} {value!r} is not a non-negative integer")
+        except (KeyError, ValueError, TypeError, AttributeError, UnicodeDecodeError) as exc:
             raise SnapshotError(f"snapshot {os.fspath(path)!r} has no valid world clock: {exc}") from None
         self.agents.load_arrays(arrays)
         self.rng = np.random.Generator(bit_generator)
-        self.time, self.frame, self.seed = float(clock["time"]), int(clock["frame"]), int(clock["seed"])
+        self.time, self.frame, self.seed = when, frame, seed
 
     def state_hash(self) -> str:
         """Hash of the agent state (see :meth:`AgentStore.state_hash`)."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -11,6 +10,7 @@ from PIL import Image
 from tqdm import tqdm
 
 from engine.atomic import atomic_write
+from engine.jsonio import dumps
 from engine.city.heightmap import Heightmap
 from engine.city.model import City
 from engine.world import World
@@ -21,7 +21,12 @@ from systems.rendering import main_view
 
 def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: float = 1 / 30,
                  video: bool = True, progress: bool = True) -> dict:
-    """Render ``frames`` frames to ``out``/frame_NNNN.png; write ``out``/metrics.json; return the metrics."""
+    """Render ``frames`` frames to ``out``/frame_NNNN.png; write ``out``/metrics.json; return the metrics.
+
+    If a step fails, the frames written so far stay, ``metrics.json`` is
+    still written (with ``"error"``: the message and ``"frames_done"``), and
+    the error is raised again.
+    """
     out.mkdir(parents=True, exist_ok=True)
     view = main_view(world)
     camera, target, draw = view.camera, view.target, view.draw
@@ -29,7 +34,7 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
     crowd = CrowdMetrics(world)
     crowd()  # the baseline for the progress figure
     writer = open_video(out / "frames.mp4") if video and frames else None
-    records = []
+    records, error = [], None
     try:
         for k in tqdm(range(frames), desc="frames", unit="frame", disable=not progress, leave=False):
             place(camera, path, k / max(frames, 1), bounds, guide)
@@ -42,6 +47,8 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
                 writer.append_data(image)
             records.append({"frame": k, "frame_ms": frame_ms, "systems_ms": dict(world.timings),
                             "impostors": draw.n_impostors, "polygons": draw.n_polygons, "culled": draw.culled})
+    except Exception as exc:
+        error = exc
     finally:
         if writer is not None:
             writer.close()
@@ -55,9 +62,13 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
         "video": str(out / "frames.mp4") if writer is not None else None,
         "crowd": crowd(),
         "per_frame": records,
+        "frames_done": len(records),
+        "error": None if error is None else f"{type(error).__name__}: {error}",
     }
     with atomic_write(out / "metrics.json") as handle:
-        handle.write(json.dumps(summary, indent=1).encode())
+        handle.write(dumps(summary).encode())
+    if error is not None:
+        raise error
     return summary
 
 

@@ -9,12 +9,14 @@ cache), agents spawned and painted, user plugins added.
 from __future__ import annotations
 
 import math
+import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import moderngl
 
-from engine import World, load_plugin
+from engine import InvalidValueError, World, load_plugin
 from engine.character import load_template
 from engine.city.model import load_city
 from engine.city.procedural import make_city
@@ -41,9 +43,44 @@ class SceneOptions:
     city_size: float | None = None  # m; default: 240 m a side per 10,000 agents (at least 240 m)
 
 
+# Peak memory of the demo's setup and first frame, measured with /usr/bin/time -v on
+# `python game/city_demo.py --headless --frames 1 --agents 1000000`: 3.49 GB (the city grows with the crowd).
+BYTES_PER_AGENT = 3_300
+BASE_BYTES = 400_000_000
+
+
+def estimate_bytes(agents: int) -> int:
+    """Memory the demo scene needs for ``agents`` (see BYTES_PER_AGENT)."""
+    return BASE_BYTES + BYTES_PER_AGENT * int(agents)
+
+
+def available_bytes() -> int:
+    """Memory available to this process now (Linux MemAvailable; else physical memory)."""
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def check_memory(agents: int) -> None:
+    """Refuse a crowd whose scene would not fit in memory; say the estimate for big ones."""
+    need, have = estimate_bytes(agents), available_bytes()
+    if need > 0.9 * have:
+        raise InvalidValueError(f"{agents} agents need about {need / 1e9:.1f} GB; {have / 1e9:.1f} GB is available "
+                                f"(use fewer agents)")
+    if need > 2e9:
+        print(f"throng: {agents} agents need about {need / 1e9:.1f} GB of {have / 1e9:.1f} GB available",
+              file=sys.stderr)
+
+
 def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
                 framebuffer: moderngl.Framebuffer | None = None, progress: bool = True):
     """(world, navigation plugin, render plugin), finalised and ready to step."""
+    check_memory(options.agents)
     world = World(seed=options.seed, capacity=max(options.agents, 1))
     if options.city:
         city = load_city(options.city)

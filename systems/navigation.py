@@ -67,7 +67,9 @@ class NavigationPlugin:
         world.insert(hm)
         world.insert(Walkable(walkable))
         world.insert(self.settings)
-        world.insert(build_flow_field(hm, walkable, goals_xz, self.flow_factor))
+        field = build_flow_field(hm, walkable, goals_xz, self.flow_factor)
+        world.insert(field)
+        world.agents.constrain("goal", 0, field.count - 1)  # a goal indexes the flow fields: checked on input
         world.insert(CollisionGrid.covering(hm, self.grid_cell))
         world.insert(Gait(self.cycle_length))
         for system in (SpatialSort(), Goals(), HeightmapAvoidance(), InterCollision(), Locomotion()):

@@ -63,6 +63,7 @@ class RenderPlugin:
         db = self.db or cached_bake(model, self.layout, self.bake, progress=self.progress)
         template = CrowdTemplate(model, db, make_palettes(self.palettes, len(model.region_names), seed=world.seed))
         world.declare(PALETTE, ANIM_PHASE)
+        world.agents.constrain("palette", 0, len(template.palettes) - 1)
         ctx = self.ctx or headless_context()
         city = world.resource(City) if world.has(City) else None
         instance_layout, hooks = InstanceLayout(), ShaderHooks()

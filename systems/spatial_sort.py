@@ -14,7 +14,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from engine.city.heightmap import Heightmap
+from engine.city.heightmap import Heightmap, clamped_index
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
 
@@ -29,8 +29,8 @@ def tile_order(position, x0, z0, inv_tile, ntz, ntx, order):
     keys = np.empty(n, np.int64)
     counts = np.zeros(ntz * ntx + 1, np.int64)
     for r in range(n):
-        ti = min(max(int((position[r, 2] - z0) * inv_tile), 0), ntz - 1)
-        tj = min(max(int((position[r, 0] - x0) * inv_tile), 0), ntx - 1)
+        ti = clamped_index((position[r, 2] - z0) * inv_tile, ntz)
+        tj = clamped_index((position[r, 0] - x0) * inv_tile, ntx)
         keys[r] = ti * ntx + tj
         counts[keys[r] + 1] += 1
     for k in range(1, counts.shape[0]):

@@ -207,15 +207,22 @@ def walkable_mask(hm: Heightmap, max_step: float) -> np.ndarray:
 
 @nb.njit(cache=True, inline="always")
 def height_at(heights, x0, z0, inv_cell, x, z):
-    """Height of the cell holding (x, z); +inf outside the map (numba, scalar)."""
+    """Height of the cell holding (x, z); +inf outside the map and for NaN (numba, scalar)."""
     fj = (x - x0) * inv_cell
     fi = (z - z0) * inv_cell
-    if not (fi >= 0.0 and fj >= 0.0):  # also catches NaN
-        return np.inf
-    i, j = int(fi), int(fj)
-    if i >= heights.shape[0] or j >= heights.shape[1]:
-        return np.inf
-    return heights[i, j]
+    if not (fi >= 0.0 and fj >= 0.0 and fi < heights.shape[0] and fj < heights.shape[1]):
+        return np.inf  # compared as floats: int() of inf or of 1e19 would overflow
+    return heights[int(fi), int(fj)]
+
+
+@nb.njit(cache=True, inline="always")
+def clamped_index(v, n):
+    """``int(v)`` clamped to 0..n-1; NaN gives 0 (numba, scalar). Never int() of NaN, inf or 1e19."""
+    if not v >= 1.0:  # also NaN and -inf
+        return 0
+    if v >= n - 1.0:
+        return n - 1
+    return int(v)
 
 
 @nb.njit(cache=True)

@@ -1,7 +1,8 @@
 """Cache of baked databases, keyed by the template's content and the bake settings.
 
 ``cached_bake`` returns the database stored under the key, or bakes and
-stores it (atomically) when there is none or the stored file is unusable.
+stores it (atomically) when there is none or the stored file is unusable
+(any defect: it is baked again and replaced, with a one-line notice).
 The cache folder is ``$THRONG_CACHE_DIR`` or ``~/.cache/throng``.
 """
 
@@ -14,6 +15,7 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+from engine.atomic import remove_stale_temporaries
 from engine.character.model import CharacterModel
 from engine.impostor.baker import BAKER_VERSION, BakeParams, bake
 from engine.impostor.database import VERSION, DatabaseError, ImpostorDatabase
@@ -38,6 +40,8 @@ def cached_bake(model: CharacterModel, layout: ViewLayout | None = None, params:
     layout = layout or LatLongLayout()
     params = params or BakeParams()
     path = Path(folder or cache_dir()) / f"{_safe(model.name)}-{bake_key(model, layout, params)[:20]}.impostors.npz"
+    if path.parent.is_dir():
+        remove_stale_temporaries(path.parent)  # bakes killed mid-write
     if path.exists():
         try:
             db = ImpostorDatabase.load(path)

@@ -71,10 +71,74 @@ class ImpostorDatabase:
     source: np.ndarray
     info: dict = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     @property
     def count(self) -> int:
         """Number of records N."""
         return len(self.page)
+
+    def validate(self) -> None:
+        """Raise :class:`DatabaseError` naming the first field that is inconsistent or out of range.
+
+        Every index the renderer follows (page, rect, source, keyframe) is
+        checked against what it indexes, so a forged file never reaches a
+        kernel or a shader with an index outside its arrays.
+        """
+        def need(ok: bool, what: str) -> None:
+            if not ok:
+                raise DatabaseError(f"impostor database: {what}")
+
+        need(isinstance(self.layout, ViewLayout), f"layout {self.layout!r} is not a view layout")
+        need(isinstance(self.keyframes, int) and self.keyframes >= 1, f"keyframes {self.keyframes!r} must be >= 1")
+        n = self.keyframes * self.layout.count
+        pages = len(self.albedo_pages)
+        need(pages >= 1 and len(self.normal_pages) == pages, f"{pages} albedo pages but {len(self.normal_pages)} normal")
+        for i, (a, b) in enumerate(zip(self.albedo_pages, self.normal_pages)):
+            need(isinstance(a, np.ndarray) and a.ndim == 3 and a.shape[2] == 4 and a.dtype == np.uint8
+                 and min(a.shape[:2]) >= 1, f"albedo page {i} must be (h, w, 4) uint8")
+            need(isinstance(b, np.ndarray) and b.shape == a.shape and b.dtype == np.uint8,
+                 f"normal page {i} must match its albedo page {a.shape}")
+        shapes = {"page": (n,), "rect": (n, 4), "uv": (n, 4), "corners": (n, 4, 3), "normal": (n, 3),
+                  "plane_depth": (n,), "mirrored": (n,), "source": (n,)}
+        for name, shape in shapes.items():
+            value = getattr(self, name)
+            need(isinstance(value, np.ndarray) and value.shape == shape,
+                 f"{name} must have shape {shape} ({self.keyframes} keyframes x {self.layout.count} views), "
+                 f"got {getattr(value, 'shape', None)}")
+        for name in ("page", "rect", "source"):
+            need(getattr(self, name).dtype.kind in "iu", f"{name} must be integers")
+        for name in ("uv", "corners", "normal", "plane_depth"):
+            value = getattr(self, name)
+            need(value.dtype.kind == "f" and np.isfinite(value).all(), f"{name} must be finite floats")
+        need(self.mirrored.dtype == np.bool_, "mirrored must be bool")
+        need(bool(((self.page >= -1) & (self.page < pages)).all()), f"page indices must be in -1..{pages - 1}")
+        need(bool(((self.source >= 0) & (self.source < n)).all()), f"source records must be in 0..{n - 1}")
+        need(bool(((self.uv >= 0) & (self.uv <= 1)).all()), "uv must be within [0, 1]")
+        drawn = self.page >= 0
+        if drawn.any():
+            sizes = np.array([p.shape[:2] for p in self.albedo_pages])[self.page[drawn]]  # (m, 2) h, w
+            x, y, w, h = self.rect[drawn].T
+            need(bool(((x >= 0) & (y >= 0) & (w >= 0) & (h >= 0) & (x + w <= sizes[:, 1])
+                       & (y + h <= sizes[:, 0])).all()), "rectangles must lie inside their pages")
+        centre = np.asarray(self.centre)
+        need(centre.shape == (3,) and np.isfinite(centre).all(), f"centre must be 3 finite numbers, got {centre}")
+        need(isinstance(self.radius, float) and np.isfinite(self.radius) and self.radius > 0,
+             f"radius {self.radius!r} must be a positive number")
+        need(isinstance(self.params, dict), "params must be a mapping")
+        kept = self.params.get("kept_keyframes")
+        need(isinstance(kept, list) and len(kept) == self.keyframes and all(
+            isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in kept),
+            f"params.kept_keyframes must list {self.keyframes} keyframe indices, got {kept!r}")
+        for key, kind in (("image_size", int), ("distance", (int, float))):
+            value = self.params.get(key)
+            need(isinstance(value, kind) and not isinstance(value, bool) and np.isfinite(value) and value > 0,
+                 f"params.{key} must be a positive number, got {value!r}")
+        need(isinstance(self.region_names, tuple) and all(isinstance(r, str) for r in self.region_names)
+             and 1 <= len(self.region_names) <= 255, "region_names must be 1..255 strings")
+        need(isinstance(self.cycle_length, float) and np.isfinite(self.cycle_length) and self.cycle_length >= 0,
+             f"cycle_length {self.cycle_length!r} must be finite and >= 0")
 
     def record(self, keyframe: int, view: int) -> int:
         """Record index of (keyframe, view sample)."""
@@ -125,39 +189,73 @@ class ImpostorDatabase:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> ImpostorDatabase:
-        """Read and verify a database written by :meth:`save`."""
+        """Read and verify a database written by :meth:`save`; any defect raises :class:`DatabaseError`."""
         name = os.fspath(path)
         if not Path(name).is_file():
             raise DatabaseError(f"impostor database {name!r} does not exist")
         try:
+            return cls._load(name)
+        except DatabaseError as exc:
+            raise DatabaseError(str(exc).replace("impostor database:", f"impostor database {name!r}:", 1)) from None
+        except MemoryError:
+            raise
+        except Exception as exc:  # zlib, zip, npy-format and JSON errors of a damaged file all mean "unusable"
+            raise DatabaseError(f"impostor database {name!r} is damaged ({type(exc).__name__}: {exc})") from None
+
+    @classmethod
+    def _load(cls, name: str) -> ImpostorDatabase:
+        try:
             with np.load(name, allow_pickle=False) as data:
+                if not hasattr(data, "files"):
+                    raise DatabaseError(f"impostor database {name!r} is a single array, not an .npz archive")
                 arrays = {k: data[k] for k in data.files}
         except (zipfile.BadZipFile, OSError, ValueError, EOFError, zipfile.LargeZipFile) as exc:
             raise DatabaseError(f"impostor database {name!r} is truncated or not an .npz file: {exc}") from None
         try:
-            header = json.loads(bytes(arrays.pop("header")).decode())
-        except (KeyError, ValueError) as exc:
+            header = json.loads(bytes(np.asarray(arrays.pop("header"), np.uint8)).decode())
+        except (KeyError, ValueError, TypeError) as exc:
             raise DatabaseError(f"impostor database {name!r} has no readable header: {exc}") from None
-        if header.get("format") != FORMAT:
-            raise DatabaseError(f"{name!r} is not an impostor database (format {header.get('format')!r})")
+        if not isinstance(header, dict) or header.get("format") != FORMAT:
+            raise DatabaseError(f"{name!r} is not an impostor database")
         if header.get("version") != VERSION:
             raise DatabaseError(f"impostor database {name!r} is version {header.get('version')!r}; "
                                 f"this engine reads version {VERSION}: bake it again")
-        expected = header.get("checksums", {})
-        if sorted(expected) != sorted(arrays):
-            raise DatabaseError(f"impostor database {name!r} is missing arrays {sorted(set(expected) - set(arrays))}")
+        expected = header.get("checksums")
+        if not isinstance(expected, dict) or sorted(expected) != sorted(arrays):
+            missing = sorted(set(expected or {}) - set(arrays)) if isinstance(expected, dict) else "all"
+            raise DatabaseError(f"impostor database {name!r} is missing arrays {missing} or lists others")
         for key, digest in expected.items():
             if _checksum(arrays[key]) != digest:
                 raise DatabaseError(f"impostor database {name!r} is corrupt: checksum of {key!r} does not match")
-        pages = int(header["pages"])
+        pages = header.get("pages")
+        if isinstance(pages, bool) or not isinstance(pages, int) or not 1 <= pages <= 4096:
+            raise DatabaseError(f"impostor database {name!r}: header pages {pages!r} is not a page count")
+        for key in ("albedo", "normal"):
+            if any(f"{key}_{i}" not in arrays for i in range(pages)):
+                raise DatabaseError(f"impostor database {name!r}: header lists {pages} pages, the file has fewer")
+        for key in ("layout", "params", "info"):
+            if not isinstance(header.get(key, {}), dict):
+                raise DatabaseError(f"impostor database {name!r}: header {key} is not a mapping")
+        keyframes, radius = header.get("keyframes"), header.get("radius")
+        if isinstance(keyframes, bool) or not isinstance(keyframes, int):
+            raise DatabaseError(f"impostor database {name!r}: header keyframes {keyframes!r} is not an integer")
+        if isinstance(radius, bool) or not isinstance(radius, (int, float)):
+            raise DatabaseError(f"impostor database {name!r}: header radius {radius!r} is not a number")
+        names, cycle = header.get("region_names"), header.get("cycle_length")
+        if not isinstance(names, list) or (isinstance(cycle, bool) or not isinstance(cycle, (int, float))):
+            raise DatabaseError(f"impostor database {name!r}: header region names or cycle length are malformed")
+        try:
+            layout = layout_from_params(header["layout"])
+        except EngineError as exc:
+            raise DatabaseError(f"impostor database {name!r}: {exc}") from None
         return cls(
-            layout=layout_from_params(header["layout"]),
-            keyframes=int(header["keyframes"]),
+            layout=layout,
+            keyframes=keyframes,
             params=header["params"],
             centre=arrays["centre"],
-            radius=float(header["radius"]),
-            region_names=tuple(header["region_names"]),
-            cycle_length=float(header["cycle_length"]),
+            radius=float(radius),
+            region_names=tuple(names),
+            cycle_length=float(cycle),
             albedo_pages=[arrays[f"albedo_{i}"] for i in range(pages)],
             normal_pages=[arrays[f"normal_{i}"] for i in range(pages)],
             info=header.get("info", {}),

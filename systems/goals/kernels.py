@@ -90,11 +90,19 @@ def steer(position, heading, goal, goals_xz, field, x0, z0, inv_cell, arrival, m
 
     position (n, 3) float32, heading (n,) float32 (written), goal (n,) int32,
     goals_xz (k, 2) float64, field (k, nz, nx) float32 headings (NaN: head
-    straight for the goal), arrived (n,) bool (written).
+    straight for the goal), arrived (n,) bool (written). An agent whose goal
+    is outside 0..k-1 is left untouched; returns how many there were (the
+    system refuses such goals before, so this is a last guard, never a read
+    out of bounds).
     """
     nz, nx = field.shape[1], field.shape[2]
+    bad = 0
     for r in nb.prange(position.shape[0]):
         g = goal[r]
+        if g < 0 or g >= goals_xz.shape[0]:
+            arrived[r] = False
+            bad += 1
+            continue
         x, z = position[r, 0], position[r, 2]
         gx, gz = goals_xz[g, 0], goals_xz[g, 1]
         if (x - gx) ** 2 + (z - gz) ** 2 < arrival * arrival:
@@ -103,7 +111,7 @@ def steer(position, heading, goal, goals_xz, field, x0, z0, inv_cell, arrival, m
         arrived[r] = False
         fi, fj = (z - z0) * inv_cell, (x - x0) * inv_cell
         desired = np.nan
-        if fi >= 0.0 and fj >= 0.0 and int(fi) < nz and int(fj) < nx:
+        if fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx:  # floats first: int() of 1e19 overflows
             desired = field[g, int(fi), int(fj)]
         if not math.isfinite(desired):
             desired = math.atan2(gx - x, gz - z)
@@ -117,3 +125,4 @@ def steer(position, heading, goal, goals_xz, field, x0, z0, inv_cell, arrival, m
             delta += 2.0 * math.pi
         delta = min(max(delta, -max_turn), max_turn)
         heading[r] = wrap_angle(np.float32(h + delta))
+    return bad

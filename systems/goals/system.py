@@ -99,8 +99,13 @@ class Goals(System):
             self._arrived = np.zeros(agents.capacity, bool)
         arrived = self._arrived[: agents.count]
         max_turn = settings.turn_rate * settings.clamp_dt(dt)
-        steer(agents["position"], agents["heading"], agents["goal"], field.goals_xz, field.heading,
-              field.x0, field.z0, 1.0 / field.cell, settings.arrival, max_turn, arrived)
+        bad = steer(agents["position"], agents["heading"], agents["goal"], field.goals_xz, field.heading,
+                    field.x0, field.z0, 1.0 / field.cell, settings.arrival, max_turn, arrived)
+        if bad:
+            goal = agents["goal"]
+            rows = np.flatnonzero((goal < 0) | (goal >= field.count))
+            raise InvalidValueError(f"agents {agents.ids_of(rows[:5]).tolist()} have goals "
+                                    f"{goal[rows[:5]].tolist()} outside 0..{field.count - 1} ({len(rows)} in all)")
         rows = np.flatnonzero(arrived)
         if rows.size and field.count > 1:
             goal = agents["goal"]

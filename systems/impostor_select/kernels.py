@@ -43,7 +43,10 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
         if not visible:
             kind[r] = CULLED
             continue
-        choice[r] = int(np.float64(anim_phase[r]) * keyframes) % keyframes
+        phase = np.float64(anim_phase[r])
+        if not (phase >= 0.0 and phase < 1.0):  # NaN or out of range: keyframe 0, never int() of NaN
+            phase = 0.0
+        choice[r] = min(int(phase * keyframes), keyframes - 1)
         d2 = x * x + y * y + z * z
         if d2 < activation * activation:
             kind[r] = POLYGON

@@ -13,7 +13,9 @@ def select(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, 
     rel = position.astype(np.float64) - eye
     rel[:, 1] += centre_y
     visible = ((rel @ planes[:, :3].T + planes[:, 3]) >= -radius).all(axis=1)
-    frame = (anim_phase.astype(np.float64) * keyframes).astype(np.int64) % keyframes
+    phase = anim_phase.astype(np.float64)
+    phase = np.where((phase >= 0.0) & (phase < 1.0), phase, 0.0)
+    frame = np.minimum((phase * keyframes).astype(np.int64), keyframes - 1)
     d2 = (rel ** 2).sum(axis=1)
     near = d2 < activation ** 2
     c, s = np.cos(heading.astype(np.float64)), np.sin(heading.astype(np.float64))

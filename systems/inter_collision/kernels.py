@@ -7,18 +7,15 @@ import math
 import numba as nb
 import numpy as np
 
-from engine.city.heightmap import height_at
+from engine.city.heightmap import clamped_index, height_at
 
 
 @nb.njit(cache=True, inline="always")
 def _cell(gx0, gz0, inv, nz, nx, x, z):
     fi, fj = (z - gz0) * inv, (x - gx0) * inv
-    if not (fi >= 0.0 and fj >= 0.0):
+    if not (fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx):  # compared as floats: int() of inf or 1e19 overflows
         return -1, -1
-    i, j = int(fi), int(fj)
-    if i >= nz or j >= nx:
-        return -1, -1
-    return i, j
+    return int(fi), int(fj)
 
 
 @nb.njit(cache=True)
@@ -49,8 +46,8 @@ def register(position, grid, held, gx0, gz0, inv, inv_tile, ntz, ntx, order, sta
         if i >= 0 and grid[i, j] == -1:
             grid[i, j] = r
             held[r] = i * nx + j
-        ti = min(max(int((z - gz0) * inv_tile), 0), ntz - 1)
-        tj = min(max(int((x - gx0) * inv_tile), 0), ntx - 1)
+        ti = clamped_index((z - gz0) * inv_tile, ntz)
+        tj = clamped_index((x - gx0) * inv_tile, ntx)
         keys[r] = ((ti % 2) * 2 + tj % 2) * tiles + ti * ntx + tj
         starts[keys[r] + 1] += 1
     for k in range(1, starts.shape[0]):
