@@ -1,6 +1,7 @@
 """Throng engine core: agent store, world, systems, phases, plugins."""
 
 from engine.errors import (
+    AssetWarning,
     EngineError,
     InvalidValueError,
     MissingResourceError,
@@ -20,6 +21,7 @@ from engine.timing import format_timings
 from engine.world import Plugin, World
 
 __all__ = [
+    "AssetWarning",
     "AgentStore",
     "EngineError",
     "InvalidValueError",

@@ -30,6 +30,10 @@ class ScheduleError(EngineError):
     """Systems that cannot be ordered or declared inconsistently."""
 
 
+class AssetWarning(UserWarning):
+    """A character or city file that loads but looks wrong (axis, facing, missing material)."""
+
+
 class ScheduleWarning(UserWarning):
     """An optional ordering target that is not in the world (the edge is dropped)."""
 

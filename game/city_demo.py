@@ -23,6 +23,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from engine import EngineError  # noqa: E402
+from engine.character.spec import CharacterOptions  # noqa: E402
 from engine.timing import format_timings  # noqa: E402
 from game.options import parse_args  # noqa: E402
 from game.scene import SceneOptions, build_scene  # noqa: E402
@@ -30,10 +31,13 @@ from game.scene import SceneOptions, build_scene  # noqa: E402
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv, __doc__.splitlines()[0], __doc__)
-    options = SceneOptions(agents=args.agents, seed=args.seed, width=args.width, height=args.height,
-                           character=args.character, city=Path(args.city) if args.city else None,
-                           plugins=list(args.plugin), keyframes=args.keyframes, activation=args.activation)
     try:
+        options = SceneOptions(agents=args.agents, seed=args.seed, width=args.width, height=args.height,
+                               character=args.character, city=Path(args.city) if args.city else None,
+                               character_options=CharacterOptions(up=args.character_up, yaw=args.character_yaw,
+                                                                  height=args.character_height),
+                               city_up=args.city_up, plugins=list(args.plugin), keyframes=args.keyframes,
+                               activation=args.activation)
         if not args.headless:
             from game.window import display_available, run_window
 

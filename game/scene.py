@@ -17,11 +17,13 @@ from pathlib import Path
 import moderngl
 
 from engine import InvalidValueError, World, load_plugin
-from engine.character import load_template
+from engine.character.spec import CharacterOptions
+from engine.character.template import load_template
 from engine.city.model import load_city
 from engine.city.procedural import make_city
 from engine.impostor.baker import BakeParams
 from engine.render.crowd import RenderSettings
+from systems.locomotion import Gait
 from systems.navigation import NavigationPlugin
 from systems.rendering import RenderPlugin
 
@@ -35,7 +37,9 @@ class SceneOptions:
     width: int = 1024
     height: int = 768
     character: str = "default"
+    character_options: CharacterOptions = field(default_factory=CharacterOptions)  # for every character
     city: Path | None = None
+    city_up: str = "y"
     plugins: list[str] = field(default_factory=list)
     keyframes: int | None = None
     activation: float = 12.0
@@ -83,22 +87,20 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
     check_memory(options.agents)
     world = World(seed=options.seed, capacity=max(options.agents, 1))
     if options.city:
-        city = load_city(options.city)
+        city = load_city(options.city, up=options.city_up)
     else:
         size = options.city_size or 240.0 * math.sqrt(max(options.agents, 10_000) / 10_000)
         city = make_city(seed=options.seed, size=size)
     navigation = NavigationPlugin(city=city)
     world.add_plugin(navigation)
-    model = load_template(options.character)
-    render = RenderPlugin(width=options.width, height=options.height, model=model,
+    model, db = load_template(options.character, options.character_options)
+    render = RenderPlugin(width=options.width, height=options.height, model=model, db=db,
                           bake=BakeParams(keyframes=options.keyframes),
                           settings=RenderSettings(activation=options.activation,
                                                   per_pixel_depth=options.per_pixel_depth),
                           ctx=ctx, framebuffer=framebuffer, progress=progress)
     world.add_plugin(render)
     if model.cycle_length > 0:
-        from systems.locomotion import Gait
-
         world.insert(Gait(model.cycle_length))
     for spec in options.plugins:
         world.add_plugin(load_plugin(spec))

@@ -95,8 +95,8 @@ def test_keyframe_folder_loads_in_name_order_and_normalises(tmp_path, suffix):
     write_keyframes(tmp_path, 3, suffix)
     model = load_character(tmp_path, height=1.8)
     assert model.keyframes == 3
-    first = model.vertices[0, :, 1]
-    assert first.max() - first.min() == pytest.approx(1.8, rel=1e-5), "the first keyframe sets the height"
+    tallest = model.vertices[-1, :, 1]
+    assert tallest.max() - tallest.min() == pytest.approx(1.8, rel=1e-5), "the tallest keyframe sets the height"
     assert model.vertices[..., 1].min() == pytest.approx(0.0, abs=1e-6), "the lowest point of the cycle is y = 0"
     spans = model.vertices[..., 1].max(axis=1)
     assert spans[0] < spans[1] < spans[2], "keyframes keep the file-name order"
@@ -153,10 +153,10 @@ def test_npz_with_face_regions_texture_and_z_up(tmp_path):
     model = load_character(path, up_axis="z", height=1.6)
     assert model.vertices.shape[1] == 3 * len(base.faces), "per-face regions split the vertices"
     assert model.region_names == ("left", "right")
-    first = model.vertices[0, :, 1]
-    assert first.max() - first.min() == pytest.approx(1.6, rel=1e-5), "z became up"
+    tallest = model.vertices[1, :, 1]
+    assert tallest.max() - tallest.min() == pytest.approx(1.6, rel=1e-5), "z became up; the tallest frame is 1.6 m"
     assert np.allclose(model.albedo, (0, 1, 0))
-    assert model.cycle_length == pytest.approx(0.5)
+    assert model.cycle_length == pytest.approx(0.5 / 1.01), "the cycle scales with the model"
 
 
 def test_npz_missing_arrays_and_bad_shapes(tmp_path):

@@ -128,7 +128,7 @@ def test_bad_city_inputs(tmp_path):
     feature = {"type": "Feature", "properties": {},
                "geometry": {"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 0]]]}}
     (tmp_path / "noh.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": [feature]}))
-    with pytest.raises(InvalidValueError, match="no 'height'"):
+    with pytest.raises(InvalidValueError, match="feature 0 has neither 'height' nor 'building:levels'"):
         load_city(tmp_path / "noh.geojson")
     np.savez(tmp_path / "bad.npz", rings=np.zeros((4, 2)), offsets=[0, 2, 4], heights=[1.0, 2.0])
     with pytest.raises(InvalidValueError, match="rings >= 3"):

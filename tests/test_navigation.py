@@ -349,7 +349,7 @@ def test_far_from_the_origin_gives_the_same_trajectories(tmp_path, small_city):
     runs = []
     for shift in (0.0, 100_000.0):
         path = tmp_path / f"city{int(shift)}.npz"
-        np.savez(path, rings=rings + shift, offsets=offsets, heights=small_city.heights)
+        np.savez(path, rings=rings + shift, offsets=offsets, heights=small_city.heights, axes="xz")  # scene x, z
         city = load_city(path, margin=8.0)
         world, _ = nav_world(city, 500, seed=3)
         for _ in range(200):

@@ -1,10 +1,15 @@
 """Bake an impostor database.
 
     python -m engine.bake default --out walker.impostors.npz
-    python -m engine.bake my_keyframes/ --out hero.npz --up z --height 1.8 --layout octahedral --octa 16
+    python -m engine.bake my_keyframes/ --out hero.npz --up z --yaw -90 --height 1.8 --layout octahedral --octa 16
+    python -m engine.bake "hero/:up=z,yaw=-90,scale=0.01" --out hero.npz
 
 INPUT is a folder of keyframe meshes, a character ``.npz``, or ``default``
-(the procedural walker; ``default:tall`` etc. for its variants).
+(the procedural walker; ``default:tall`` etc. for its variants). Options
+may follow the path (``PATH:up=z,yaw=-90``), come from the flags below, or
+from ``character.toml`` in the folder (``NAME.toml`` beside an .npz), in
+that order of precedence. The database written holds the source model too,
+so ``python game/city_demo.py --character hero.npz`` runs a crowd from it.
 """
 
 from __future__ import annotations
@@ -15,9 +20,10 @@ import sys
 import time
 from pathlib import Path
 
-from engine.character import load_template
 from engine.character.procedural import VARIANTS
-from engine.errors import EngineError
+from engine.character.spec import CharacterOptions
+from engine.character.template import load_template
+from engine.errors import EngineError, InvalidValueError
 from engine.impostor.baker import BakeParams, bake
 from engine.impostor.layouts import LatLongLayout, OctahedralLayout
 from engine.impostor.plane import PLANES
@@ -38,8 +44,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--plane", choices=PLANES, default="displaced", help="impostor plane (default displaced)")
     parser.add_argument("--mirror", action="store_true", help="store one of each mirror pair of samples")
     parser.add_argument("--page-size", type=int, default=4096, help="maximum atlas page edge (default 4096)")
-    parser.add_argument("--up", choices=("x", "y", "z"), default="y", help="up axis of loaded meshes")
-    parser.add_argument("--height", type=float, default=1.75, help="scale loaded meshes to this height, m")
+    parser.add_argument("--up", choices=("x", "y", "z"), help="up axis of loaded meshes (default y)")
+    parser.add_argument("--yaw", type=float, help="turn loaded meshes about up by this many degrees to face +Z")
+    parser.add_argument("--height", type=float, help="height of the tallest keyframe, m (default 1.75)")
+    parser.add_argument("--scale", type=float, help="multiply loaded meshes by this instead (0.01 for cm)")
+    parser.add_argument("--cycle-length", type=float, help="metres walked per animation cycle")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
 
@@ -48,7 +57,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     started = time.perf_counter()
     try:
-        model = load_template(args.input, args.up, args.height)
+        given = CharacterOptions(up=args.up, yaw=args.yaw, height=args.height, scale=args.scale,
+                                 cycle_length=args.cycle_length)
+        model, baked = load_template(args.input, given)
+        if baked is not None:
+            raise InvalidValueError(f"{args.input!r} is already a baked database; give its source model")
         if args.layout == "latlong":
             layout = LatLongLayout(args.azimuths, args.elevations)
         else:

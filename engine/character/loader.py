@@ -9,45 +9,81 @@ vertex colours are sampled into the per-vertex albedo.
 with ``texture`` (H, W, 3 or 4) uint8, or ``albedo`` (V, 3) in [0, 1];
 optional ``region`` per vertex (V,) or per face (T,) (per-face regions
 split the vertices so each face owns its corners), ``region_names``,
-``cycle_length`` (m per animation cycle).
+``cycle_length`` (m per animation cycle) or ``fps`` (keyframes per second:
+the cycle is then taken as ``NOMINAL_SPEED`` m/s times its duration).
 
 Then the mesh is turned so ``up_axis`` becomes +Y, rotated by ``yaw_deg``
-about +Y (the character should face +Z), scaled to ``height`` metres (or by
-``scale``), and moved so its feet touch y = 0 with its vertical axis at
-x = z = 0. Bad input raises :class:`InvalidValueError` naming the file.
+about +Y (the character should face +Z), scaled so its tallest keyframe is
+``height`` metres (or by ``scale``), and moved so its feet touch y = 0 with
+its vertical axis at x = z = 0. Bad input raises :class:`InvalidValueError`
+naming the file. Input that loads but looks wrong gives an
+:class:`AssetWarning`: a model whose longest extent is not along its up
+axis (lying down), feet that swing sideways rather than along the facing
+direction (facing +-X: use a yaw), an OBJ whose material library or
+texture is missing, ``uv`` without a ``texture``.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from engine.character.model import CharacterModel
-from engine.errors import InvalidValueError
+from engine.errors import AssetWarning, InvalidValueError
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".off", ".stl")
+NOMINAL_SPEED = 1.3  # m/s: the walking speed a cycle given only in keyframes per second is taken at
 
 
 def load_character(path: str | os.PathLike, up_axis: str = "y", height: float | None = 1.75,
-                   scale: float | None = None, yaw_deg: float = 0.0) -> CharacterModel:
-    """Load a keyframe folder or ``.npz`` and normalise it (see the module docstring)."""
+                   scale: float | None = None, yaw_deg: float = 0.0,
+                   cycle_length: float | None = None) -> CharacterModel:
+    """Load a keyframe folder or ``.npz`` and normalise it (see the module docstring).
+
+    ``cycle_length`` (m, after scaling) overrides what the file says.
+    """
     source = Path(path)
     if source.is_dir():
         vertices, faces, albedo, region, names = _load_folder(source)
-        cycle = 0.0
+        cycle, in_file_units = 0.0, True
     elif source.suffix.lower() == ".npz" and source.is_file():
-        vertices, faces, albedo, region, names, cycle = _load_npz(source)
+        vertices, faces, albedo, region, names, cycle, in_file_units = _load_npz(source)
     elif not source.exists():
         raise InvalidValueError(f"character {str(source)!r} does not exist")
     else:
         raise InvalidValueError(f"character {str(source)!r} is neither a folder of keyframe meshes nor an .npz file")
     vertices = _orient(vertices, up_axis, yaw_deg, str(source))
     vertices, factor = _normalise(vertices, height, scale, str(source))
-    return CharacterModel(vertices, faces, albedo, region, names, cycle * factor, name=source.stem or source.name)
+    _warn_if_oriented_wrongly(vertices, str(source))
+    if cycle_length is not None:
+        cycle = float(cycle_length)
+    elif in_file_units:
+        cycle *= factor
+    return CharacterModel(vertices, faces, albedo, region, names, cycle, name=source.stem or source.name)
+
+
+def _warn_if_oriented_wrongly(vertices: np.ndarray, name: str) -> None:
+    """AssetWarning when the model lies down, or its feet swing along x instead of z (see the module docstring)."""
+    extent = vertices.reshape(-1, 3).max(axis=0) - vertices.reshape(-1, 3).min(axis=0)
+    if extent[1] < max(extent[0], extent[2]):
+        axis = "xz"[int(extent[2] > extent[0])]
+        warnings.warn(f"character {name!r} is longest along {axis} ({extent[[0, 2]].max():.2f} m) but only "
+                      f"{extent[1]:.2f} m tall: is its up axis right (option up=...)?", AssetWarning, stacklevel=3)
+        return
+    if vertices.shape[0] < 2:
+        return
+    low = vertices[0, :, 1] <= vertices[0, :, 1].min() + 0.15 * max(extent[1], 1e-9)  # feet and ankles
+    swing = vertices[:, low][:, :, [0, 2]] - vertices[:, low][:, :, [0, 2]].mean(axis=0)
+    spread = np.abs(swing).reshape(-1, 2).mean(axis=0)
+    if spread[0] > 2.0 * spread[1] and spread[0] > 1e-3 * extent[1]:
+        warnings.warn(f"character {name!r}: its feet swing along x ({spread[0]:.3f} m) more than along z "
+                      f"({spread[1]:.3f} m), so it seems to face +-X; the engine expects +Z (option yaw=90 or "
+                      f"yaw=-90)", AssetWarning, stacklevel=3)
 
 
 def _load_folder(folder: Path):
@@ -75,6 +111,8 @@ def _load_folder(folder: Path):
 
 
 def _read_mesh_parts(file: Path) -> list[trimesh.Trimesh]:
+    if file.suffix.lower() == ".obj":
+        _check_material_libraries(file)
     try:
         loaded = trimesh.load(str(file), process=False, maintain_order=True)
     except Exception as exc:  # trimesh raises many types for unreadable files
@@ -91,11 +129,39 @@ def _read_mesh_parts(file: Path) -> list[trimesh.Trimesh]:
     return parts
 
 
+def _check_material_libraries(file: Path) -> None:
+    """AssetWarning for ``mtllib`` files and ``map_Kd`` textures an OBJ names but that are not there."""
+    try:
+        lines = file.read_text(errors="replace").splitlines()
+    except OSError:
+        return
+    for line in lines:
+        if line.startswith("mtllib "):
+            library = file.parent / line.split(None, 1)[1].strip()
+            if not library.is_file():
+                warnings.warn(f"{str(file)!r} names the material library {library.name!r}, which is missing: "
+                              f"its colours will be white", AssetWarning, stacklevel=4)
+                continue
+            for entry in library.read_text(errors="replace").splitlines():
+                if entry.strip().startswith("map_Kd "):
+                    texture = library.parent / entry.strip().split(None, 1)[1].strip()
+                    if not texture.is_file():
+                        warnings.warn(f"material library {str(library)!r} names the texture {texture.name!r}, "
+                                      f"which is missing: its material colour is used", AssetWarning, stacklevel=4)
+
+
 def _vertex_colours(mesh: trimesh.Trimesh) -> np.ndarray:
     """Albedo (V, 3) in [0, 1]: texture or material colour sampled per vertex, vertex or face colours, else white."""
     visual, n = mesh.visual, len(mesh.vertices)
     if visual.kind == "texture":
-        colours = visual.to_color().vertex_colors
+        try:
+            colours = visual.to_color().vertex_colors
+        except Exception:  # trimesh fails on a material whose texture is missing: use its flat colour
+            material = getattr(visual, "material", None)
+            main = getattr(material, "main_color", None)
+            if main is None:
+                return np.ones((n, 3))
+            colours = np.tile(np.asarray(main, np.float64)[:3], (n, 1))
     elif visual.kind == "vertex":
         colours = visual.vertex_colors
     elif visual.kind == "face":  # average the colours of the faces around each vertex
@@ -140,6 +206,10 @@ def _load_npz(file: Path):
         albedo = np.asarray(arrays["albedo"], np.float64)
     elif "uv" in arrays and "texture" in arrays:
         albedo = _sample_texture(np.asarray(arrays["uv"], np.float64), np.asarray(arrays["texture"]), str(file))
+    elif "uv" in arrays or "texture" in arrays:
+        have, lack = ("uv", "texture") if "uv" in arrays else ("texture", "uv")
+        warnings.warn(f"character {str(file)!r} has {have!r} but no {lack!r}: its albedo is white",
+                      AssetWarning, stacklevel=3)
     region = np.asarray(arrays.get("region", np.zeros(n_vertices, np.int64)))
     if region.ndim != 1 or region.dtype.kind not in "iu" or len(region) not in (n_vertices, len(faces)):
         raise InvalidValueError(f"character {str(file)!r}: region must be integers per vertex ({n_vertices}) "
@@ -152,8 +222,17 @@ def _load_npz(file: Path):
     count = int(region.max()) + 1 if len(region) else 1
     names = tuple(str(n) for n in arrays["region_names"]) if "region_names" in arrays else tuple(
         f"region{i}" for i in range(count))
-    cycle = float(arrays["cycle_length"]) if "cycle_length" in arrays else 0.0
-    return vertices, faces, albedo, region, names, cycle
+    cycle, in_file_units = 0.0, True
+    if "cycle_length" in arrays:
+        cycle = float(arrays["cycle_length"])
+    elif "fps" in arrays:
+        fps = float(arrays["fps"])
+        if not (math.isfinite(fps) and fps > 0):
+            raise InvalidValueError(f"character {str(file)!r}: fps must be a positive number, got {fps!r}")
+        cycle, in_file_units = NOMINAL_SPEED * vertices.shape[0] / fps, False  # already metres
+    if not (math.isfinite(cycle) and cycle >= 0):
+        raise InvalidValueError(f"character {str(file)!r}: cycle_length must be finite and >= 0, got {cycle!r}")
+    return vertices, faces, albedo, region, names, cycle, in_file_units
 
 
 def _sample_texture(uv: np.ndarray, texture: np.ndarray, name: str) -> np.ndarray:
@@ -191,7 +270,7 @@ def _orient(vertices: np.ndarray, up_axis: str, yaw_deg: float, name: str) -> np
 
 
 def _normalise(vertices: np.ndarray, height: float | None, scale: float | None, name: str) -> tuple[np.ndarray, float]:
-    span = vertices[0, :, 1].max() - vertices[0, :, 1].min()
+    span = float((vertices[:, :, 1].max(axis=1) - vertices[:, :, 1].min(axis=1)).max())  # the tallest keyframe
     if scale is not None and height is not None:
         raise InvalidValueError("give either height or scale, not both")
     if scale is not None:

@@ -5,10 +5,21 @@ Coordinates are local to the city (right-handed, Y up, metres); ``origin``
 city 100 km from its source's origin is simulated near zero and with the
 same float32 precision as one at the origin.
 
-Loaders: a mesh (OBJ, GLB, ... through trimesh); GeoJSON polygons with a
-``height`` property (metres; an optional ``base`` too); an ``.npz`` with
-``rings`` (m, 2) xz vertices, ``offsets`` (k + 1,) start of each ring, and
-``heights`` (k,). GeoJSON x/y map to our x/-z (north is -Z).
+Loaders:
+
+- a mesh (OBJ, GLB, ... through trimesh), with ``up`` naming its up axis
+  (``"z"`` for most GIS and CAD exports); a mesh taller than it is wide or
+  deep gives an AssetWarning (a city on its side);
+- GeoJSON polygons (OpenStreetMap exports included) whose height comes from
+  ``height`` (a number, or a string with a unit: ``"12"``, ``"12 m"``,
+  ``"40 ft"``, ``"40'"``) or else ``building:levels`` times
+  ``METRES_PER_LEVEL`` (3 m, stated); a feature with neither, or with an
+  unreadable value, is an error naming the feature;
+- an ``.npz`` with ``rings`` (m, 2) map vertices, ``offsets`` (k + 1,) the
+  start of each ring, ``heights`` (k,), and optionally ``axes``: ``"xy"``
+  (the default: map x/y as in GeoJSON) or ``"xz"`` (already scene x/z).
+
+Map x/y (GeoJSON, and ``.npz`` by default) become our x/-z: north is -Z.
 """
 
 from __future__ import annotations
@@ -16,13 +27,15 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from engine.errors import InvalidValueError
+from engine.errors import AssetWarning, InvalidValueError
 
 
 @dataclass
@@ -154,11 +167,21 @@ def _recentred(footprints: list[np.ndarray], heights, name: str, margin: float =
     return City(local, heights, [-half[0], -half[1], half[0], half[1]], [centre[0], 0.0, centre[1]], name=name)
 
 
-def load_city(path: str | os.PathLike, margin: float = 10.0) -> City:
+METRES_PER_LEVEL = 3.0
+NPZ_KEYS = ("rings", "offsets", "heights")
+_UNITS = {"": 1.0, "m": 1.0, "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0,
+          "ft": 0.3048, "feet": 0.3048, "foot": 0.3048, "'": 0.3048}
+_UP_TURNS = {"y": np.eye(3), "z": np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]]),
+             "x": np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]])}
+
+
+def load_city(path: str | os.PathLike, margin: float = 10.0, up: str = "y") -> City:
     """Load a city mesh, GeoJSON footprints or an ``.npz`` of rings (see the module docstring)."""
     source = Path(path)
     if not source.is_file():
         raise InvalidValueError(f"city {str(source)!r} does not exist")
+    if up not in _UP_TURNS:
+        raise InvalidValueError(f"city up axis must be one of {sorted(_UP_TURNS)}, got {up!r}")
     suffix = source.suffix.lower()
     if suffix in (".geojson", ".json"):
         return _load_geojson(source, margin)
@@ -173,7 +196,12 @@ def load_city(path: str | os.PathLike, margin: float = 10.0) -> City:
     v = np.asarray(loaded.vertices, np.float64)
     if not np.isfinite(v).all():
         raise InvalidValueError(f"city mesh {str(source)!r} has NaN or infinite vertices")
+    v = v @ _UP_TURNS[up].T
     lo, hi = v.min(axis=0), v.max(axis=0)
+    extent = hi - lo
+    if extent[1] > min(extent[0], extent[2]):  # a city is wider and deeper than it is tall
+        warnings.warn(f"city mesh {str(source)!r} is {extent[1]:.0f} m tall but {extent[0]:.0f} x {extent[2]:.0f} m "
+                      f"across: is its up axis right (--city-up)?", AssetWarning, stacklevel=2)
     centre = np.array([0.5 * (lo[0] + hi[0]), lo[1], 0.5 * (lo[2] + hi[2])])
     mesh = trimesh.Trimesh(v - centre, np.asarray(loaded.faces), process=False)
     half = 0.5 * (hi - lo)
@@ -192,9 +220,7 @@ def _load_geojson(source: Path, margin: float) -> City:
         props = feature.get("properties") or {}
         if geometry.get("type") not in ("Polygon", "MultiPolygon"):
             continue
-        if "height" not in props:
-            raise InvalidValueError(f"city {str(source)!r}: feature {i} has no 'height' property")
-        height = float(props["height"])
+        height = _feature_height(props, f"city {str(source)!r}: feature {i}{_feature_name(feature, props)}")
         polygons = geometry["coordinates"] if geometry["type"] == "MultiPolygon" else [geometry["coordinates"]]
         for polygon in polygons:
             outer = np.asarray(polygon[0], np.float64)[:, :2]
@@ -205,14 +231,62 @@ def _load_geojson(source: Path, margin: float) -> City:
     return _recentred(rings, heights, source.stem, margin)
 
 
+def _feature_name(feature: dict, props: dict) -> str:
+    name = props.get("name") or feature.get("id") or props.get("@id")
+    return f" ({name})" if name else ""
+
+
+def _feature_height(props: dict, where: str) -> float:
+    """Height (m) of a footprint from ``height`` or ``building:levels`` (see the module docstring)."""
+    raw = props.get("height")
+    if raw is not None:
+        if isinstance(raw, bool):
+            raise InvalidValueError(f"{where}: height {raw!r} is not a length")
+        if isinstance(raw, (int, float)):
+            value = float(raw)
+        else:
+            match = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([a-zA-Z']*)\s*", str(raw))
+            if match is None or match.group(2).lower() not in _UNITS:
+                raise InvalidValueError(f"{where}: height {raw!r} is not a number with a unit (m, ft)")
+            value = float(match.group(1)) * _UNITS[match.group(2).lower()]
+        if not (math.isfinite(value) and value > 0):
+            raise InvalidValueError(f"{where}: height {raw!r} must be a positive length")
+        return value
+    levels = props.get("building:levels")
+    if levels is not None:
+        try:
+            count = float(str(levels).strip())
+        except ValueError:
+            raise InvalidValueError(f"{where}: building:levels {levels!r} is not a number") from None
+        if not (math.isfinite(count) and count > 0):
+            raise InvalidValueError(f"{where}: building:levels {levels!r} must be positive")
+        return count * METRES_PER_LEVEL
+    raise InvalidValueError(f"{where} has neither 'height' nor 'building:levels'")
+
+
 def _load_npz(source: Path, margin: float) -> City:
     try:
         with np.load(source, allow_pickle=False) as data:
-            rings, offsets, heights = data["rings"], data["offsets"], data["heights"]
-    except KeyError as exc:
-        raise InvalidValueError(f"city {str(source)!r} lacks the array {exc}") from None
+            files = set(getattr(data, "files", ()))
+            missing = [k for k in NPZ_KEYS if k not in files]
+            if missing:
+                raise InvalidValueError(f"city {str(source)!r} lacks {missing}: a city .npz holds rings (m, 2), "
+                                        f"offsets (k + 1,), heights (k,) and optionally axes ('xy' or 'xz')")
+            rings, offsets, heights = (np.asarray(data[k]) for k in NPZ_KEYS)
+            axes = str(data["axes"]) if "axes" in files else "xy"
+    except InvalidValueError:
+        raise
     except Exception as exc:  # zip and format errors
         raise InvalidValueError(f"cannot read city {str(source)!r}: {exc}") from None
+    if axes not in ("xy", "xz"):
+        raise InvalidValueError(f"city {str(source)!r}: axes must be 'xy' (map) or 'xz' (scene), got {axes!r}")
+    if rings.dtype.kind not in "iuf" or heights.dtype.kind not in "iuf" or offsets.dtype.kind not in "iu":
+        raise InvalidValueError(f"city {str(source)!r}: rings and heights must be numbers, offsets integers")
+    rings, heights = rings.astype(np.float64), heights.astype(np.float64)
+    if rings.ndim == 2 and rings.shape[1] == 2 and axes == "xy":
+        rings = np.c_[rings[:, 0], -rings[:, 1]]  # map north (+y) is our -Z, as in GeoJSON
+    if not (np.isfinite(rings).all() and np.isfinite(heights).all()):
+        raise InvalidValueError(f"city {str(source)!r}: rings and heights must be finite")
     offsets = np.asarray(offsets, np.int64)
     if rings.ndim != 2 or rings.shape[1] != 2 or offsets.ndim != 1 or len(offsets) != len(heights) + 1:
         raise InvalidValueError(f"city {str(source)!r}: need rings (m, 2), offsets (k + 1,), heights (k,)")

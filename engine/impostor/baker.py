@@ -247,7 +247,7 @@ def _assemble(model, layout, params, kept, source, mirrored, crops, centre, radi
         centre=np.asarray(centre, np.float64), radius=float(radius), region_names=model.region_names,
         cycle_length=model.cycle_length, albedo_pages=albedo_pages, normal_pages=normal_pages,
         page=page, rect=rect, uv=uv, corners=corners, normal=normal, plane_depth=plane_depth,
-        mirrored=mirrored, source=source,
+        mirrored=mirrored, source=source, model=model,
     )
     db.info.update(samples=n, stored=int(len(with_pixels)), pages=len(albedo_pages),
                    tight_bytes=db.tight_bytes, grid_bytes=db.grid_bytes, baker_version=BAKER_VERSION,

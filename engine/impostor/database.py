@@ -26,12 +26,25 @@ from pathlib import Path
 import numpy as np
 
 from engine.atomic import atomic_write
+from engine.character.model import CharacterModel
 from engine.errors import EngineError
 from engine.impostor.layouts import ViewLayout, layout_from_params
 
 FORMAT = "throng-impostors"
 VERSION = 1
 RECORD_ARRAYS = ("page", "rect", "uv", "corners", "normal", "plane_depth", "mirrored", "source")
+MODEL_ARRAYS = ("vertices", "faces", "albedo", "region")  # the source model's, stored as model_<name>
+
+
+def is_database(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is an .npz that holds an impostor database header (cheap: reads no page)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if not hasattr(data, "files") or "header" not in data.files:
+                return False
+            return json.loads(bytes(data["header"]).decode()).get("format") == FORMAT
+    except Exception:  # not an archive, damaged: not a database for this question
+        return False
 
 
 class DatabaseError(EngineError):
@@ -49,7 +62,9 @@ class ImpostorDatabase:
     signed distance of the plane from ``centre`` along the sampling
     direction, m; ``mirrored`` (N,) bool; ``source`` (N,) int32 record whose
     pixels are shown. Pages: ``albedo_pages`` and ``normal_pages``, lists of
-    (h, w, 4) uint8, row 0 at the bottom (GL order).
+    (h, w, 4) uint8, row 0 at the bottom (GL order). ``model``: the source
+    template, stored with the database so a baked file is enough to run a
+    crowd (polygons for near agents, impostors for the rest).
     """
 
     layout: ViewLayout
@@ -70,6 +85,7 @@ class ImpostorDatabase:
     mirrored: np.ndarray
     source: np.ndarray
     info: dict = field(default_factory=dict)
+    model: CharacterModel | None = None  # the source model, so near agents can be drawn as polygons
 
     def __post_init__(self) -> None:
         self.validate()
@@ -139,6 +155,9 @@ class ImpostorDatabase:
              and 1 <= len(self.region_names) <= 255, "region_names must be 1..255 strings")
         need(isinstance(self.cycle_length, float) and np.isfinite(self.cycle_length) and self.cycle_length >= 0,
              f"cycle_length {self.cycle_length!r} must be finite and >= 0")
+        if self.model is not None:
+            need(isinstance(self.model, CharacterModel), "model must be a CharacterModel")
+            need(max(kept) < self.model.keyframes, f"kept keyframes {kept} exceed the model's {self.model.keyframes}")
 
     def record(self, keyframe: int, view: int) -> int:
         """Record index of (keyframe, view sample)."""
@@ -168,6 +187,9 @@ class ImpostorDatabase:
         arrays["centre"] = np.asarray(self.centre, np.float64)
         for i, (a, n) in enumerate(zip(self.albedo_pages, self.normal_pages)):
             arrays[f"albedo_{i}"], arrays[f"normal_{i}"] = a, n
+        if self.model is not None:
+            for key in MODEL_ARRAYS:
+                arrays[f"model_{key}"] = getattr(self.model, key)
         header = {
             "format": FORMAT,
             "version": VERSION,
@@ -179,6 +201,9 @@ class ImpostorDatabase:
             "region_names": list(self.region_names),
             "cycle_length": float(self.cycle_length),
             "info": self.info,
+            "model": None if self.model is None else {"name": self.model.name,
+                                                      "region_names": list(self.model.region_names),
+                                                      "cycle_length": float(self.model.cycle_length)},
             "checksums": {k: _checksum(v) for k, v in sorted(arrays.items())},
         }
         arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
@@ -248,6 +273,14 @@ class ImpostorDatabase:
             layout = layout_from_params(header["layout"])
         except EngineError as exc:
             raise DatabaseError(f"impostor database {name!r}: {exc}") from None
+        model, about = None, header.get("model")
+        if about is not None:
+            try:
+                model = CharacterModel(*(arrays[f"model_{key}"] for key in MODEL_ARRAYS),
+                                       region_names=tuple(about["region_names"]),
+                                       cycle_length=float(about["cycle_length"]), name=str(about["name"]))
+            except (EngineError, KeyError, TypeError, ValueError) as exc:
+                raise DatabaseError(f"impostor database {name!r}: its stored source model is unusable: {exc}") from None
         return cls(
             layout=layout,
             keyframes=keyframes,
@@ -259,6 +292,7 @@ class ImpostorDatabase:
             albedo_pages=[arrays[f"albedo_{i}"] for i in range(pages)],
             normal_pages=[arrays[f"normal_{i}"] for i in range(pages)],
             info=header.get("info", {}),
+            model=model,
             **{k: arrays[k] for k in RECORD_ARRAYS},
         )
 
