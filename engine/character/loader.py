@@ -126,6 +126,13 @@ def _read_mesh_parts(file: Path) -> list[trimesh.Trimesh]:
     parts = [p for p in parts if len(p.faces)]
     if not parts:
         raise InvalidValueError(f"mesh {str(file)!r} has no triangles")
+    for p in parts:
+        v, f = np.asarray(p.vertices), np.asarray(p.faces)
+        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+            raise InvalidValueError(f"mesh {str(file)!r} has vertices {v.shape} and faces {f.shape}, "
+                                    f"not (V, 3) and (T, 3)")
+        if f.min() < 0 or f.max() >= len(v):
+            raise InvalidValueError(f"mesh {str(file)!r} has faces that index missing vertices")
     return parts
 
 

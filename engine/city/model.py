@@ -212,23 +212,48 @@ def _load_geojson(source: Path, margin: float) -> City:
     try:
         data = json.loads(source.read_text())
         features = data["features"] if data.get("type") == "FeatureCollection" else [data]
+        if not isinstance(features, list):
+            raise ValueError("'features' is not a list")
     except (ValueError, KeyError, AttributeError, UnicodeDecodeError) as exc:
         raise InvalidValueError(f"city {str(source)!r} is not GeoJSON: {exc}") from None
     rings, heights = [], []
     for i, feature in enumerate(features):
+        if not isinstance(feature, dict):
+            raise InvalidValueError(f"city {str(source)!r}: feature {i} is not a GeoJSON object")
         geometry = feature.get("geometry") or {}
         props = feature.get("properties") or {}
+        if not isinstance(geometry, dict) or not isinstance(props, dict):
+            raise InvalidValueError(f"city {str(source)!r}: feature {i} has a malformed geometry or properties")
         if geometry.get("type") not in ("Polygon", "MultiPolygon"):
             continue
-        height = _feature_height(props, f"city {str(source)!r}: feature {i}{_feature_name(feature, props)}")
-        polygons = geometry["coordinates"] if geometry["type"] == "MultiPolygon" else [geometry["coordinates"]]
+        where = f"city {str(source)!r}: feature {i}{_feature_name(feature, props)}"
+        height = _feature_height(props, where)
+        coordinates = geometry.get("coordinates")
+        polygons = coordinates if geometry["type"] == "MultiPolygon" else [coordinates]
+        if not isinstance(polygons, list):
+            raise InvalidValueError(f"{where}: coordinates are not a list of polygons")
         for polygon in polygons:
-            outer = np.asarray(polygon[0], np.float64)[:, :2]
-            if len(outer) > 3 and np.allclose(outer[0], outer[-1]):
-                outer = outer[:-1]
+            outer = _outer_ring(polygon, where)
             rings.append(np.c_[outer[:, 0], -outer[:, 1]])  # GeoJSON north (+y) is our -Z
             heights.append(height)
     return _recentred(rings, heights, source.stem, margin)
+
+
+def _outer_ring(polygon: object, where: str) -> np.ndarray:
+    """The outer ring (k >= 3, 2) of a GeoJSON polygon's coordinates, closing point dropped."""
+    try:
+        outer = np.asarray(polygon[0], np.float64)
+    except (TypeError, ValueError, IndexError, KeyError):
+        raise InvalidValueError(f"{where}: a polygon's outer ring is not a list of [x, y] points") from None
+    if outer.ndim != 2 or outer.shape[1] < 2 or not np.isfinite(outer[:, :2]).all():
+        raise InvalidValueError(f"{where}: a polygon's outer ring must be finite [x, y] points, got shape "
+                                f"{outer.shape}")
+    outer = outer[:, :2]
+    if len(outer) > 3 and np.allclose(outer[0], outer[-1]):
+        outer = outer[:-1]
+    if len(outer) < 3:
+        raise InvalidValueError(f"{where}: a polygon needs at least 3 distinct points, got {len(outer)}")
+    return outer
 
 
 def _feature_name(feature: dict, props: dict) -> str:

@@ -39,10 +39,11 @@ MODEL_ARRAYS = ("vertices", "faces", "albedo", "region")  # the source model's, 
 def is_database(path: str | os.PathLike) -> bool:
     """Whether ``path`` is an .npz that holds an impostor database header (cheap: reads no page)."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if not hasattr(data, "files") or "header" not in data.files:
-                return False
-            return json.loads(bytes(data["header"]).decode()).get("format") == FORMAT
+        data = np.load(path, allow_pickle=False)
+        if isinstance(data, np.ndarray):
+            return False
+        with data:
+            return "header" in data.files and json.loads(bytes(data["header"]).decode()).get("format") == FORMAT
     except Exception:  # not an archive, damaged: not a database for this question
         return False
 
@@ -230,9 +231,10 @@ class ImpostorDatabase:
     @classmethod
     def _load(cls, name: str) -> ImpostorDatabase:
         try:
-            with np.load(name, allow_pickle=False) as data:
-                if not hasattr(data, "files"):
-                    raise DatabaseError(f"impostor database {name!r} is a single array, not an .npz archive")
+            data = np.load(name, allow_pickle=False)
+            if isinstance(data, np.ndarray):  # an .npy under another name
+                raise DatabaseError(f"impostor database {name!r} is a single array, not an .npz archive")
+            with data:
                 arrays = {k: data[k] for k in data.files}
         except (zipfile.BadZipFile, OSError, ValueError, EOFError, zipfile.LargeZipFile) as exc:
             raise DatabaseError(f"impostor database {name!r} is truncated or not an .npz file: {exc}") from None
