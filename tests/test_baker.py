@@ -189,3 +189,32 @@ def test_mirrored_records_show_the_mirror_image(walker, layout):
 def test_mirroring_needs_even_keyframes(walker):
     with pytest.raises(InvalidValueError, match="even number of keyframes"):
         bake(walker, LatLongLayout(8, 2), BakeParams(image_size=32, keyframes=3, mirror=True), progress=False)
+
+
+@pytest.mark.parametrize("plane", ["pca", "origin"])
+def test_every_plane_reproduces_the_polygons_from_its_own_view(walker, plane):
+    """From a sample's own view every plane must match the bake (a bookkeeping check, not accuracy).
+
+    Tilted PCA quads need the projective uv: drawn with affine uv they scored a median 22.9 dB and a
+    worst 10.6 dB here before the fix.
+    """
+    db = bake(walker, LatLongLayout(16, 4), BakeParams(image_size=96, keyframes=2, plane=plane), progress=False)
+    tilt = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", db.normal,
+                                                  db.layout.decode(np.arange(db.count) % db.layout.count)), -1, 1)))
+    acc = AccuracyRenderer(walker, db)
+    try:
+        values = []
+        for view in (0, 5, 13, 21, 40, 63):
+            camera = ViewCamera.like_bake(db, db.layout.decode([view])[0])  # its roll is the encoded sample's
+            values.append(acc.compare(0, camera, db.record(0, int(db.layout.encode(camera.direction)[0])))[0])
+    finally:
+        acc.release()
+    if plane == "pca":
+        assert tilt.max() > 20.0, "the PCA planes are tilted (the case the projective mapping exists for)"
+    assert min(values) >= 40.0, values
+
+
+def test_the_origin_plane_passes_through_the_template_centre(walker):
+    db = bake(walker, LatLongLayout(16, 4), BakeParams(image_size=64, keyframes=2, plane="origin"), progress=False)
+    assert np.abs(db.plane_depth[db.page >= 0]).max() < 1e-6, "signed distance of each plane from the centre"
+    assert db.centre[1] > 0.5, "the centre is at mid-height, not at the feet"

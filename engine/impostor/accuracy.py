@@ -28,10 +28,10 @@ QUAD_VERTEX = """
 #version 330
 uniform mat4 mvp;
 in vec3 in_position;
-in vec2 in_uv;
-out vec2 v_uv;
+in vec3 in_uvz;  // (u z, v z, z): projective uv on a tilted quad (z: corner depth from the bake eye)
+out vec3 v_uvz;
 void main() {
-    v_uv = in_uv;
+    v_uvz = in_uvz;
     gl_Position = mvp * vec4(in_position, 1.0);
 }
 """
@@ -41,14 +41,15 @@ QUAD_FRAGMENT = """
 uniform sampler2D albedo_page;
 uniform sampler2D normal_page;
 uniform bool mirrored;  // a mirrored record shows pixels baked for the mirror image: flip normal x back
-in vec2 v_uv;
+in vec3 v_uvz;
 layout(location = 0) out vec4 out_albedo;
 layout(location = 1) out vec4 out_normal;
 void main() {
-    vec4 albedo = texture(albedo_page, v_uv);
+    vec2 uv = v_uvz.xy / v_uvz.z;
+    vec4 albedo = texture(albedo_page, uv);
     if (albedo.a == 0.0) discard;
     out_albedo = albedo;
-    vec4 normal = texture(normal_page, v_uv);
+    vec4 normal = texture(normal_page, uv);
     out_normal = mirrored ? vec4(1.0 - normal.r, normal.gba) : normal;
 }
 """
@@ -103,8 +104,9 @@ class AccuracyRenderer:
                 tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
                 textures.append(tex)
             self.pages.append(textures)
-        self.quad_vbo = self.ctx.buffer(reserve=4 * 5 * 4)
-        self.quad_vao = self.ctx.vertex_array(self.quad_program, [(self.quad_vbo, "3f 2f", "in_position", "in_uv")])
+        self.quad_vbo = self.ctx.buffer(reserve=4 * 6 * 4)
+        self.quad_vao = self.ctx.vertex_array(self.quad_program, [(self.quad_vbo, "3f 3f", "in_position", "in_uvz")])
+        self.depths = db.corner_depths()
         self._fbos: dict[int, moderngl.Framebuffer] = {}
 
     def _target(self, size: int) -> moderngl.Framebuffer:
@@ -131,7 +133,8 @@ class AccuracyRenderer:
         if page >= 0:
             u0, v0, u1, v1 = (float(c) for c in self.db.uv[record])
             uv = np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]], np.float32)
-            quad = np.concatenate([self.db.corners[record], uv], axis=1)[[0, 1, 3, 2]]
+            z = self.depths[record][:, None]
+            quad = np.concatenate([self.db.corners[record], uv * z, z], axis=1)[[0, 1, 3, 2]]
             self.quad_vbo.write(np.ascontiguousarray(quad, dtype=np.float32).tobytes())
             self.quad_program["mvp"].write(gl_bytes(camera.view_proj(self.db.radius)))
             self.pages[page][0].use(0)

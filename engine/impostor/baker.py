@@ -32,7 +32,7 @@ from engine.impostor.layouts import LatLongLayout, ViewLayout
 from engine.impostor.packing import pack_shelves
 from engine.impostor.plane import PLANES, cast_onto_plane, fit_plane
 
-BAKER_VERSION = 1
+BAKER_VERSION = 2  # 2: the origin plane passes through the template's centre
 TILE_TARGET = 2048  # framebuffer edge for one batch of tiles, pixels
 
 
@@ -105,13 +105,13 @@ def visible_points(cam: BakeCamera, depth: np.ndarray, mask: np.ndarray) -> np.n
     return unproject(cam, px + 0.5, py + 0.5, depth[py, px].astype(np.float64))
 
 
-def fit_quad(cam: BakeCamera, depth: np.ndarray, mask: np.ndarray, plane: str):
+def fit_quad(cam: BakeCamera, depth: np.ndarray, mask: np.ndarray, plane: str, centre: np.ndarray | None = None):
     """Crop (x, y, w, h), quad corners (4, 3), plane point (3,) and normal (3,) of one sample, or None if empty."""
     if not mask.any():
         return None
     rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
     x0, x1, y0, y1 = cols[0], cols[-1] + 1, rows[0], rows[-1] + 1
-    point, normal = fit_plane(visible_points(cam, depth, mask), cam.towards_eye, plane)
+    point, normal = fit_plane(visible_points(cam, depth, mask), cam.towards_eye, plane, centre)
     edges = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
     near = unproject(cam, edges[:, 0], edges[:, 1], np.zeros(4))
     corners = cast_onto_plane(cam.eye, near, point, normal)
@@ -185,7 +185,7 @@ def bake(model: CharacterModel, layout: ViewLayout | None = None, params: BakePa
                 row, col = divmod(slot, tiles)
                 window = np.s_[row * size:(row + 1) * size, col * size:(col + 1) * size]
                 a, n, d = albedo[window], normal[window], depth[window]
-                fitted = fit_quad(cameras[int(record) % layout.count], d, a[..., 3] > 0, params.plane)
+                fitted = fit_quad(cameras[int(record) % layout.count], d, a[..., 3] > 0, params.plane, centre)
                 if fitted is not None:
                     (x, y, w, h), corners, point, plane_normal = fitted
                     crops[int(record)] = (a[y:y + h, x:x + w].copy(), n[y:y + h, x:x + w].copy(), corners,

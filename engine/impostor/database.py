@@ -29,6 +29,7 @@ from engine.atomic import atomic_write
 from engine.character.model import CharacterModel
 from engine.errors import EngineError
 from engine.impostor.layouts import ViewLayout, layout_from_params
+from engine.impostor.plane import corner_depths
 
 FORMAT = "throng-impostors"
 VERSION = 1
@@ -174,6 +175,11 @@ class ImpostorDatabase:
         """Bytes of the same samples stored uncropped on a regular grid (both images)."""
         size = int(self.params["image_size"])
         return int(self.count * size * size * 4 * 2)
+
+    def corner_depths(self) -> np.ndarray:
+        """(N, 4) float32 depth of each corner from its bake eye over the bake distance (projective uv)."""
+        views = np.arange(self.count) % self.layout.count
+        return corner_depths(self.corners, self.layout.decode(views), self.centre, float(self.params["distance"]))
 
     def group_pages(self) -> list[list[int]]:
         """Pages touched by each texture group, in group order (0 = farthest agents)."""

@@ -28,7 +28,8 @@ from engine.render.lighting import Sunlight
 from engine.render.shader_library import ShaderHooks, build_program
 from engine.render.view import Camera
 
-SAMPLE_TEXELS = ("corner0", "corner1", "corner2", "corner3", "uv_rect", "normal_page", "mirrored_depth")
+SAMPLE_TEXELS = ("corner0", "corner1", "corner2", "corner3", "uv_rect", "normal_page", "mirrored_depth",
+                 "corner_depths")
 
 
 def sample_table(db: ImpostorDatabase) -> np.ndarray:
@@ -41,6 +42,7 @@ def sample_table(db: ImpostorDatabase) -> np.ndarray:
     table[:, 5, 3] = np.maximum(db.page, 0)
     table[:, 6, 0] = db.mirrored
     table[:, 6, 1] = db.plane_depth
+    table[:, 7] = db.corner_depths()  # projective uv on tilted (PCA) quads
     return table
 
 

@@ -13,7 +13,7 @@ uniform float template_radius;
 uniform bool orthographic;
 uniform vec3 view_forward;
 #generated instance_varyings
-in vec2 v_uv;
+in vec3 v_uvz;
 flat in ivec4 v_blend_records;
 flat in vec4 v_blend_weights;
 in vec3 v_position;
@@ -52,7 +52,11 @@ vec2 uv_on(int record) {
     vec2 st = vec2(dot(q, e1) / dot(e1, e1), dot(q, e3) / dot(e3, e3));
     if (any(lessThan(st, vec2(0.0))) || any(greaterThan(st, vec2(1.0)))) return vec2(-1.0);
     vec4 rect = texelFetch(samples, ivec2(4, record), 0);
-    return mix(rect.xy, rect.zw, st);
+    vec4 z = texelFetch(samples, ivec2(7, record), 0);  // corners 0 (u0 v0), 1 (u1 v0), 3 (u0 v1)
+    float zp = z.x + st.x * (z.y - z.x) + st.y * (z.w - z.x);  // depth is affine on the quad; uv z too
+    vec2 uvz = rect.xy * z.x + st.x * (vec2(rect.z, rect.y) * z.y - rect.xy * z.x)
+             + st.y * (vec2(rect.x, rect.w) * z.w - rect.xy * z.x);
+    return uvz / zp;
 }
 void main() {
     float towards_eye;
@@ -64,7 +68,7 @@ void main() {
             float w = v_blend_weights[k];
             if (w <= 0.0) continue;
             int record = v_blend_records[k];
-            vec2 uv = record == i_sample ? v_uv : uv_on(record);
+            vec2 uv = record == i_sample ? v_uvz.xy / v_uvz.z : uv_on(record);
             if (uv.x < 0.0) continue;
             float d;
             vec4 c = sample_colour(record, uv, d);
@@ -75,7 +79,7 @@ void main() {
         towards_eye = depth_sum / result.a;
         result = vec4(result.rgb / result.a, 1.0);
     } else {
-        result = sample_colour(i_sample, v_uv, towards_eye);
+        result = sample_colour(i_sample, v_uvz.xy / v_uvz.z, towards_eye);
         if (result.a == 0.0) discard;
     }
     colour = result;

@@ -2,14 +2,14 @@
 // Impostors: one instanced quad per agent; the quad comes from the sample table (turned by the heading),
 // it is not a camera-facing billboard.
 uniform mat4 view_proj;
-uniform sampler2D samples;  // per record: 4 corners, uv rect, (normal, page), (mirrored, depth)
+uniform sampler2D samples;  // per record: 4 corners, uv rect, (normal, page), (mirrored, depth), corner depths
 uniform bool blend;         // blended mode: the layout's neighbouring samples, weighted
 uniform int views;          // samples per keyframe
 uniform float centre_y;     // template centre above the feet, m
 uniform bool orthographic;
 uniform vec3 view_forward;  // the view's direction (orthographic views see every agent along it)
 #generated instance_inputs
-out vec2 v_uv;
+out vec3 v_uvz;             // (u z, v z, z), z the corner's depth from the bake eye: uv = xy / z (projective)
 flat out ivec4 v_blend_records;
 flat out vec4 v_blend_weights;
 out vec3 v_position;
@@ -30,7 +30,8 @@ void main() {
     int corner = gl_VertexID == 2 ? 3 : (gl_VertexID == 3 ? 2 : gl_VertexID);  // strip order 0 1 3 2
     vec3 local = texelFetch(samples, ivec2(corner, record), 0).xyz;
     vec4 rect = texelFetch(samples, ivec2(4, record), 0);
-    v_uv = vec2(corner == 1 || corner == 2 ? rect.z : rect.x, corner >= 2 ? rect.w : rect.y);
+    float z = texelFetch(samples, ivec2(7, record), 0)[corner];
+    v_uvz = vec3(vec2(corner == 1 || corner == 2 ? rect.z : rect.x, corner >= 2 ? rect.w : rect.y) * z, z);
     v_position = in_position + turn(local, in_heading);
     gl_Position = view_proj * vec4(v_position, 1.0);
 #hook vertex_end
