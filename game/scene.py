@@ -42,6 +42,7 @@ class SceneOptions:
     city_up: str = "y"
     plugins: list[str] = field(default_factory=list)
     keyframes: int | None = None
+    mirror: bool = False
     activation: float = 12.0
     per_pixel_depth: bool = True
     city_size: float | None = None  # m; default: 240 m a side per 10,000 agents (at least 240 m)
@@ -95,7 +96,7 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
     world.add_plugin(navigation)
     model, db = load_template(options.character, options.character_options)
     render = RenderPlugin(width=options.width, height=options.height, model=model, db=db,
-                          bake=BakeParams(keyframes=options.keyframes),
+                          bake=BakeParams(keyframes=options.keyframes, mirror=options.mirror),
                           settings=RenderSettings(activation=options.activation,
                                                   per_pixel_depth=options.per_pixel_depth),
                           ctx=ctx, framebuffer=framebuffer, progress=progress)

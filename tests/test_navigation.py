@@ -280,7 +280,7 @@ def test_everyone_in_one_cell_spreads_out(small_city):
         world.step(0.1)
     m = metrics()
     assert world.agents.count == 60 and np.isfinite(world.agents["position"]).all()
-    assert m["inside_buildings"] == 0 and m["overlapping_pairs"] < 60 * 59 // 2 // 4
+    assert m["inside_buildings"] == 0 and m["overlapping_pairs"] == 0, "30 s later nobody overlaps"
     spread = np.ptp(world.agents["position"][:, [0, 2]], axis=0)
     assert spread.max() > 3.0
     world.close()

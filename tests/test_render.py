@@ -17,6 +17,7 @@ from engine.render.lighting import Sunlight
 from engine.render.view import Camera
 from engine.render.crowd import RenderSettings
 from engine.render.frame import SKY
+from engine.render.instances import InstanceLayout
 from engine.render.scene_gpu import SceneGPU
 from systems.rendering import RenderPlugin, main_view
 
@@ -127,9 +128,14 @@ def test_nearest_mode_shows_the_sample_that_encode_picks(template):
     expected = db.layout.encode(local[None])[0]
     assert int(draw.choice[draw.impostor_rows[0]]) == expected  # keyframe 0 at phase 0
     gpu, target = world.resource(SceneGPU).crowd, main_view(world).target
+    layout = world.resource(InstanceLayout)
+    lanes = layout.offsets()
     for record, same in ((expected, True), ((expected + 1) % db.layout.count, False)):
-        instance = draw.impostors[:1].copy()
-        instance.view(np.int32)[0, 4] = record  # the sample lane holds int32 bits
+        instance = layout.empty(1)  # written here, by hand: independent of selection and gather
+        instance[0, lanes["position"]: lanes["position"] + 3] = -camera.eye  # the feet at the origin
+        instance[0, lanes["heading"]] = heading
+        instance.view(np.int32)[0, lanes["sample"]] = record
+        instance.view(np.int32)[0, lanes["palette"]] = int(world.agents["palette"][0])
         target.framebuffer.use()
         target.framebuffer.clear(*SKY, 1.0, depth=1.0)
         gpu.draw_impostors(instance, camera, world.resource(Sunlight), True)
@@ -156,7 +162,9 @@ def test_camera_straight_above_and_inside_an_agent(template):
         world.spawn(3, position=[[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.0, 0.5]], heading=[0.0, 1.0, 2.0])
         image = frame(world)
         assert np.isfinite(main_view(world).draw.impostors).all()
-        assert crowd_pixels(image).sum() > (30 if eye[1] > 10 else 0)
+        if eye[1] > 5:  # straight above: the three agents are seen from the pole ring
+            assert crowd_pixels(image).sum() > 30
+            assert main_view(world).draw.n_impostors == 3
         world.close()
 
 
@@ -171,14 +179,20 @@ def test_zero_agents_draws_only_the_city(template):
 
 
 def test_far_from_the_origin_renders_without_jitter(template):
+    """131072.3 is not a float32: the stored feet round (by up to 8 mm); rendering must depend only on the
+    float64 differences from the eye, so the same stored feet seen from the same relative eye near the origin
+    give the very same image."""
+    offset = np.array([131072.3, 0.0, -131072.3])
+    local = np.array([[0.0, 0, 0], [1.25, 0, -1.0], [-1.5, 0, 0.5], [0.5, 0, 2.0]])
+    far = (offset + local).astype(np.float32)
+    assert not np.array_equal(far.astype(np.float64) - offset, local), "the far feet did round"
     images = []
-    for shift in (0.0, 131072.0):  # 2^17: positions stay exactly representable in float32
-        offset = np.array([shift, 0.0, shift])
-        world, _ = scene(template, eye=offset + [3.0, 2.0, 12.0], target=offset + [0.0, 1.0, 0.0])
-        world.spawn(4, position=offset + np.array([[0.0, 0, 0], [1.25, 0, -1.0], [-1.5, 0, 0.5], [0.5, 0, 2.0]]),
-                    heading=[0.0, 1.0, 2.0, 3.0])
+    for origin, feet in ((offset, far), (np.zeros(3), (far.astype(np.float64) - offset).astype(np.float32))):
+        world, _ = scene(template, eye=origin + [3.0, 2.0, 12.0], target=origin + [0.0, 1.0, 0.0])
+        world.spawn(4, position=feet, heading=[0.0, 1.0, 2.0, 3.0])
         images.append(frame(world))
         world.close()
+    assert crowd_pixels(images[0]).sum() > 100
     assert np.array_equal(images[0], images[1])
 
 
@@ -233,3 +247,39 @@ def test_blended_mode_equals_nearest_on_a_sample_and_blends_between_samples(temp
     between = np.abs(images["between", True] - images["between", False]).sum(axis=2)
     assert (between > 12).sum() > 10, "halfway between samples the blend differs from the nearest sample"
     assert crowd_pixels(images["between", True]).sum() > 0.6 * crowd_pixels(images["between", False]).sum()
+
+
+def test_a_mirrored_database_draws_like_the_full_one_through_the_crowd_shader(template):
+    """The walker is its own mirror image half a cycle later, so a mirrored record (pixels of its partner,
+    U flipped, normals' x flipped in the shader) must look like the record baked directly."""
+    model, full = template
+    mirrored = bake(model, LatLongLayout(16, 4), BakeParams(image_size=64, distance=12.0, mirror=True), progress=False)
+    assert mirrored.mirrored.any() and mirrored.info["stored"] < full.info["stored"]
+    shown = 0
+    for azimuth in (3.0 * 2 * math.pi / 16, 11.0 * 2 * math.pi / 16):  # views 3 and 11: one of them is mirrored
+        eye = np.array([6 * math.sin(azimuth), 1.6, 6 * math.cos(azimuth)])
+        images = []
+        for db in (full, mirrored):
+            world, _ = scene((model, db), eye=tuple(eye), target=(0.0, 0.9, 0.0), activation=0.0)
+            world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.0, anim_phase=0.3)
+            images.append(frame(world))
+            record = int(main_view(world).draw.choice[0])
+            shown += int(db.mirrored[record])
+            world.close()
+        mask = crowd_pixels(images[0]) | crowd_pixels(images[1])
+        assert mask.sum() > 50
+        assert np.abs(images[0] - images[1])[mask].mean() < 12, azimuth
+    assert shown >= 1, "a mirrored record was drawn"
+
+
+def test_the_demo_can_ask_for_a_mirrored_bake(tmp_path, monkeypatch):
+    from game.city_demo import main
+
+    monkeypatch.setenv("THRONG_CACHE_DIR", str(tmp_path / "cache"))
+    out = tmp_path / "demo"
+    assert main(["--headless", "--frames", "1", "--agents", "100", "--width", "96", "--height", "64",
+                 "--keyframes", "2", "--mirror", "--out", str(out)]) == 0
+    cached = list((tmp_path / "cache").glob("*.impostors.npz"))
+    from engine.impostor.database import ImpostorDatabase
+
+    assert len(cached) == 1 and ImpostorDatabase.load(cached[0]).mirrored.any()
