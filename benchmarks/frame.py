@@ -6,10 +6,13 @@ agents per 240 m square) frames along the orbit camera path are timed
 time per system; table 1 gives the median and spread. For the first count
 the same crowd, from the same camera, is drawn still (dt = 0) with every
 variant, the variants interleaved by the protocol (benchmarks/protocol.py):
-polygons only (activation distance infinite: the baseline), impostors only,
-hybrids, no per-pixel depth, blended; table 2 gives each one's median ms,
-speed-up over the polygon-only frame, and image error against it (PSNR and
-SSIM over the pixels where either shows an agent), from the orbit and
+polygons only (activation distance infinite: the speed baseline), impostors
+only, hybrids, no per-pixel depth, blended; table 2 gives each one's median
+ms, speed-up over the polygon-only frame, and image error (PSNR and SSIM
+over the pixels where either shows an agent) against the truth: the
+polygon-only frame rendered at 4 x 4 samples per pixel and box-filtered
+(``psnr_db``, ``ssim``), and against the polygon-only frame at one sample
+per pixel (``psnr_1spp_db``, the old, weaker reference), from the orbit and
 from a street view.
 
     python -m benchmarks.frame [--counts 10000 100000] [--frames 20] [--json PATH] [--quick]
@@ -17,6 +20,7 @@ from a street view.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -31,12 +35,14 @@ from engine.city.model import City  # noqa: E402
 from engine.gl import headless_context  # noqa: E402
 from engine.image_metrics import psnr, ssim  # noqa: E402
 from engine.render.crowd import RenderSettings  # noqa: E402
+from engine.render.frame import RenderTarget, View, Views  # noqa: E402
 from game.camera_paths import CameraGuide, place  # noqa: E402
 from game.scene import SceneOptions, build_scene  # noqa: E402
 from systems.rendering import main_view  # noqa: E402
 
 VARIANTS = (("polygons only", {"activation": 1e9, "impostors": False}),
             ("impostors only", {"activation": 0.0}),
+            ("impostors, full-resolution textures", {"activation": 0.0, "texture_levels": 0}),
             ("hybrid, polygons within 12 m", {"activation": 12.0}),
             ("hybrid, polygons within 30 m", {"activation": 30.0}),
             ("impostors, no per-pixel depth", {"activation": 0.0, "per_pixel_depth": False}),
@@ -115,14 +121,39 @@ def main(argv: list[str] | None = None) -> int:
                                "polygons", "culled"])
     print("\n   per system, ms:")
     report.print(frames_rows, ["agents"] + [k for k in frames_rows[0] if k.endswith("_ms") and k[0].isupper()])
-    print("\n2. variants of one still frame, interleaved 3 rounds: median ms, speed-up and error against polygons only")
-    report.print(variant_rows, ["camera", "variant", "frame_ms", "spread_ms", "speedup", "psnr_db", "ssim"])
+    print("\n2. variants of one still frame, interleaved 3 rounds: median ms, speed-up over polygons only, error "
+          f"against polygons at {SUPERSAMPLE}x{SUPERSAMPLE} samples per pixel (and at 1)")
+    report.print(variant_rows, ["camera", "variant", "frame_ms", "spread_ms", "speedup", "psnr_db", "ssim",
+                                "psnr_1spp_db"])
     report.write(args.json)
     return 0
 
 
+SUPERSAMPLE = 4
+
+
+def truth(world, ss: int = SUPERSAMPLE) -> tuple[np.ndarray, np.ndarray]:
+    """Polygon-only frame of the current state at ss x ss samples per pixel, box-filtered; and the empty frame."""
+    views = world.resource(Views)
+    main = views.main
+    camera = dataclasses.replace(main.camera, width=main.target.width * ss, height=main.target.height * ss)
+    big = views.add(View("truth", camera, RenderTarget(main.target.ctx, camera.width, camera.height)))
+    images = []
+    try:
+        for settings in ({"activation": 1e9, "impostors": False}, {"impostors": False, "polygons": False}):
+            still(world, **settings)
+            image = big.target.read().astype(np.float64) / 255
+            h, w = main.target.height, main.target.width
+            images.append(image.reshape(h, ss, w, ss, 3).mean(axis=(1, 3)))
+    finally:
+        views.remove("truth")
+        big.target.release()
+    return images[0], images[1]
+
+
 def compare(world, report: Report, camera: str, n: int) -> list[dict]:
-    """Every variant of the current frame, timed interleaved, with its error against polygons only."""
+    """Every variant of the current frame, timed interleaved, with its error against the supersampled truth."""
+    reference_ss, empty_ss = truth(world)
     empty, _ = still(world, impostors=False, polygons=False)
     images = {}
 
@@ -133,16 +164,18 @@ def compare(world, report: Report, camera: str, n: int) -> list[dict]:
         return go
 
     timings = interleaved({label: run(label, settings) for label, settings in VARIANTS}, rounds=3)
-    reference = images["polygons only"]
+    one_spp = images["polygons only"]
     base = timings["polygons only"].median
     rows = []
     for label, _ in VARIANTS:
         image = images[label]
-        mask = (np.abs(reference - empty).sum(axis=2) > 1e-3) | (np.abs(image - empty).sum(axis=2) > 1e-3)
+        mask = (np.abs(reference_ss - empty_ss).sum(axis=2) > 1e-3) | (np.abs(image - empty).sum(axis=2) > 1e-3)
+        mask_1spp = (np.abs(one_spp - empty).sum(axis=2) > 1e-3) | (np.abs(image - empty).sum(axis=2) > 1e-3)
         rows.append(report.add(table="variants", camera=camera, agents=n, variant=label,
                                frame_ms=timings[label].median, spread_ms=timings[label].spread,
-                               speedup=base / timings[label].median, psnr_db=psnr(image, reference, mask),
-                               ssim=ssim(image, reference, mask)))
+                               speedup=base / timings[label].median, psnr_db=psnr(image, reference_ss, mask),
+                               ssim=ssim(image, reference_ss, mask),
+                               psnr_1spp_db=psnr(image, one_spp, mask_1spp)))
     return rows
 
 

@@ -31,6 +31,7 @@ from engine.render.view import Camera, OrthoCamera
 from game.camera_paths import PATHS, CameraGuide, path_point
 from systems.impostor_select import kernels
 from systems.impostor_select.reference import select as reference_select
+from systems.impostor_select.reference import texture_level
 from systems.rendering import PASSES, RenderPlugin, main_view
 from tests.outside.crowd_glow import HALO_COLOUR, GlowPlugin
 from tests.outside.crowd_tint import RING_COLOUR, TintPlugin
@@ -272,8 +273,9 @@ def test_selection_kernels_match_the_numpy_reference(layout, ortho):
     lod = RenderSettings().lod_d2(layout.lod_levels)
     kind, choice = np.zeros(n, np.int8), np.zeros(n, np.int32)
     local, far, view = np.zeros((n, 3), np.float32), np.zeros(n, np.int8), np.zeros(n, np.int32)
+    level = np.zeros(n, np.int32)
     kernels.classify(position, heading, phase, eye, towards, planes, 0.9, 1.0, 45.0, lod, keyframes, kind, choice,
-                     local, far)
+                     local, far, 0.01, 3.0, 3, level)
     layout.encode_far(local, far, kind == kernels.IMPOSTOR, view)
     starts = np.zeros(2, np.int64), np.zeros(keyframes + 1, np.int64)
     imp_rows, poly_rows = np.zeros(n, np.int32), np.zeros(n, np.int32)
@@ -290,6 +292,10 @@ def test_selection_kernels_match_the_numpy_reference(layout, ortho):
     frames = choice[poly_rows[:m_poly]]
     assert (np.diff(frames) >= 0).all(), "polygons grouped by keyframe"
     assert 0 < m_imp < n and (kind == kernels.CULLED).sum() > 0
+    imp = kind == kernels.IMPOSTOR
+    d2 = ((position[imp].astype(np.float64) + [0.0, 0.9, 0.0] - eye) ** 2).sum(axis=1)
+    expected = texture_level(d2, ortho, 0.01, 3.0, 3)
+    assert np.array_equal(level[imp], expected) and len(set(expected.tolist())) >= (1 if ortho else 2)
 
 
 def test_blending_works_for_the_octahedral_layout():

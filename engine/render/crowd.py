@@ -30,7 +30,8 @@ class CrowdTemplate:
 class RenderSettings:
     """activation : m, nearer agents are polygons; lod_distances : m, beyond each one fewer azimuth group is
     used (one per group after the first); per_pixel_depth : move impostor depth by the baked depth; blend :
-    blended mode (the layout's neighbouring samples, weighted by angle) instead of the nearest sample."""
+    blended mode (the layout's neighbouring samples, weighted by angle) instead of the nearest sample;
+    texture_levels : how many pre-filtered half-resolution levels far impostors may use (engine/impostor/lod.py)."""
 
     activation: float = 12.0
     lod_distances: tuple[float, ...] = (120.0, 60.0, 30.0)
@@ -38,10 +39,13 @@ class RenderSettings:
     blend: bool = False
     impostors: bool = True
     polygons: bool = True
+    texture_levels: int = 3  # pre-filtered levels above full resolution used for far impostors (0: none)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.activation) and self.activation >= 0):
             raise InvalidValueError(f"activation distance must be finite and >= 0, got {self.activation}")
+        if not (isinstance(self.texture_levels, int) and 0 <= self.texture_levels <= 3):
+            raise InvalidValueError(f"texture_levels must be 0..3, got {self.texture_levels!r}")
         if any(not (math.isfinite(d) and d > 0) for d in self.lod_distances):
             raise InvalidValueError(f"lod distances must be positive, got {self.lod_distances}")
 

@@ -23,17 +23,39 @@ import numpy as np
 from engine.camera import gl_bytes
 from engine.character.model import CharacterModel
 from engine.impostor.database import ImpostorDatabase
+from engine.impostor.lod import LEVELS, build_levels
 from engine.render.instances import InstanceLayout
 from engine.render.lighting import Sunlight
 from engine.render.shader_library import ShaderHooks, build_program
 from engine.render.view import Camera
 
 SAMPLE_TEXELS = ("corner0", "corner1", "corner2", "corner3", "uv_rect", "normal_page", "mirrored_depth",
-                 "corner_depths")
+                 "corner_depths") + tuple(f"{k}_lod{level}" for level in range(1, LEVELS + 1) for k in ("uv_rect", "page"))
+
+
+def texture_array(ctx: moderngl.Context, images: list[np.ndarray]) -> tuple[moderngl.TextureArray, tuple[int, int]]:
+    """One texture array holding ``images`` (h, w, 4) uint8 as layers, nearest filtered; and its (w, h)."""
+    width, height = max(p.shape[1] for p in images), max(p.shape[0] for p in images)
+    stack = np.zeros((len(images), height, width, 4), np.uint8)
+    for i, image in enumerate(images):
+        stack[i, : image.shape[0], : image.shape[1]] = image
+    tex = ctx.texture_array((width, height, len(images)), 4, stack.tobytes())
+    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)  # region ids must not be interpolated
+    return tex, (width, height)
+
+
+def rescaled_uv(uv: np.ndarray, page: np.ndarray, images: list[np.ndarray], size: tuple[int, int]) -> np.ndarray:
+    """uv normalised to each page's own size, rescaled to a texture array of ``size`` (w, h)."""
+    sizes = np.array([p.shape[1::-1] for p in images], np.float32)[np.maximum(page, 0)]  # (N, 2) w, h
+    return uv * np.tile(sizes / np.asarray(size, np.float32), 2)
 
 
 def sample_table(db: ImpostorDatabase) -> np.ndarray:
-    """(N, 7, 4) float32 texels per record, in the order of SAMPLE_TEXELS (read by texelFetch in the shaders)."""
+    """(N, len(SAMPLE_TEXELS), 4) float32 texels per record, in the order of SAMPLE_TEXELS (read by texelFetch).
+
+    The uv rectangles are normalised to each page's own size (the caller
+    rescales them to the texture arrays); the level texels are left zero.
+    """
     n = db.count
     table = np.zeros((n, len(SAMPLE_TEXELS), 4), np.float32)
     table[:, :4, :3] = db.corners
@@ -69,21 +91,16 @@ class CrowdGPU:
         self.ctx, self.db = ctx, db
         self.instance_layout = instance_layout or InstanceLayout()
         self.hooks = hooks or ShaderHooks()
-        width = max(p.shape[1] for p in db.albedo_pages)
-        height = max(p.shape[0] for p in db.albedo_pages)
-        layers = len(db.albedo_pages)
-        self.pages = []
-        for images in (db.albedo_pages, db.normal_pages):
-            stack = np.zeros((layers, height, width, 4), np.uint8)
-            for i, image in enumerate(images):
-                stack[i, : image.shape[0], : image.shape[1]] = image
-            tex = ctx.texture_array((width, height, layers), 4, stack.tobytes())
-            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)  # region ids must not be interpolated
-            self.pages.append(tex)
-        # uv were normalised to each page's own size: rescale to the texture array's common size
         table = sample_table(db)
-        sizes = np.array([p.shape[1::-1] for p in db.albedo_pages], np.float32)[np.maximum(db.page, 0)]  # (N, 2) w, h
-        table[:, 4] *= np.tile(sizes / np.array([width, height], np.float32), 2)
+        albedo, size = texture_array(ctx, db.albedo_pages)
+        self.pages = [albedo, texture_array(ctx, db.normal_pages)[0]]
+        table[:, 4] = rescaled_uv(table[:, 4], db.page, db.albedo_pages, size)
+        self.levels = []  # (albedo, normal) texture arrays of levels 1.. (engine/impostor/lod.py)
+        for k, level in enumerate(build_levels(db), start=1):
+            albedo, size = texture_array(ctx, level.albedo_pages)
+            self.levels.append((albedo, texture_array(ctx, level.normal_pages)[0]))
+            table[:, 6 + 2 * k] = rescaled_uv(level.uv, level.page, level.albedo_pages, size)
+            table[:, 7 + 2 * k, 0] = np.maximum(level.page, 0)
         self.samples = ctx.texture((len(SAMPLE_TEXELS), db.count), 4, table.tobytes(), dtype="f4")
         self.samples.filter = (moderngl.NEAREST, moderngl.NEAREST)
         palettes = np.asarray(palettes, np.float32)
@@ -156,10 +173,14 @@ class CrowdGPU:
                                "blend": bool(blend), "views": int(self.db.layout.count),
                                "centre_y": float(self.db.centre[1]), **self.db.layout.shader_uniforms()})
         light.apply(program)
-        for unit, (name, tex) in enumerate((("albedo_pages", self.pages[0]), ("normal_pages", self.pages[1]),
-                                            ("samples", self.samples), ("palettes", self.palettes))):
-            tex.use(unit)
-            program[name].value = unit
+        textures = [("albedo_pages", self.pages[0]), ("normal_pages", self.pages[1]), ("samples", self.samples),
+                    ("palettes", self.palettes)]
+        for k, (albedo, normal) in enumerate(self.levels, start=1):
+            textures += [(f"albedo_lod{k}", albedo), (f"normal_lod{k}", normal)]
+        for unit, (name, tex) in enumerate(textures):
+            if name in program:
+                tex.use(unit)
+                program[name].value = unit
         self.impostor_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=len(instances))
 
     def draw_polygons(self, instances: np.ndarray, frame_starts: np.ndarray, camera: Camera, light: Sunlight) -> None:
@@ -180,7 +201,7 @@ class CrowdGPU:
 
     def release(self) -> None:
         """Free textures, buffers and VAOs (programs are shared through the library's cache)."""
-        for obj in (*self.pages, self.samples, self.palettes, self.instances, self.shared, self.index,
-                    *self.keyframe_buffers, *self._vaos):
+        for obj in (*self.pages, *(t for level in self.levels for t in level), self.samples, self.palettes,
+                    self.instances, self.shared, self.index, *self.keyframe_buffers, *self._vaos):
             obj.release()
         self._vaos = []

@@ -29,7 +29,8 @@ class DrawList:
     impostor_rows, polygon_rows : live agent rows, grouped by atlas page and
     by keyframe (``page_starts`` (pages + 1,), ``frame_starts`` (keyframes + 1,));
     impostors, polygons : their instance rows (InstanceLayout lanes), filled by GatherInstances;
-    kind, choice : per agent (n,) int8 CULLED/IMPOSTOR/POLYGON and int32 record or keyframe.
+    kind, choice : per agent (n,) int8 CULLED/IMPOSTOR/POLYGON and int32 record or keyframe;
+    lod : per agent (n,) int32 texture level of an impostor (0: full resolution).
     """
 
     impostor_rows: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
@@ -40,6 +41,7 @@ class DrawList:
     polygons: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.float32))
     kind: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
     choice: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    lod: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     eye: np.ndarray = field(default_factory=lambda: np.zeros(3))
     n_impostors: int = 0
     n_polygons: int = 0
@@ -101,6 +103,12 @@ class Views:
         if any(v.name == view.name for v in self.views):
             raise InvalidValueError(f"a view named {view.name!r} exists already")
         self.views.append(view)
+        return view
+
+    def remove(self, name: str) -> View:
+        """Take the named view out (its target is not released)."""
+        view = self[name]
+        self.views.remove(view)
         return view
 
     def __iter__(self):

@@ -1,8 +1,9 @@
 """The per-instance layout, declared once: row dtype, VAO format, GLSL inputs and the gather.
 
 An :class:`InstanceAttribute` names one per-instance value: its GLSL name,
-its source (an agent column, or ``selection.sample``: the impostor record or
-polygon keyframe the selection picked), its component count and type. The
+its source (an agent column, or what the selection picked per agent:
+``selection.sample``, the impostor record or polygon keyframe, and
+``selection.lod``, the impostor's texture level), its component count and type. The
 :class:`InstanceLayout` generates from the list:
 
 - the numpy row (``floats`` 4-byte lanes per instance; int attributes are
@@ -31,6 +32,7 @@ import numpy as np
 from engine.errors import InvalidValueError
 
 SELECTION_SAMPLE = "selection.sample"
+SELECTION_LOD = "selection.lod"
 _GLSL = {("f", 1): "float", ("f", 2): "vec2", ("f", 3): "vec3", ("f", 4): "vec4",
          ("i", 1): "int", ("i", 2): "ivec2", ("i", 3): "ivec3", ("i", 4): "ivec4"}
 
@@ -64,6 +66,7 @@ DEFAULT_ATTRIBUTES = (
     InstanceAttribute("position", "position", 3, "f", relative=True, doc="feet, camera-relative, m"),
     InstanceAttribute("heading", "heading", 1, "f", doc="rotation about +Y, rad"),
     InstanceAttribute("sample", SELECTION_SAMPLE, 1, "i", doc="impostor record, or polygon keyframe"),
+    InstanceAttribute("lod", SELECTION_LOD, 1, "i", doc="texture level of an impostor"),
     InstanceAttribute("palette", "palette", 1, "i", doc="row of the palette table"),
 )
 
@@ -93,7 +96,7 @@ class InstanceLayout:
 
     def columns(self) -> tuple[str, ...]:
         """Agent columns the gather reads."""
-        return tuple(a.source for a in self.attributes if a.source != SELECTION_SAMPLE)
+        return tuple(a.source for a in self.attributes if not a.source.startswith("selection."))
 
     def empty(self, rows: int) -> np.ndarray:
         """An (rows, floats) float32 instance array."""
@@ -123,11 +126,12 @@ class InstanceLayout:
         """The flat varyings ``i_<name>`` for a fragment shader."""
         return "\n".join(f"flat in {a.glsl_type} i_{a.name};" for a in self.attributes)
 
-    def gather(self, agents, rows: np.ndarray, sample: np.ndarray, eye: np.ndarray, out: np.ndarray) -> None:
+    def gather(self, agents, rows: np.ndarray, selection: dict[str, np.ndarray], eye: np.ndarray,
+               out: np.ndarray) -> None:
         """Fill ``out[:len(rows)]`` with the instance rows of agent ``rows`` (see the module docstring).
 
         rows : (m,) int32 live agent rows (checked against the live count);
-        sample : (n,) int32 per agent (the selection's choice); eye : (3,) float64.
+        selection : the per-agent (n,) int32 arrays named ``selection.*``; eye : (3,) float64.
         """
         m = len(rows)
         if m == 0:
@@ -137,7 +141,13 @@ class InstanceLayout:
             raise InvalidValueError(f"instance rows outside the live agents 0..{n - 1}")
         as_int = out.view(np.int32)
         for attribute, lane in zip(self.attributes, self.offsets().values()):
-            source = sample if attribute.source == SELECTION_SAMPLE else agents[attribute.source]
+            if attribute.source.startswith("selection."):
+                if attribute.source not in selection:
+                    raise InvalidValueError(f"instance attribute {attribute.name!r}: the selection gives no "
+                                            f"{attribute.source!r}; it gives {sorted(selection)}")
+                source = selection[attribute.source]
+            else:
+                source = agents[attribute.source]
             source = source.reshape(len(source), -1)
             if source.shape[1] != attribute.components:
                 raise InvalidValueError(f"instance attribute {attribute.name!r} has {attribute.components} "

@@ -16,7 +16,7 @@ CULLED, IMPOSTOR, POLYGON = -1, 0, 1
 
 @nb.njit(cache=True, parallel=True)
 def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, radius, activation, lod_d2,
-             keyframes, kind, choice, local, far):
+             keyframes, kind, choice, local, far, texel_ratio, ortho_ratio, max_level, level):
     """Per agent: frustum cull, then polygon or impostor, keyframe, and the eye direction in the agent frame.
 
     position (n, 3) float32, heading, anim_phase (n,) float32; eye (3,)
@@ -28,7 +28,10 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
     the others IMPOSTOR; ``choice`` gets the keyframe. For impostors,
     ``local`` (n, 3) float32 gets the direction towards the eye in the
     agent's frame and ``far`` (n,) int8 the number of ``lod_d2`` squared
-    distances (increasing) it is beyond.
+    distances (increasing) it is beyond. ``level`` (n,) int32 gets the
+    texture level of an impostor: the nearest power of two to its bake
+    texels per screen pixel, ``texel_ratio * distance`` (perspective) or
+    ``ortho_ratio`` (orthographic), clamped to 0..``max_level``.
     """
     ortho = ortho_towards[0] != 0.0 or ortho_towards[1] != 0.0 or ortho_towards[2] != 0.0
     for r in nb.prange(position.shape[0]):
@@ -65,6 +68,12 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
             if d2 > lod_d2[k]:
                 count += 1
         far[r] = count
+        ratio = ortho_ratio if ortho else texel_ratio * math.sqrt(d2)
+        lv = 0
+        while ratio >= 1.4142135623730951 and lv < max_level:  # nearest power of two: 2^(k-1/2) .. 2^(k+1/2)
+            ratio *= 0.5
+            lv += 1
+        level[r] = lv
 
 
 @nb.njit(cache=True)

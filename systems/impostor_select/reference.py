@@ -7,6 +7,14 @@ import numpy as np
 from systems.impostor_select.kernels import CULLED, IMPOSTOR, POLYGON
 
 
+def texture_level(d2, ortho, texel_ratio, ortho_ratio, max_level):
+    """Texture level (n,) int of impostors at squared distances ``d2``, as :func:`kernels.classify` picks it."""
+    ratio = np.full(np.shape(d2), float(ortho_ratio)) if ortho else texel_ratio * np.sqrt(d2)
+    with np.errstate(divide="ignore"):
+        level = np.floor(np.log2(np.maximum(ratio, 1e-300)) + 0.5)
+    return np.clip(level, 0, max_level).astype(np.int64)
+
+
 def select(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, radius, activation, lod_d2, layout,
            keyframes, record_page):
     """(kind (n,) int8, choice (n,) int32: record or keyframe) as classify + encode_far + group give them."""

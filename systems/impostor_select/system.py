@@ -13,6 +13,8 @@ page (impostors) and keyframe (polygons) in the view's DrawList;
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from engine.render.crowd import CrowdTemplate, RenderSettings
@@ -53,6 +55,7 @@ class ImpostorSelect(System):
         if out.kind.size < n:
             capacity = agents.capacity
             out.kind, out.choice = np.zeros(capacity, np.int8), np.zeros(capacity, np.int32)
+            out.lod = np.zeros(capacity, np.int32)
             out.impostor_rows, out.polygon_rows = np.zeros(capacity, np.int32), np.zeros(capacity, np.int32)
         kind, choice = out.kind[:n], out.choice[:n]
         local, far, samples = self._local[:n], self._far[:n], self._view[:n]
@@ -60,9 +63,11 @@ class ImpostorSelect(System):
         activation = settings.activation if settings.polygons and view.polygons else 0.0
         eye = camera.eye.astype(np.float64)
         towards = -camera.direction() if camera.orthographic else np.zeros(3)
+        texel_ratio, ortho_ratio = texel_ratios(db, camera, view.target.height if view.target else camera.height)
         classify(agents["position"], agents["heading"], agents["anim_phase"], eye, towards,
                  camera.frustum_planes_rel(), centre_y, radius, activation, settings.lod_d2(layout.lod_levels),
-                 db.keyframes, kind, choice, local, far)
+                 db.keyframes, kind, choice, local, far, texel_ratio, ortho_ratio,
+                 settings.texture_levels, out.lod[:n])
         layout.encode_far(local, far, kind == 0, samples)
         pages = len(db.albedo_pages)
         out.page_starts, out.frame_starts = np.zeros(pages + 1, np.int64), np.zeros(db.keyframes + 1, np.int64)
@@ -70,6 +75,21 @@ class ImpostorSelect(System):
                               out.polygon_rows, out.page_starts, out.frame_starts)
         out.eye, out.n_impostors, out.n_polygons = eye, int(m_imp), int(m_poly)
         out.culled = int(n - m_imp - m_poly)
+
+
+def texel_ratios(db, camera, height_px: int) -> tuple[float, float]:
+    """Bake texels per screen pixel: per metre of distance (perspective), and flat (orthographic).
+
+    The bake image of ``image_size`` pixels spans the template's sphere at the
+    bake distance D: 2 D tan(asin(R / D)) metres.
+    """
+    distance, radius = float(db.params["distance"]), float(db.radius)
+    span = 2.0 * distance * math.tan(math.asin(min(radius / distance, 0.999)))
+    bake_px_per_m = float(db.params["image_size"]) / span
+    if camera.orthographic:
+        return 0.0, bake_px_per_m * 2.0 * camera.half_height / height_px
+    focal_px = height_px / (2.0 * math.tan(camera.fovy / 2.0))
+    return bake_px_per_m / focal_px, 0.0
 
 
 class GatherInstances(System):
@@ -87,6 +107,6 @@ class GatherInstances(System):
             draw = view.draw
             if draw.impostors.shape != (agents.capacity, layout.floats):
                 draw.impostors, draw.polygons = layout.empty(agents.capacity), layout.empty(agents.capacity)
-            choice = draw.choice[: agents.count]
-            layout.gather(agents, draw.impostor_rows[: draw.n_impostors], choice, draw.eye, draw.impostors)
-            layout.gather(agents, draw.polygon_rows[: draw.n_polygons], choice, draw.eye, draw.polygons)
+            picked = {"selection.sample": draw.choice[: agents.count], "selection.lod": draw.lod[: agents.count]}
+            layout.gather(agents, draw.impostor_rows[: draw.n_impostors], picked, draw.eye, draw.impostors)
+            layout.gather(agents, draw.polygon_rows[: draw.n_polygons], picked, draw.eye, draw.polygons)

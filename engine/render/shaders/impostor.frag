@@ -2,9 +2,10 @@
 // Impostors: alpha test, region colour from the agent's palette (one pass for every region), the shared
 // light on the baked normal, optional per-pixel depth from the baked depth; blended mode mixes the layout's
 // neighbouring samples after palette and light, so colour variety survives the blend.
-uniform sampler2DArray albedo_pages;
+uniform sampler2DArray albedo_pages;   // level 0 (full resolution)
 uniform sampler2DArray normal_pages;
-uniform sampler2D samples;
+uniform sampler2DArray albedo_lod1, albedo_lod2, albedo_lod3;  // pre-filtered levels (engine/impostor/lod.py)
+uniform sampler2DArray normal_lod1, normal_lod2, normal_lod3;
 uniform sampler2D palettes;   // (regions, palettes) RGBA8
 uniform mat4 view_proj;
 uniform bool per_pixel_depth;
@@ -20,16 +21,29 @@ in vec3 v_position;
 out vec4 colour;
 #include "lighting.glsl"
 #include "common.glsl"
+#include "impostor_common.glsl"
 #hook declarations
+vec4 albedo_at(vec3 p) {
+    if (i_lod == 1) return texture(albedo_lod1, p);
+    if (i_lod == 2) return texture(albedo_lod2, p);
+    if (i_lod == 3) return texture(albedo_lod3, p);
+    return texture(albedo_pages, p);
+}
+vec4 normal_at(vec3 p) {
+    if (i_lod == 1) return texture(normal_lod1, p);
+    if (i_lod == 2) return texture(normal_lod2, p);
+    if (i_lod == 3) return texture(normal_lod3, p);
+    return texture(normal_pages, p);
+}
 vec4 sample_colour(int record, vec2 uv, out float towards_eye) {
-    // lit colour of one record at uv (alpha 0 where the record shows nothing)
-    float page = texelFetch(samples, ivec2(5, record), 0).w;
-    vec4 albedo = texture(albedo_pages, vec3(uv, page));
+    // lit colour of one record at uv (alpha 0 where the record shows nothing), from the instance's level
+    float page = page_of(record, i_lod);
+    vec4 albedo = albedo_at(vec3(uv, page));
     towards_eye = 0.0;
     if (albedo.a == 0.0) return vec4(0.0);
     int region = int(albedo.a * 255.0 + 0.5) - 1;
     vec3 base = albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
-    vec4 baked = texture(normal_pages, vec3(uv, page));
+    vec4 baked = normal_at(vec3(uv, page));
     vec4 extra = texelFetch(samples, ivec2(6, record), 0);  // mirrored, plane depth
     vec3 n = baked.xyz * 2.0 - 1.0;
     if (extra.x > 0.5) n.x = -n.x;
@@ -51,7 +65,7 @@ vec2 uv_on(int record) {
     vec3 q = origin + ray * (dot(c0 - origin, normal) / denom) - c0;
     vec2 st = vec2(dot(q, e1) / dot(e1, e1), dot(q, e3) / dot(e3, e3));
     if (any(lessThan(st, vec2(0.0))) || any(greaterThan(st, vec2(1.0)))) return vec2(-1.0);
-    vec4 rect = texelFetch(samples, ivec2(4, record), 0);
+    vec4 rect = rect_of(record, i_lod);
     vec4 z = texelFetch(samples, ivec2(7, record), 0);  // corners 0 (u0 v0), 1 (u1 v0), 3 (u0 v1)
     float zp = z.x + st.x * (z.y - z.x) + st.y * (z.w - z.x);  // depth is affine on the quad; uv z too
     vec2 uvz = rect.xy * z.x + st.x * (vec2(rect.z, rect.y) * z.y - rect.xy * z.x)

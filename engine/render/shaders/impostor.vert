@@ -2,7 +2,6 @@
 // Impostors: one instanced quad per agent; the quad comes from the sample table (turned by the heading),
 // it is not a camera-facing billboard.
 uniform mat4 view_proj;
-uniform sampler2D samples;  // per record: 4 corners, uv rect, (normal, page), (mirrored, depth), corner depths
 uniform bool blend;         // blended mode: the layout's neighbouring samples, weighted
 uniform int views;          // samples per keyframe
 uniform float centre_y;     // template centre above the feet, m
@@ -14,6 +13,7 @@ flat out ivec4 v_blend_records;
 flat out vec4 v_blend_weights;
 out vec3 v_position;
 #include "common.glsl"
+#include "impostor_common.glsl"
 #generated layout_blend
 #hook declarations
 void main() {
@@ -29,7 +29,7 @@ void main() {
     }
     int corner = gl_VertexID == 2 ? 3 : (gl_VertexID == 3 ? 2 : gl_VertexID);  // strip order 0 1 3 2
     vec3 local = texelFetch(samples, ivec2(corner, record), 0).xyz;
-    vec4 rect = texelFetch(samples, ivec2(4, record), 0);
+    vec4 rect = rect_of(record, i_lod);
     float z = texelFetch(samples, ivec2(7, record), 0)[corner];
     v_uvz = vec3(vec2(corner == 1 || corner == 2 ? rect.z : rect.x, corner >= 2 ? rect.w : rect.y) * z, z);
     v_position = in_position + turn(local, in_heading);
