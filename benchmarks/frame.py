@@ -34,7 +34,8 @@ from engine.city.heightmap import Heightmap  # noqa: E402
 from engine.city.model import City  # noqa: E402
 from engine.gl import headless_context  # noqa: E402
 from engine.image_metrics import psnr, ssim  # noqa: E402
-from engine.render.crowd import RenderSettings  # noqa: E402
+from engine.impostor.lod import build_levels  # noqa: E402
+from engine.render.crowd import CrowdTemplate, RenderSettings  # noqa: E402
 from engine.render.frame import RenderTarget, View, Views  # noqa: E402
 from game.camera_paths import CameraGuide, place  # noqa: E402
 from game.scene import SceneOptions, build_scene  # noqa: E402
@@ -111,6 +112,11 @@ def main(argv: list[str] | None = None) -> int:
             polygons=view.draw.n_polygons, culled=view.draw.culled,
             **{f"{k}_ms": round(v, 3) for k, v in per_system.items()}))
         if index == 0:
+            levels = build_levels(world.resource(CrowdTemplate).db)
+            db = world.resource(CrowdTemplate).db
+            report.add(table="atlas", level0_mb=db.tight_bytes / 1e6,
+                       all_levels_mb=(db.tight_bytes + sum(level.nbytes for level in levels)) / 1e6,
+                       **{f"level{k}_mb": level.nbytes / 1e6 for k, level in enumerate(levels, start=1)})
             variant_rows += compare(world, report, "orbit", n)
             agent = world.agents["position"][world.agents.count // 2].astype(np.float64)
             view.camera.eye, view.camera.target = agent + [0.0, 6.0, 0.0], agent + [8.0, 0.0, 8.0]

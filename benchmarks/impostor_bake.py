@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks.protocol import Report, arguments  # noqa: E402
 from engine.character.procedural import make_walker  # noqa: E402
 from engine.impostor.accuracy import AccuracyRenderer, ViewCamera  # noqa: E402
-from engine.impostor.baker import BakeParams, bake  # noqa: E402
+from engine.impostor.baker import REFERENCE_HEIGHT_PX, BakeParams, bake, bake_for_activation  # noqa: E402
 from engine.impostor.layouts import LatLongLayout, OctahedralLayout  # noqa: E402
 
 BUDGETS = {64: (LatLongLayout(16, 4), OctahedralLayout(8)),
@@ -43,11 +43,16 @@ def random_views(n: int, seed: int) -> np.ndarray:
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def image_error(model, db, views: np.ndarray) -> tuple[float, float, float]:
-    """Mean PSNR, mean SSIM and worst PSNR over ``views`` and every kept keyframe."""
+def image_error(model, db, views: np.ndarray, magnification: float = 1.0) -> tuple[float, float, float]:
+    """Mean PSNR, mean SSIM and worst PSNR over ``views`` and every kept keyframe.
+
+    ``magnification``: screen pixels per bake texel (the accuracy camera's
+    image is that many times the bake's size, from the bake distance).
+    """
     acc = AccuracyRenderer(model, db)
+    size = max(8, int(round(int(db.params["image_size"]) * magnification)))
     try:
-        scores = [acc.compare(k, ViewCamera.like_bake(db, d)) for k in range(db.keyframes) for d in views]
+        scores = [acc.compare(k, ViewCamera.like_bake(db, d, size=size)) for k in range(db.keyframes) for d in views]
     finally:
         acc.release()
     p = np.array([s[0] for s in scores])
@@ -99,6 +104,19 @@ def main(argv: list[str] | None = None) -> int:
         mean_psnr, mean_ssim, worst = image_error(model, db, views)
         report.add(table="plane", plane=plane, psnr_db=mean_psnr, worst_psnr_db=worst, ssim=mean_ssim)
         print(f"{plane:<10} {mean_psnr:>13.2f} {worst:>11.2f} {mean_ssim:>10.4f}")
+
+    radius = model.bounding_sphere()[1]
+    params = bake_for_activation(12.0, radius, keyframes=2)
+    print(f"\n4. magnification: the default bake for a 12 m activation distance on the {REFERENCE_HEIGHT_PX}-pixel "
+          f"reference screen ({params.image_size} px at {params.distance:.0f} m), seen at 0.5, 1 and 1.67 screen "
+          f"pixels per texel (1.67: images baked for 20 m shown from 12 m)")
+    db = bake(model, LatLongLayout(), params, progress=False)
+    print(f"{'magnification':>13} {'mean PSNR dB':>13} {'worst PSNR':>11} {'mean SSIM':>10}")
+    for magnification in (0.5, 1.0, 1.67):
+        mean_psnr, mean_ssim, worst = image_error(model, db, views, magnification)
+        report.add(table="magnification", magnification=magnification, image_size=params.image_size,
+                   psnr_db=mean_psnr, worst_psnr_db=worst, ssim=mean_ssim)
+        print(f"{magnification:>13.2f} {mean_psnr:>13.2f} {worst:>11.2f} {mean_ssim:>10.4f}")
     report.write(args.json)
     return 0
 

@@ -21,7 +21,7 @@ from engine.character.spec import CharacterOptions
 from engine.character.template import load_template
 from engine.city.model import load_city
 from engine.city.procedural import make_city
-from engine.impostor.baker import BakeParams
+from engine.impostor.baker import bake_for_activation
 from engine.render.crowd import RenderSettings
 from systems.locomotion import Gait
 from systems.navigation import NavigationPlugin
@@ -96,7 +96,8 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
     world.add_plugin(navigation)
     model, db = load_template(options.character, options.character_options)
     render = RenderPlugin(width=options.width, height=options.height, model=model, db=db,
-                          bake=BakeParams(keyframes=options.keyframes, mirror=options.mirror),
+                          bake=bake_for_activation(options.activation or 12.0, model.bounding_sphere()[1],
+                                                   keyframes=options.keyframes, mirror=options.mirror),
                           settings=RenderSettings(activation=options.activation,
                                                   per_pixel_depth=options.per_pixel_depth),
                           ctx=ctx, framebuffer=framebuffer, progress=progress)

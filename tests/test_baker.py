@@ -218,3 +218,16 @@ def test_the_origin_plane_passes_through_the_template_centre(walker):
     db = bake(walker, LatLongLayout(16, 4), BakeParams(image_size=64, keyframes=2, plane="origin"), progress=False)
     assert np.abs(db.plane_depth[db.page >= 0]).max() < 1e-6, "signed distance of each plane from the centre"
     assert db.centre[1] > 0.5, "the centre is at mid-height, not at the feet"
+
+
+def test_the_default_bake_maps_one_texel_to_one_pixel_at_the_activation_distance():
+    from engine.impostor.baker import bake_for_activation
+
+    params = bake_for_activation(12.0, 1.0)
+    assert (params.image_size, params.distance) == (138, 12.0)
+    focal = 768 / (2 * np.tan(np.radians(50.0) / 2))
+    covered = focal * 2 * np.tan(np.arcsin(1.0 / 12.0))  # pixels the sphere spans on the reference screen
+    assert abs(params.image_size - covered) <= 0.5
+    assert bake_for_activation(0.5, 1.0).distance == pytest.approx(1.05), "never inside the bounding sphere"
+    with pytest.raises(InvalidValueError):
+        bake_for_activation(float("nan"), 1.0)

@@ -7,7 +7,6 @@ import math
 
 import pytest
 
-from benchmarks import engine_overhead, frame, navigation
 from benchmarks.protocol import Report, Timing, differs, interleaved, ratio_text
 
 
@@ -37,13 +36,22 @@ def test_report_json_has_command_commit_machine_and_rows_without_nan(tmp_path):
     assert "frame_ms" in report.table() and "psnr_db" in report.table()
 
 
-@pytest.mark.parametrize("module, columns", [
-    (frame, {"frame_ms", "psnr_db", "ssim", "speedup"}),
-    (navigation, {"ns_per_agent_step", "overlapping_pairs", "stuck_frac"}),
-    (engine_overhead, {"engine_ms", "overhead_per_system_us"}),
-])
-def test_quick_runs_write_the_documented_columns(tmp_path, monkeypatch, module, columns):
+def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_path, monkeypatch):
+    """The CI smoke test of every benchmark script (reduced sizes) and of the report built from their JSON."""
+    from benchmarks import report
+
     monkeypatch.setenv("THRONG_CACHE_DIR", str(tmp_path / "cache"))
-    assert module.main(["--quick", "--json", str(tmp_path / "out.json")]) == 0
-    rows = json.loads((tmp_path / "out.json").read_text())["rows"]
-    assert rows and columns <= set().union(*rows)
+    out = tmp_path / "report"
+    assert report.main(["--quick", "--out", str(out)]) == 0
+    text = (out / "REPORT.md").read_text()
+    assert "speed against error" in text and "Commit" in text
+    assert len(list(out.glob("*.png"))) >= 4
+    columns = {"frame": {"frame_ms", "psnr_db", "ssim", "speedup", "psnr_1spp_db"},
+               "navigation": {"ns_per_agent_step", "overlapping_pairs", "stuck_frac"},
+               "engine_overhead": {"engine_ms", "overhead_per_system_us"},
+               "popping": {"mean_change", "max_jump"}, "step_undo": {"overhead_frac"},
+               "impostor_bake": {"psnr_db", "tight_mb", "magnification"}}
+    for name, wanted in columns.items():
+        document = json.loads((out / f"{name}.json").read_text())
+        assert document["command"].startswith(f"python -m benchmarks.{name} --json")
+        assert wanted <= set().union(*document["rows"]), name

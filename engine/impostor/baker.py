@@ -70,6 +70,28 @@ class BakeParams:
             raise InvalidValueError(f"keyframes must be a positive integer or None, got {self.keyframes!r}")
 
 
+REFERENCE_HEIGHT_PX = 768  # the reference screen the default bake resolution is chosen for (1024 x 768)
+REFERENCE_FOVY_DEG = 50.0  # the demo camera's vertical field of view
+
+
+def bake_for_activation(activation: float, radius: float, height_px: int = REFERENCE_HEIGHT_PX,
+                        fovy_deg: float = REFERENCE_FOVY_DEG, **params: object) -> BakeParams:
+    """Bake parameters whose images map 1:1 onto the reference screen at the activation distance.
+
+    Sampled at the activation distance (where impostors replace polygons),
+    with images as many pixels wide as the template's bounding sphere covers
+    there on a ``height_px`` screen of ``fovy_deg``: nearer agents are
+    polygons, farther ones minified impostors, none magnified. For the
+    walker (radius 1.0 m) at 12 m: 138 px.
+    """
+    if not (math.isfinite(activation) and activation > 0 and math.isfinite(radius) and radius > 0):
+        raise InvalidValueError(f"activation {activation!r} and radius {radius!r} must be positive")
+    distance = max(float(activation), 1.05 * float(radius))
+    focal = height_px / (2.0 * math.tan(math.radians(fovy_deg) / 2.0))
+    size = focal * 2.0 * math.tan(math.asin(min(radius / distance, 0.999)))
+    return BakeParams(image_size=int(min(max(round(size), 8), 1024)), distance=distance, **params)
+
+
 @dataclass
 class BakeCamera:
     """Camera of one sample: matrices (4, 4), eye (3,), direction towards the eye (3,)."""

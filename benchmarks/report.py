@@ -1,0 +1,176 @@
+"""One report of speed against error: every benchmark through the benchmark interface, tables and plots.
+
+    python -m benchmarks.report --out docs/report          # the full run (about half an hour here)
+    python -m benchmarks.report --quick --out out/report   # reduced sizes, under two minutes (CI smoke test)
+
+Each benchmark runs in this process with ``--json DIR/NAME.json`` (and
+``--quick``), its printed tables kept in ``DIR/NAME.txt``; ``DIR/REPORT.md``
+gathers the tables (from the JSON rows) under a header naming the commit,
+the machine and the command, with matplotlib plots (PNG) of the trades:
+image error against views per keyframe for both layouts, frame time against
+image error for the rendering variants, navigation time against overlaps
+and stuck agents, atlas memory against error for the texture levels, and
+popping over an orbit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks import engine_overhead, frame, impostor_bake, navigation, popping, step_undo  # noqa: E402
+from benchmarks.protocol import arguments, commit, machine  # noqa: E402
+from engine.atomic import atomic_write  # noqa: E402
+
+BENCHMARKS = (("engine_overhead", engine_overhead), ("impostor_bake", impostor_bake), ("frame", frame),
+              ("popping", popping), ("navigation", navigation), ("step_undo", step_undo))
+
+
+def run_all(out: Path, quick: bool) -> dict[str, dict]:
+    results = {}
+    for name, module in BENCHMARKS:
+        argv = ["--json", str(out / f"{name}.json")] + (["--quick"] if quick else [])
+        if name == "popping":
+            argv += ["--plot", str(out / "popping.png")]
+        started = time.perf_counter()
+        printed, saved = io.StringIO(), sys.argv
+        sys.argv = [f"benchmarks.{name}", *argv]  # each JSON names its own command
+        try:
+            with contextlib.redirect_stdout(printed):
+                code = module.main(argv)
+        finally:
+            sys.argv = saved
+        (out / f"{name}.txt").write_text(printed.getvalue())
+        if code != 0:
+            raise SystemExit(f"benchmark {name} failed with exit code {code}")
+        results[name] = json.loads((out / f"{name}.json").read_text())
+        print(f"{name}: {time.perf_counter() - started:.0f} s", flush=True)
+    return results
+
+
+def markdown_table(rows: list[dict], skip: tuple[str, ...] = ("table",)) -> str:
+    if not rows:
+        return "(no rows)\n"
+    columns = [c for c in dict.fromkeys(k for r in rows for k in r) if c not in skip]
+
+    def cell(v):
+        if v is None:
+            return "-"
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return str(v).replace("|", "\\|")
+
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(cell(r.get(c)) for c in columns) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def plots(results: dict[str, dict], out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    made = []
+    budget = [r for r in results["impostor_bake"]["rows"] if r.get("table") == "budget"]
+    if budget:
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+        for kind in ("LatLong", "Octahedral"):
+            rows = [r for r in budget if r["layout"].startswith(kind)]
+            axes[0].plot([r["views"] for r in rows], [r["psnr_db"] for r in rows], "o-", label=kind)
+            axes[1].plot([r["views"] for r in rows], [r["ssim"] for r in rows], "o-", label=kind)
+        axes[0].set(xlabel="views per keyframe", ylabel="mean PSNR, dB")
+        axes[1].set(xlabel="views per keyframe", ylabel="mean SSIM")
+        axes[0].legend()
+        fig.suptitle("Impostor error against the view budget (off-sample views)")
+        made.append(save(fig, out / "views_vs_error.png", plt))
+    variants = [r for r in results["frame"]["rows"] if r.get("table") == "variants" and r["variant"] != "polygons only"]
+    if variants:
+        fig, ax = plt.subplots(figsize=(8, 4.5))
+        for camera, marker in (("orbit", "o"), ("street, 6 m above an agent", "s")):
+            rows = [r for r in variants if r["camera"] == camera]
+            ax.scatter([r["frame_ms"] for r in rows], [r["psnr_db"] for r in rows], marker=marker, label=camera)
+            for r in rows:
+                ax.annotate(r["variant"], (r["frame_ms"], r["psnr_db"]), fontsize=6)
+        ax.set(xlabel="frame ms (still frame, median of 3)", ylabel="PSNR against 4x4-supersampled polygons, dB",
+               xscale="log", title="Frame time against image error")
+        ax.legend(fontsize=7)
+        made.append(save(fig, out / "frame_vs_error.png", plt))
+    nav = results["navigation"]["rows"]
+    if nav:
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+        for method in sorted({r["method"] for r in nav}):
+            rows = [r for r in nav if r["method"] == method]
+            axes[0].plot([r["ns_per_agent_step"] for r in rows], [r["overlapping_pairs"] for r in rows], "o-",
+                         label=method)
+            axes[1].plot([r["ns_per_agent_step"] for r in rows], [100 * r["stuck_frac"] for r in rows], "o-",
+                         label=method)
+        axes[0].set(xlabel="ns per agent-step", ylabel="overlapping pairs", xscale="log")
+        axes[1].set(xlabel="ns per agent-step", ylabel="stuck, %", xscale="log")
+        axes[0].legend()
+        fig.suptitle("Navigation speed against collision quality")
+        made.append(save(fig, out / "navigation.png", plt))
+    levels = {r["variant"]: r for r in results["frame"]["rows"] if r.get("table") == "variants"
+              and r["camera"] == "orbit" and r["variant"] in ("impostors only", "impostors, full-resolution textures")}
+    memory = [r for r in results["frame"]["rows"] if r.get("table") == "atlas"]
+    if len(levels) == 2 and memory:
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        for label, key, mb in (("full resolution only", "impostors, full-resolution textures", memory[0]["level0_mb"]),
+                               ("with 3 texture levels", "impostors only", memory[0]["all_levels_mb"])):
+            ax.scatter([mb], [levels[key]["psnr_db"]], label=label)
+        ax.set(xlabel="atlas MB (albedo + normal pages)", ylabel="orbit PSNR, dB", title="Memory against error")
+        ax.legend(fontsize=7)
+        made.append(save(fig, out / "memory_vs_error.png", plt))
+    if (out / "popping.png").exists():
+        made.append("popping.png")
+    return made
+
+
+def save(fig, path: Path, plt) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
+
+
+def write_report(results: dict[str, dict], out: Path, images: list[str], command: str, seconds: float) -> None:
+    parts = [f"# Throng: speed against error\n\nCommit `{commit()}`, {machine()}; made by `{command}` in "
+             f"{seconds / 60:.1f} min. Every table below is a benchmark's JSON rows "
+             f"({', '.join(f'`{n}.json`' for n, _ in BENCHMARKS)}, printed output in the `.txt` beside).\n"]
+    for name, _ in BENCHMARKS:
+        doc = results[name]
+        parts.append(f"\n## {name}\n\n`{doc['command']}` ({doc['seconds']:.0f} s)\n")
+        tables = {}
+        for row in doc["rows"]:
+            tables.setdefault(row.get("table", ""), []).append(row)
+        for table, rows in tables.items():
+            if table:
+                parts.append(f"\n### {table}\n")
+            parts.append("\n" + markdown_table(rows))
+    parts.append("\n## Plots\n\n" + "\n".join(f"![{name}]({name})" for name in images) + "\n")
+    with atomic_write(out / "REPORT.md") as handle:
+        handle.write("".join(parts).encode())
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = arguments("every benchmark, one report with plots")
+    parser.add_argument("--out", type=Path, default=Path("out/report"))
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    results = run_all(args.out, args.quick)
+    images = plots(results, args.out)
+    command = "python -m benchmarks.report " + " ".join(argv if argv is not None else sys.argv[1:])
+    write_report(results, args.out, images, command, time.perf_counter() - started)
+    print(f"wrote {args.out / 'REPORT.md'} with {len(images)} plots")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
