@@ -3,7 +3,11 @@
 Each of the 10 systems adds ``dt`` to its own float32 column; the baseline
 does the same 10 in-place adds on the same arrays in a plain Python loop, so
 memory traffic is identical and only the engine differs. Both are timed in
-the same run, interleaved, best of several batches. Printed per agent count:
+the same run, interleaved, best of several batches. The engine is timed
+without the step undo (``World(rollback=False)``) and with it (the default:
+every written column is copied once per step, so for these systems, which
+write everything and do nothing else, it costs about one more pass over
+the data per system). Printed per agent count:
 ms per step for both, the ratio, the overhead per system per step measured
 two ways (engine minus bare; step wall time minus the systems' own run
 time), the bare loop's own run-to-run spread as a noise floor, and whether
@@ -41,7 +45,7 @@ def make_adder(i: int) -> type[System]:
 
 
 def build_world(n: int) -> World:
-    world = World(seed=0, capacity=n, columns=[Column(f"c{i}", np.float32, (), 0.0, "counter, s") for i in range(N_SYSTEMS)])
+    world = World(seed=0, capacity=n, rollback=False, columns=[Column(f"c{i}", np.float32, (), 0.0, "counter, s") for i in range(N_SYSTEMS)])
     for i in range(N_SYSTEMS):
         world.add_system(make_adder(i)())
     world.spawn(n)
@@ -49,8 +53,9 @@ def build_world(n: int) -> World:
     return world
 
 
-def time_engine(world: World, steps: int) -> tuple[float, float]:
+def time_engine(world: World, steps: int, rollback: bool = False) -> tuple[float, float]:
     """Seconds per step, and seconds per step spent inside the systems' run()."""
+    world.rollback = rollback
     inside = 0.0
     start = time.perf_counter()
     for _ in range(steps):
@@ -73,13 +78,14 @@ def measure(n: int, repeats: int) -> dict[str, float]:
     steps = max(50, int(2e8 // max(n, 1) // N_SYSTEMS))
     world = build_world(n)
     bare = [world.agents[f"c{i}"] for i in range(N_SYSTEMS)]  # same memory: only the engine differs
-    best_engine, best_inside, best_bare, best_again = np.inf, np.inf, np.inf, np.inf
+    best_engine, best_inside, best_bare, best_again, best_undo = np.inf, np.inf, np.inf, np.inf, np.inf
     adds = 0
     for _ in range(repeats):
         engine_s, inside_s = time_engine(world, steps)
         bare_s = time_bare(bare, steps)
         best_again = min(best_again, time_bare(bare, steps))
-        adds += 3 * steps
+        best_undo = min(best_undo, time_engine(world, steps, rollback=True)[0])
+        adds += 4 * steps
         if engine_s < best_engine:
             best_engine, best_inside = engine_s, inside_s
         best_bare = min(best_bare, bare_s)
@@ -96,6 +102,8 @@ def measure(n: int, repeats: int) -> dict[str, float]:
         "vs_bare_us": (best_engine - best_bare) * 1e6 / N_SYSTEMS,
         "outside_run_us": (best_engine - best_inside) * 1e6 / N_SYSTEMS,
         "noise_us": abs(best_again - best_bare) * 1e6 / N_SYSTEMS,
+        "undo_ms": best_undo * 1e3,
+        "undo_per_system_us": (best_undo - best_engine) * 1e6 / N_SYSTEMS,
         "exact": exact,
     }
 
@@ -114,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         report.add(agents=r["n"], steps=r["steps"], engine_ms=r["engine_ms"], bare_ms=r["bare_ms"],
                    ratio=r["engine_ms"] / r["bare_ms"], overhead_per_system_us=r["vs_bare_us"],
                    step_minus_runs_per_system_us=r["outside_run_us"], bare_noise_us=r["noise_us"],
+                   engine_with_undo_ms=r["undo_ms"], undo_per_system_us=r["undo_per_system_us"],
                    state_exact=r["exact"])
     report.print()
     report.write(args.json)

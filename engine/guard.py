@@ -5,7 +5,6 @@ down to their numbers (arrays by a hash of their bytes, shape and dtype);
 any other object (GL handles, functions) counts by identity only, so the
 guard sees a swapped object but not what happens inside it.
 
-:func:`first_non_finite` is the world's per-step check of positions.
 """
 
 from __future__ import annotations
@@ -14,7 +13,6 @@ import dataclasses
 import hashlib
 from typing import Any
 
-import numba as nb
 import numpy as np
 
 _MAX_DEPTH = 6
@@ -37,14 +35,3 @@ def fingerprint(obj: Any, depth: int = 0) -> Any:
     if isinstance(obj, (list, tuple)):
         return (type(obj).__name__,) + tuple(fingerprint(v, depth + 1) for v in obj)
     return ("object", id(obj))
-
-
-@nb.njit(cache=True)
-def first_non_finite(values):
-    """Row of the first non-finite value of ``values`` (n, k) float32, or -1 (stops at the first)."""
-    for r in range(values.shape[0]):
-        for c in range(values.shape[1]):
-            v = values[r, c]
-            if not (v - v == 0.0):  # NaN and inf alike; one subtraction, no call
-                return r
-    return -1
