@@ -43,7 +43,7 @@ from systems.rendering import main_view  # noqa: E402
 
 VARIANTS = (("polygons only", {"activation": 1e9, "impostors": False}),
             ("impostors only", {"activation": 0.0}),
-            ("impostors, full-resolution textures", {"activation": 0.0, "texture_levels": 0}),
+            ("impostors, 3 texture levels", {"activation": 0.0, "texture_levels": 3}),
             ("hybrid, polygons within 12 m", {"activation": 12.0}),
             ("hybrid, polygons within 30 m", {"activation": 30.0}),
             ("impostors, no per-pixel depth", {"activation": 0.0, "per_pixel_depth": False}),

@@ -117,12 +117,12 @@ def plots(results: dict[str, dict], out: Path) -> list[str]:
         fig.suptitle("Navigation speed against collision quality")
         made.append(save(fig, out / "navigation.png", plt))
     levels = {r["variant"]: r for r in results["frame"]["rows"] if r.get("table") == "variants"
-              and r["camera"] == "orbit" and r["variant"] in ("impostors only", "impostors, full-resolution textures")}
+              and r["camera"] == "orbit" and r["variant"] in ("impostors only", "impostors, 3 texture levels")}
     memory = [r for r in results["frame"]["rows"] if r.get("table") == "atlas"]
     if len(levels) == 2 and memory:
         fig, ax = plt.subplots(figsize=(5, 3.5))
-        for label, key, mb in (("full resolution only", "impostors, full-resolution textures", memory[0]["level0_mb"]),
-                               ("with 3 texture levels", "impostors only", memory[0]["all_levels_mb"])):
+        for label, key, mb in (("full resolution only", "impostors only", memory[0]["level0_mb"]),
+                               ("with 3 texture levels", "impostors, 3 texture levels", memory[0]["all_levels_mb"])):
             ax.scatter([mb], [levels[key]["psnr_db"]], label=label)
         ax.set(xlabel="atlas MB (albedo + normal pages)", ylabel="orbit PSNR, dB", title="Memory against error")
         ax.legend(fontsize=7)

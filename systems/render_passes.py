@@ -82,4 +82,5 @@ class ImpostorPass(RenderPass):
             d = view.draw
             self.world.resource(SceneGPU).crowd.draw_impostors(d.impostors[: d.n_impostors], view.camera,
                                                                self.world.resource(Sunlight),
-                                                               settings.per_pixel_depth, settings.blend)
+                                                               settings.per_pixel_depth, settings.blend,
+                                                               settings.texture_levels)

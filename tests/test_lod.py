@@ -75,7 +75,7 @@ def test_a_far_agent_samples_a_level_above_zero_and_a_near_one_level_zero():
     db = bake(model, LatLongLayout(8, 3), BakeParams(image_size=64, distance=10.0), progress=False)
     world = World(seed=0, capacity=2)
     world.add_plugin(RenderPlugin(width=320, height=240, model=model, db=db, palettes=2,
-                                  settings=RenderSettings(activation=0.0)))
+                                  settings=RenderSettings(activation=0.0, texture_levels=3)))
     camera = main_view(world).camera
     camera.eye, camera.target = np.array([0.0, 1.0, 10.0]), np.array([0.0, 1.0, -60.0])
     world.spawn(2, position=[[0.0, 0.0, 0.0], [0.0, 0.0, -60.0]])

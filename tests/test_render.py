@@ -118,7 +118,6 @@ def test_quad_turns_with_the_heading(template, heading):
 def test_nearest_mode_shows_the_sample_that_encode_picks(template):
     model, db = template
     world, _ = scene(template, eye=(5.0, 6.0, 14.0))
-    world.resource(RenderSettings).texture_levels = 0  # full resolution: the hand-made row below has level 0
     heading = 0.7
     world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=heading)
     image = frame(world)
@@ -262,8 +261,7 @@ def test_a_mirrored_database_draws_like_the_full_one_through_the_crowd_shader(te
         images = []
         for db in (full, mirrored):
             world, _ = scene((model, db), eye=tuple(eye), target=(0.0, 0.9, 0.0), activation=0.0)
-            world.resource(RenderSettings).texture_levels = 0  # full resolution: the halved grids of a crop and
-            world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.0, anim_phase=0.3)  # its mirror differ by a texel
+            world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.0, anim_phase=0.3)  # full-resolution textures
             images.append(frame(world))
             record = int(main_view(world).draw.choice[0])
             shown += int(db.mirrored[record])

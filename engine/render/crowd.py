@@ -39,7 +39,8 @@ class RenderSettings:
     blend: bool = False
     impostors: bool = True
     polygons: bool = True
-    texture_levels: int = 3  # pre-filtered levels above full resolution used for far impostors (0: none)
+    texture_levels: int = 0  # pre-filtered half-resolution levels far impostors may use (0: full resolution only;
+    # off by default: on llvmpipe they cost 10-20% of a frame and lowered the frame PSNR by 0.4 dB, docs/report)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.activation) and self.activation >= 0):

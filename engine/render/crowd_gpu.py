@@ -95,12 +95,8 @@ class CrowdGPU:
         albedo, size = texture_array(ctx, db.albedo_pages)
         self.pages = [albedo, texture_array(ctx, db.normal_pages)[0]]
         table[:, 4] = rescaled_uv(table[:, 4], db.page, db.albedo_pages, size)
-        self.levels = []  # (albedo, normal) texture arrays of levels 1.. (engine/impostor/lod.py)
-        for k, level in enumerate(build_levels(db), start=1):
-            albedo, size = texture_array(ctx, level.albedo_pages)
-            self.levels.append((albedo, texture_array(ctx, level.normal_pages)[0]))
-            table[:, 6 + 2 * k] = rescaled_uv(level.uv, level.page, level.albedo_pages, size)
-            table[:, 7 + 2 * k, 0] = np.maximum(level.page, 0)
+        self.table = table
+        self.levels = []  # (albedo, normal) texture arrays of levels 1.., built at the first draw that uses them
         self.samples = ctx.texture((len(SAMPLE_TEXELS), db.count), 4, table.tobytes(), dtype="f4")
         self.samples.filter = (moderngl.NEAREST, moderngl.NEAREST)
         palettes = np.asarray(palettes, np.float32)
@@ -157,15 +153,28 @@ class CrowdGPU:
         self._vaos = [self.impostor_vao, *self.polygon_vaos]
         self._built_for = key
 
+    def ensure_levels(self) -> None:
+        """Build the pre-filtered texture levels (engine/impostor/lod.py) and their sample-table texels, once."""
+        if self.levels:
+            return
+        for k, level in enumerate(build_levels(self.db), start=1):
+            albedo, size = texture_array(self.ctx, level.albedo_pages)
+            self.levels.append((albedo, texture_array(self.ctx, level.normal_pages)[0]))
+            self.table[:, 6 + 2 * k] = rescaled_uv(level.uv, level.page, level.albedo_pages, size)
+            self.table[:, 7 + 2 * k, 0] = np.maximum(level.page, 0)
+        self.samples.write(self.table.tobytes())
+
     def _upload(self, instances: np.ndarray) -> None:
         self.instances.write(np.ascontiguousarray(instances, np.float32).tobytes())
 
     def draw_impostors(self, instances: np.ndarray, camera: Camera, light: Sunlight, per_pixel_depth: bool,
-                       blend: bool = False) -> None:
-        """Draw impostor instance rows (m, lanes) float32 in one instanced call."""
+                       blend: bool = False, levels: int = 0) -> None:
+        """Draw impostor instance rows (m, lanes) float32 in one instanced call (``levels``: texture levels used)."""
         self._ensure(len(instances))
         if len(instances) == 0:
             return
+        if levels > 0:
+            self.ensure_levels()
         self._upload(instances)
         program = self.impostor_program
         set_view_uniforms(program, camera)
