@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from engine import ShaderError, World
+from engine import InvalidValueError, ShaderError, World
 from engine.character.procedural import WalkerSpec, make_walker
 from engine.city.heightmap import rasterise_footprints, render_heightmap
 from engine.city.model import City, load_city
@@ -411,3 +411,16 @@ def test_camera_paths_never_put_the_eye_inside_a_building(tmp_path):
             oval = [path_point("oval", t, city.bounds)[0] for t in np.linspace(0, 1, 240, endpoint=False)]
             inside = [heightmap.sample(np.array([e[0]]), np.array([e[2]]))[0] > e[1] for e in oval]
             assert any(inside), f"{name}: the unguided oval would enter a building (the case the guide fixes)"
+
+
+def test_a_layout_whose_encode_returns_bad_indices_is_refused_before_any_kernel():
+    class Broken(RingOnlyLayout):
+        kind = "test-broken"
+
+        def encode(self, directions, lod=None):
+            return np.full(len(np.asarray(directions).reshape(-1, 3)), 10**6, np.int32)
+
+    layout = Broken(12)
+    local = np.tile(np.float32([0.0, 0.0, 1.0]), (4, 1))
+    with pytest.raises(InvalidValueError, match=r"encode returned sample indices outside 0..11"):
+        layout.encode_far(local, np.zeros(4, np.int8), np.ones(4, bool), np.zeros(4, np.int32))

@@ -259,11 +259,16 @@ class ViewLayout(abc.ABC):
         local : (n, 3) float32 directions towards the eye in the agent frame;
         far : (n,) int8 LOD thresholds passed; selected : (n,) bool; out : (n,) int32.
         This default goes through :meth:`encode` level by level (numpy
-        speed); layouts override it with a kernel.
+        speed) and checks what it returns, since those indices go on to a
+        kernel; layouts override it with a kernel of their own.
         """
         for level in np.unique(far[selected]):
             rows = np.flatnonzero(selected & (far == level))
-            out[rows] = self.encode(local[rows], lod=self.lod_of_far(level))
+            views = np.asarray(self.encode(local[rows], lod=self.lod_of_far(level)))
+            if views.shape != rows.shape or (views.size and (views.min() < 0 or views.max() >= self.count)):
+                raise InvalidValueError(f"{type(self).__name__}.encode returned sample indices outside "
+                                        f"0..{self.count - 1} (or the wrong number of them)")
+            out[rows] = views
 
     def ring_of(self, indices: object) -> np.ndarray:
         """Elevation group (n,) of samples, for packing order (one group unless a layout has rings)."""
