@@ -6,8 +6,11 @@ agents per 240 m square) frames along the orbit camera path are timed
 time per system; table 1 gives the median and spread. For the first count
 the same crowd, from the same camera, is drawn still (dt = 0) with every
 variant, the variants interleaved by the protocol (benchmarks/protocol.py):
-polygons only (activation distance infinite: the speed baseline), impostors
-only, hybrids, no per-pixel depth, blended; table 2 gives each one's median
+polygons only (activation distance infinite, the full mesh: the speed
+baseline), polygons only from the thesis' 4-level LOD chain (100/25/9/4% of
+the triangles beyond 20/40/80 m: the second baseline), impostors only,
+hybrids (also at 4x and 8x the 12 m sampling distance, as the thesis
+measured), no per-pixel depth, blended; table 2 gives each one's median
 ms, speed-up over the polygon-only frame, and image error (PSNR and SSIM
 over the pixels where either shows an agent) against the truth: the
 polygon-only frame rendered at 4 x 4 samples per pixel and box-filtered
@@ -41,11 +44,16 @@ from game.camera_paths import CameraGuide, place  # noqa: E402
 from game.scene import SceneOptions, build_scene  # noqa: E402
 from systems.rendering import main_view  # noqa: E402
 
+FULL_MESH = (1e9, 1e9, 1e9)  # mesh distances that keep every polygon agent on the full mesh
 VARIANTS = (("polygons only", {"activation": 1e9, "impostors": False}),
+            ("polygons only, LOD chain 100/25/9/4%", {"activation": 1e9, "impostors": False,
+                                                      "mesh_distances": (20.0, 40.0, 80.0)}),
             ("impostors only", {"activation": 0.0}),
             ("impostors, 3 texture levels", {"activation": 0.0, "texture_levels": 3}),
             ("hybrid, polygons within 12 m", {"activation": 12.0}),
             ("hybrid, polygons within 30 m", {"activation": 30.0}),
+            ("hybrid at 4x the sampling distance (48 m)", {"activation": 48.0}),
+            ("hybrid at 8x the sampling distance (96 m)", {"activation": 96.0}),
             ("impostors, no per-pixel depth", {"activation": 0.0, "per_pixel_depth": False}),
             ("impostors, blended", {"activation": 0.0, "blend": True}),
             ("hybrid within 12 m, blended", {"activation": 12.0, "blend": True}))
@@ -91,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     frames_rows, variant_rows = [], []
     for index, n in enumerate(args.counts):
         world, navigation, _ = build_scene(SceneOptions(agents=n, width=args.width, height=args.height,
-                                                        keyframes=keyframes), progress=False)
+                                                        keyframes=keyframes, polygon_lods=True), progress=False)
+        world.resource(RenderSettings).mesh_distances = FULL_MESH  # the chain only where a variant asks for it
         bounds, guide = world.resource(City).bounds, CameraGuide(world.resource(Heightmap))
         view = main_view(world)
         for k in range(3):
@@ -129,8 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     report.print(frames_rows, ["agents"] + [k for k in frames_rows[0] if k.endswith("_ms") and k[0].isupper()])
     print("\n2. variants of one still frame, interleaved 3 rounds: median ms, speed-up over polygons only, error "
           f"against polygons at {SUPERSAMPLE}x{SUPERSAMPLE} samples per pixel (and at 1)")
-    report.print(variant_rows, ["camera", "variant", "frame_ms", "spread_ms", "speedup", "psnr_db", "ssim",
-                                "psnr_1spp_db"])
+    report.print(variant_rows, ["camera", "variant", "frame_ms", "spread_ms", "speedup", "speedup_vs_lod_chain",
+                                "psnr_db", "ssim", "psnr_1spp_db"])
     report.write(args.json)
     return 0
 
@@ -171,7 +180,7 @@ def compare(world, report: Report, camera: str, n: int) -> list[dict]:
 
     timings = interleaved({label: run(label, settings) for label, settings in VARIANTS}, rounds=3)
     one_spp = images["polygons only"]
-    base = timings["polygons only"].median
+    base, chain = timings["polygons only"].median, timings["polygons only, LOD chain 100/25/9/4%"].median
     rows = []
     for label, _ in VARIANTS:
         image = images[label]
@@ -179,7 +188,9 @@ def compare(world, report: Report, camera: str, n: int) -> list[dict]:
         mask_1spp = (np.abs(one_spp - empty).sum(axis=2) > 1e-3) | (np.abs(image - empty).sum(axis=2) > 1e-3)
         rows.append(report.add(table="variants", camera=camera, agents=n, variant=label,
                                frame_ms=timings[label].median, spread_ms=timings[label].spread,
-                               speedup=base / timings[label].median, psnr_db=psnr(image, reference_ss, mask),
+                               speedup=base / timings[label].median,
+                               speedup_vs_lod_chain=chain / timings[label].median,
+                               psnr_db=psnr(image, reference_ss, mask),
                                ssim=ssim(image, reference_ss, mask),
                                psnr_1spp_db=psnr(image, one_spp, mask_1spp)))
     return rows

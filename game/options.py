@@ -87,6 +87,8 @@ OPTIONS: tuple[Option, ...] = (
     Option("path", str, "orbit", "headless camera path", choices=tuple(PATHS)),
     Option("activation", float, 12.0, "polygon/impostor switch distance, m", minimum=0.0),
     Option("keyframes", int, None, "keyframes kept in the impostor bake (default all)", minimum=1),
+    Option("polygon_lods", bool, False, "near agents from a 4-level polygon LOD chain (100/25/9/4% of the "
+           "triangles, beyond 20/40/80 m; needs the lod extra)"),
     Option("mirror", bool, False, "bake one of each mirror pair of samples (half the atlas; needs a template "
            "that is its own mirror image half a cycle later, as the walker is)"),
     Option("out", str, "out/demo", "headless output folder"),

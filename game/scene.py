@@ -17,6 +17,7 @@ from pathlib import Path
 import moderngl
 
 from engine import InvalidValueError, World, load_plugin
+from engine.character.decimate import THESIS_FRACTIONS
 from engine.character.spec import CharacterOptions
 from engine.character.template import load_template
 from engine.city.model import load_city
@@ -43,6 +44,7 @@ class SceneOptions:
     plugins: list[str] = field(default_factory=list)
     keyframes: int | None = None
     mirror: bool = False
+    polygon_lods: bool = False  # near agents from the thesis' 4-level polygon LOD chain (needs the lod extra)
     activation: float = 12.0
     per_pixel_depth: bool = True
     city_size: float | None = None  # m; default: 240 m a side per 10,000 agents (at least 240 m)
@@ -100,7 +102,8 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
                                                    keyframes=options.keyframes, mirror=options.mirror),
                           settings=RenderSettings(activation=options.activation,
                                                   per_pixel_depth=options.per_pixel_depth),
-                          ctx=ctx, framebuffer=framebuffer, progress=progress)
+                          ctx=ctx, framebuffer=framebuffer, progress=progress,
+                          polygon_lods=THESIS_FRACTIONS if options.polygon_lods else ())
     world.add_plugin(render)
     if model.cycle_length > 0:
         world.insert(Gait(model.cycle_length))

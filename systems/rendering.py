@@ -17,6 +17,7 @@ import numpy as np
 
 from components.appearance import PALETTE
 from components.navigation import ANIM_PHASE
+from engine.character.decimate import decimate
 from engine.character.model import CharacterModel
 from engine.character.procedural import make_walker
 from engine.city.model import City
@@ -57,11 +58,13 @@ class RenderPlugin:
     ctx: moderngl.Context | None = None
     framebuffer: moderngl.Framebuffer | None = None
     progress: bool = True
+    polygon_lods: tuple[float, ...] = ()  # triangle fractions of a polygon LOD chain (e.g. THESIS_FRACTIONS)
 
     def build(self, world: World) -> None:
         model = self.model or make_walker()
         db = self.db or cached_bake(model, self.layout, self.bake, progress=self.progress)
-        template = CrowdTemplate(model, db, make_palettes(self.palettes, len(model.region_names), seed=world.seed))
+        template = CrowdTemplate(model, db, make_palettes(self.palettes, len(model.region_names), seed=world.seed),
+                                 tuple(decimate(model, f) for f in self.polygon_lods))
         world.declare(PALETTE, ANIM_PHASE)
         world.agents.constrain("palette", 0, len(template.palettes) - 1)
         ctx = self.ctx or headless_context()
@@ -77,7 +80,8 @@ class RenderPlugin:
         views.add(View("main", Camera(width=self.width, height=self.height),
                        RenderTarget(ctx, self.width, self.height, self.framebuffer)))
         world.insert(views)
-        world.insert(SceneGPU(ctx, CrowdGPU(ctx, db, model, template.palettes, instance_layout, hooks),
+        world.insert(SceneGPU(ctx, CrowdGPU(ctx, db, model, template.palettes, instance_layout, hooks,
+                                            lods=template.lods),
                               CityGPU(ctx, city, hooks) if city is not None else None))
         world.add_chain(ImpostorSelect(), GatherInstances())
         world.add_chain(*(p() for p in PASSES))

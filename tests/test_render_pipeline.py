@@ -275,13 +275,14 @@ def test_selection_kernels_match_the_numpy_reference(layout, ortho):
     local, far, view = np.zeros((n, 3), np.float32), np.zeros(n, np.int8), np.zeros(n, np.int32)
     level = np.zeros(n, np.int32)
     kernels.classify(position, heading, phase, eye, towards, planes, 0.9, 1.0, 45.0, lod, keyframes, kind, choice,
-                     local, far, 0.01, 3.0, 3, level)
+                     local, far, 0.01, 3.0, 3, level, np.array([100.0, 900.0]))
     layout.encode_far(local, far, kind == kernels.IMPOSTOR, view)
     starts = np.zeros(2, np.int64), np.zeros(keyframes + 1, np.int64)
     imp_rows, poly_rows = np.zeros(n, np.int32), np.zeros(n, np.int32)
     record_page_pages = np.where(record_page < 0, -1, 0).astype(np.int32)
+    starts = np.zeros(2, np.int64), np.zeros(3 * keyframes + 1, np.int64)
     m_imp, m_poly = kernels.group(kind, choice, view, layout.count, record_page_pages, 1, keyframes, imp_rows,
-                                  poly_rows, *starts)
+                                  poly_rows, *starts, level)
     ref_kind, ref_choice = reference_select(position, heading, phase, eye, towards, planes, 0.9, 1.0, 45.0, lod,
                                             layout, keyframes, record_page_pages)
     assert np.array_equal(kind, ref_kind)
@@ -289,8 +290,11 @@ def test_selection_kernels_match_the_numpy_reference(layout, ortho):
     assert np.array_equal(choice[shown], ref_choice[shown])
     assert m_imp == (kind == kernels.IMPOSTOR).sum() and m_poly == (kind == kernels.POLYGON).sum() > 0
     assert set(imp_rows[:m_imp]) == set(np.flatnonzero(kind == kernels.IMPOSTOR))
-    frames = choice[poly_rows[:m_poly]]
-    assert (np.diff(frames) >= 0).all(), "polygons grouped by keyframe"
+    keys = level[poly_rows[:m_poly]] * keyframes + choice[poly_rows[:m_poly]]
+    assert (np.diff(keys) >= 0).all(), "polygons grouped by (mesh level, keyframe)"
+    poly = kind == kernels.POLYGON
+    d2p = ((position[poly].astype(np.float64) + [0.0, 0.9, 0.0] - eye) ** 2).sum(axis=1)
+    assert np.array_equal(level[poly], (d2p[:, None] > np.array([100.0, 900.0])).sum(axis=1)), "mesh by distance"
     assert 0 < m_imp < n and (kind == kernels.CULLED).sum() > 0
     imp = kind == kernels.IMPOSTOR
     d2 = ((position[imp].astype(np.float64) + [0.0, 0.9, 0.0] - eye) ** 2).sum(axis=1)

@@ -14,11 +14,17 @@ from engine.impostor.database import ImpostorDatabase
 
 @dataclass
 class CrowdTemplate:
-    """The crowd's template: polygon model, its impostor database, and the palette table (P, regions, 3)."""
+    """The crowd's template: polygon model, its impostor database, the palette table (P, regions, 3), and the
+    polygon LOD chain (``meshes[0]`` is the model; further ones are decimated copies, engine/character/decimate.py)."""
 
     model: CharacterModel
     db: ImpostorDatabase
     palettes: np.ndarray
+    lods: tuple[CharacterModel, ...] = ()
+
+    @property
+    def meshes(self) -> tuple[CharacterModel, ...]:
+        return (self.model, *self.lods)
 
     @property
     def sphere(self) -> tuple[float, float]:
@@ -39,6 +45,7 @@ class RenderSettings:
     blend: bool = False
     impostors: bool = True
     polygons: bool = True
+    mesh_distances: tuple[float, ...] = (20.0, 40.0, 80.0)  # m: polygons beyond each use the next mesh of the chain
     texture_levels: int = 0  # pre-filtered half-resolution levels far impostors may use (0: full resolution only;
     # off by default: on llvmpipe they cost 10-20% of a frame and lowered the frame PSNR by 0.4 dB, docs/report)
 
@@ -47,8 +54,13 @@ class RenderSettings:
             raise InvalidValueError(f"activation distance must be finite and >= 0, got {self.activation}")
         if not (isinstance(self.texture_levels, int) and 0 <= self.texture_levels <= 3):
             raise InvalidValueError(f"texture_levels must be 0..3, got {self.texture_levels!r}")
-        if any(not (math.isfinite(d) and d > 0) for d in self.lod_distances):
+        if any(not (math.isfinite(d) and d > 0) for d in (*self.lod_distances, *self.mesh_distances)):
             raise InvalidValueError(f"lod distances must be positive, got {self.lod_distances}")
+
+    def mesh_d2(self, meshes: int) -> np.ndarray:
+        """Squared distances (increasing) beyond which the next of ``meshes`` polygon meshes is used."""
+        d = np.sort(np.asarray(self.mesh_distances, np.float64))[: max(meshes - 1, 0)]
+        return d ** 2
 
     def lod_d2(self, levels: int) -> np.ndarray:
         """Squared distances (increasing) beyond which one more azimuth group is dropped, for a layout of ``levels``."""

@@ -87,7 +87,7 @@ class CrowdGPU:
 
     def __init__(self, ctx: moderngl.Context, db: ImpostorDatabase, model: CharacterModel, palettes: np.ndarray,
                  instance_layout: InstanceLayout | None = None, hooks: ShaderHooks | None = None,
-                 capacity: int = 1024) -> None:
+                 capacity: int = 1024, lods: tuple[CharacterModel, ...] = ()) -> None:
         self.ctx, self.db = ctx, db
         self.instance_layout = instance_layout or InstanceLayout()
         self.hooks = hooks or ShaderHooks()
@@ -104,13 +104,13 @@ class CrowdGPU:
         self.palettes = ctx.texture((palettes.shape[1], palettes.shape[0]), 4,
                                     (np.clip(rgba, 0, 1) * 255 + 0.5).astype(np.uint8).tobytes())
         self.palettes.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.keyframe_buffers = []
-        shared = np.concatenate([model.albedo, model.region[:, None].astype(np.float32)], axis=1).astype(np.float32)
-        self.shared = ctx.buffer(shared.tobytes())
-        self.index = ctx.buffer(model.faces.astype(np.uint32).tobytes())
-        for k in db.params["kept_keyframes"]:
-            data = np.concatenate([model.vertices[k], model.normals[k]], axis=1).astype(np.float32)
-            self.keyframe_buffers.append(ctx.buffer(data.tobytes()))
+        self.meshes = []  # per mesh of the LOD chain: (shared attributes, index, [keyframe buffers])
+        for mesh in (model, *lods):
+            shared = np.concatenate([mesh.albedo, mesh.region[:, None].astype(np.float32)], axis=1)
+            frames = [ctx.buffer(np.concatenate([mesh.vertices[k], mesh.normals[k]], axis=1).astype(np.float32)
+                                 .tobytes()) for k in db.params["kept_keyframes"]]
+            self.meshes.append((ctx.buffer(shared.astype(np.float32).tobytes()),
+                                ctx.buffer(mesh.faces.astype(np.uint32).tobytes()), frames))
         self.capacity = max(int(capacity), 1)
         self.instances = ctx.buffer(reserve=self.capacity * self.instance_layout.floats * 4, dynamic=True)
         self._built_for = None
@@ -142,13 +142,13 @@ class CrowdGPU:
         fmt, names = self.instance_layout.vao_format(self.impostor_program)
         self.impostor_vao = self.ctx.vertex_array(self.impostor_program, [(self.instances, fmt, *names)])
         fmt, names = self.instance_layout.vao_format(self.polygon_program)
-        self.polygon_vaos = [
+        self.polygon_vaos = [  # one per (mesh level, keyframe), in the DrawList's group order
             self.ctx.vertex_array(self.polygon_program, [
                 (vbo, "3f 3f", "mesh_position", "mesh_normal"),
-                (self.shared, "3f 1f", "mesh_albedo", "mesh_region"),
+                (shared, "3f 1f", "mesh_albedo", "mesh_region"),
                 (self.instances, fmt, *names),
-            ], index_buffer=self.index)
-            for vbo in self.keyframe_buffers
+            ], index_buffer=index)
+            for shared, index, frames in self.meshes for vbo in frames
         ]
         self._vaos = [self.impostor_vao, *self.polygon_vaos]
         self._built_for = key
@@ -193,7 +193,7 @@ class CrowdGPU:
         self.impostor_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=len(instances))
 
     def draw_polygons(self, instances: np.ndarray, frame_starts: np.ndarray, camera: Camera, light: Sunlight) -> None:
-        """Draw polygon instance rows grouped by keyframe (``frame_starts``)."""
+        """Draw polygon instance rows grouped by (mesh level, keyframe) (``frame_starts``)."""
         self._ensure(len(instances))
         if len(instances) == 0:
             return
@@ -210,7 +210,8 @@ class CrowdGPU:
 
     def release(self) -> None:
         """Free textures, buffers and VAOs (programs are shared through the library's cache)."""
+        buffers = [b for shared, index, frames in self.meshes for b in (shared, index, *frames)]
         for obj in (*self.pages, *(t for level in self.levels for t in level), self.samples, self.palettes,
-                    self.instances, self.shared, self.index, *self.keyframe_buffers, *self._vaos):
+                    self.instances, *buffers, *self._vaos):
             obj.release()
         self._vaos = []

@@ -16,7 +16,7 @@ CULLED, IMPOSTOR, POLYGON = -1, 0, 1
 
 @nb.njit(cache=True, parallel=True)
 def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, radius, activation, lod_d2,
-             keyframes, kind, choice, local, far, texel_ratio, ortho_ratio, max_level, level):
+             keyframes, kind, choice, local, far, texel_ratio, ortho_ratio, max_level, level, mesh_d2):
     """Per agent: frustum cull, then polygon or impostor, keyframe, and the eye direction in the agent frame.
 
     position (n, 3) float32, heading, anim_phase (n,) float32; eye (3,)
@@ -31,7 +31,9 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
     distances (increasing) it is beyond. ``level`` (n,) int32 gets the
     texture level of an impostor: the nearest power of two to its bake
     texels per screen pixel, ``texel_ratio * distance`` (perspective) or
-    ``ortho_ratio`` (orthographic), clamped to 0..``max_level``.
+    ``ortho_ratio`` (orthographic), clamped to 0..``max_level``; a polygon's
+    ``level`` is its mesh in the LOD chain: how many of the squared distances
+    ``mesh_d2`` (increasing) it is beyond.
     """
     ortho = ortho_towards[0] != 0.0 or ortho_towards[1] != 0.0 or ortho_towards[2] != 0.0
     for r in nb.prange(position.shape[0]):
@@ -53,6 +55,11 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
         d2 = x * x + y * y + z * z
         if d2 < activation * activation:
             kind[r] = POLYGON
+            mesh = 0
+            for k in range(mesh_d2.shape[0]):
+                if d2 > mesh_d2[k]:
+                    mesh += 1
+            level[r] = mesh
             continue
         kind[r] = IMPOSTOR
         if ortho:
@@ -78,8 +85,9 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
 
 @nb.njit(cache=True)
 def group(kind, choice, view, views, record_page, pages, keyframes, impostor_rows, polygon_rows, page_starts,
-          frame_starts):
-    """Records of impostors, then agent rows grouped by atlas page (impostors) and keyframe (polygons).
+          frame_starts, level):
+    """Records of impostors, then agent rows grouped by atlas page (impostors) and by (mesh level, keyframe)
+    (polygons: key ``level * keyframes + keyframe``).
 
     An impostor's record = keyframe * views + view; a record with no
     pixels (page < 0) makes the agent CULLED. ``choice`` of impostors
@@ -89,6 +97,7 @@ def group(kind, choice, view, views, record_page, pages, keyframes, impostor_row
     """
     page_starts[:] = 0
     frame_starts[:] = 0
+    groups = frame_starts.shape[0] - 1
     for r in range(kind.shape[0]):
         if kind[r] == IMPOSTOR:
             record = choice[r] * views + view[r]
@@ -98,10 +107,10 @@ def group(kind, choice, view, views, record_page, pages, keyframes, impostor_row
             choice[r] = record
             page_starts[record_page[record] + 1] += 1
         elif kind[r] == POLYGON:
-            frame_starts[choice[r] + 1] += 1
+            frame_starts[level[r] * keyframes + choice[r] + 1] += 1
     for p in range(pages):
         page_starts[p + 1] += page_starts[p]
-    for f in range(keyframes):
+    for f in range(groups):
         frame_starts[f + 1] += frame_starts[f]
     page_fill = page_starts[:-1].copy()
     frame_fill = frame_starts[:-1].copy()
@@ -111,6 +120,7 @@ def group(kind, choice, view, views, record_page, pages, keyframes, impostor_row
             impostor_rows[page_fill[page]] = r
             page_fill[page] += 1
         elif kind[r] == POLYGON:
-            polygon_rows[frame_fill[choice[r]]] = r
-            frame_fill[choice[r]] += 1
-    return page_starts[pages], frame_starts[keyframes]
+            key = level[r] * keyframes + choice[r]
+            polygon_rows[frame_fill[key]] = r
+            frame_fill[key] += 1
+    return page_starts[pages], frame_starts[groups]

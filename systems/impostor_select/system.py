@@ -67,12 +67,13 @@ class ImpostorSelect(System):
         classify(agents["position"], agents["heading"], agents["anim_phase"], eye, towards,
                  camera.frustum_planes_rel(), centre_y, radius, activation, settings.lod_d2(layout.lod_levels),
                  db.keyframes, kind, choice, local, far, texel_ratio, ortho_ratio,
-                 settings.texture_levels, out.lod[:n])
+                 settings.texture_levels, out.lod[:n], settings.mesh_d2(len(template.meshes)))
         layout.encode_far(local, far, kind == 0, samples)
         pages = len(db.albedo_pages)
-        out.page_starts, out.frame_starts = np.zeros(pages + 1, np.int64), np.zeros(db.keyframes + 1, np.int64)
+        out.page_starts = np.zeros(pages + 1, np.int64)
+        out.frame_starts = np.zeros(len(template.meshes) * db.keyframes + 1, np.int64)
         m_imp, m_poly = group(kind, choice, samples, layout.count, db.page, pages, db.keyframes, out.impostor_rows,
-                              out.polygon_rows, out.page_starts, out.frame_starts)
+                              out.polygon_rows, out.page_starts, out.frame_starts, out.lod[:n])
         out.eye, out.n_impostors, out.n_polygons = eye, int(m_imp), int(m_poly)
         out.culled = int(n - m_imp - m_poly)
 
