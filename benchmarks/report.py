@@ -24,12 +24,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import engine_overhead, frame, impostor_bake, navigation, popping, step_undo  # noqa: E402
+from benchmarks import (engine_overhead, frame, impostor_bake, navigation, popping, step_undo,  # noqa: E402
+                        texture_groups)
 from benchmarks.protocol import arguments, commit, machine  # noqa: E402
 from engine.atomic import atomic_write  # noqa: E402
 
 BENCHMARKS = (("engine_overhead", engine_overhead), ("impostor_bake", impostor_bake), ("frame", frame),
-              ("popping", popping), ("navigation", navigation), ("step_undo", step_undo))
+              ("popping", popping), ("texture_groups", texture_groups), ("navigation", navigation),
+              ("step_undo", step_undo))
 
 
 def run_all(out: Path, quick: bool) -> dict[str, dict]:

@@ -50,6 +50,7 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
                "navigation": {"ns_per_agent_step", "overlapping_pairs", "stuck_frac"},
                "engine_overhead": {"engine_ms", "overhead_per_system_us"},
                "popping": {"mean_change", "max_jump"}, "step_undo": {"overhead_frac"},
+               "texture_groups": {"working_set_mb", "rule", "psnr_db"},
                "impostor_bake": {"psnr_db", "tight_mb", "magnification"}}
     for name, wanted in columns.items():
         document = json.loads((out / f"{name}.json").read_text())

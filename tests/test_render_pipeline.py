@@ -275,7 +275,7 @@ def test_selection_kernels_match_the_numpy_reference(layout, ortho):
     local, far, view = np.zeros((n, 3), np.float32), np.zeros(n, np.int8), np.zeros(n, np.int32)
     level = np.zeros(n, np.int32)
     kernels.classify(position, heading, phase, eye, towards, planes, 0.9, 1.0, 45.0, lod, keyframes, kind, choice,
-                     local, far, 0.01, 3.0, 3, level, np.array([100.0, 900.0]))
+                     local, far, 0.01, 3.0, 3, level, np.array([100.0, 900.0]), 0.0)
     layout.encode_far(local, far, kind == kernels.IMPOSTOR, view)
     starts = np.zeros(2, np.int64), np.zeros(keyframes + 1, np.int64)
     imp_rows, poly_rows = np.zeros(n, np.int32), np.zeros(n, np.int32)
@@ -428,3 +428,20 @@ def test_a_layout_whose_encode_returns_bad_indices_is_refused_before_any_kernel(
     local = np.tile(np.float32([0.0, 0.0, 1.0]), (4, 1))
     with pytest.raises(InvalidValueError, match=r"encode returned sample indices outside 0..11"):
         layout.encode_far(local, np.zeros(4, np.int8), np.ones(4, bool), np.zeros(4, np.int32))
+
+
+def test_the_thesis_group_rule_follows_the_elevation_ring():
+    layout = LatLongLayout(32, 8)  # rings 12.86 degrees apart
+    elevations = np.radians([2.0, 13.0, 27.0, 38.0, 55.0, 89.0])
+    n = len(elevations)
+    eye = np.zeros(3)
+    position = np.zeros((n, 3), np.float32)
+    position[:, 0] = (-30.0 * np.cos(elevations)).astype(np.float32)  # the eye sees each agent from that elevation
+    position[:, 1] = (-30.0 * np.sin(elevations) - 0.9).astype(np.float32)
+    no_culling = np.zeros((6, 4))  # every plane test passes: 0 >= -radius
+    out = [np.zeros(n, np.int8), np.zeros(n, np.int32), np.zeros((n, 3), np.float32), np.zeros(n, np.int8)]
+    kernels.classify(position, np.zeros(n, np.float32), np.zeros(n, np.float32), eye, np.zeros(3),
+                     no_culling, 0.9, 1.0, 0.0, RenderSettings().lod_d2(layout.lod_levels), 2, out[0], out[1], out[2], out[3],
+                     0.0, 0.0, 0, np.zeros(n, np.int32), np.zeros(0), layout.elevation_ring_step())
+    assert out[3].tolist() == [3, 2, 1, 1, 0, 0], "ring 0: group 0 only; 1: 0-1; 2-3: 0-2; higher: all"
+    assert OctahedralLayout(8).elevation_ring_step() == 0.0, "a layout without rings has no such rule"

@@ -274,6 +274,10 @@ class ViewLayout(abc.ABC):
         """Elevation group (n,) of samples, for packing order (one group unless a layout has rings)."""
         return np.zeros(np.asarray(indices).reshape(-1).shape, np.int64)
 
+    def elevation_ring_step(self) -> float:
+        """Radians between elevation rings, for the thesis' texture groups by elevation (0: the layout has none)."""
+        return 0.0
+
     def blend_glsl(self) -> str:
         """GLSL defining ``layout_blend(local, out views, out weights)``: the samples to blend and their weights.
 
@@ -414,6 +418,9 @@ class LatLongLayout(ViewLayout):
 
     def ring_of(self, indices: object) -> np.ndarray:
         return np.asarray(indices, np.int64).reshape(-1) // self.azimuths
+
+    def elevation_ring_step(self) -> float:
+        return self.ring_step
 
     def blend_glsl(self) -> str:
         return LATLONG_BLEND_GLSL

@@ -45,6 +45,7 @@ class RenderSettings:
     blend: bool = False
     impostors: bool = True
     polygons: bool = True
+    group_rule: str = "distance"  # azimuth texture groups by "distance" (lod_distances) or by "elevation" (thesis)
     mesh_distances: tuple[float, ...] = (20.0, 40.0, 80.0)  # m: polygons beyond each use the next mesh of the chain
     texture_levels: int = 0  # pre-filtered half-resolution levels far impostors may use (0: full resolution only;
     # off by default: on llvmpipe they cost 10-20% of a frame and lowered the frame PSNR by 0.4 dB, docs/report)
@@ -52,6 +53,8 @@ class RenderSettings:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.activation) and self.activation >= 0):
             raise InvalidValueError(f"activation distance must be finite and >= 0, got {self.activation}")
+        if self.group_rule not in ("distance", "elevation"):
+            raise InvalidValueError(f"group_rule must be 'distance' or 'elevation', got {self.group_rule!r}")
         if not (isinstance(self.texture_levels, int) and 0 <= self.texture_levels <= 3):
             raise InvalidValueError(f"texture_levels must be 0..3, got {self.texture_levels!r}")
         if any(not (math.isfinite(d) and d > 0) for d in (*self.lod_distances, *self.mesh_distances)):

@@ -16,7 +16,7 @@ CULLED, IMPOSTOR, POLYGON = -1, 0, 1
 
 @nb.njit(cache=True, parallel=True)
 def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, radius, activation, lod_d2,
-             keyframes, kind, choice, local, far, texel_ratio, ortho_ratio, max_level, level, mesh_d2):
+             keyframes, kind, choice, local, far, texel_ratio, ortho_ratio, max_level, level, mesh_d2, ring_step):
     """Per agent: frustum cull, then polygon or impostor, keyframe, and the eye direction in the agent frame.
 
     position (n, 3) float32, heading, anim_phase (n,) float32; eye (3,)
@@ -33,7 +33,11 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
     texels per screen pixel, ``texel_ratio * distance`` (perspective) or
     ``ortho_ratio`` (orthographic), clamped to 0..``max_level``; a polygon's
     ``level`` is its mesh in the LOD chain: how many of the squared distances
-    ``mesh_d2`` (increasing) it is beyond.
+    ``mesh_d2`` (increasing) it is beyond. With ``ring_step`` > 0 (radians
+    between elevation rings) the azimuth groups follow the thesis' rule
+    instead of distance: an agent seen from elevation ring 0 uses group 0
+    only, ring 1 groups 0-1, rings 2-3 groups 0-2, higher rings all (``far``
+    3, 2, 1, 0, capped by the layout's levels).
     """
     ortho = ortho_towards[0] != 0.0 or ortho_towards[1] != 0.0 or ortho_towards[2] != 0.0
     for r in nb.prange(position.shape[0]):
@@ -71,9 +75,15 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
         local[r, 1] = vy
         local[r, 2] = vx * s + vz * c
         count = 0
-        for k in range(lod_d2.shape[0]):
-            if d2 > lod_d2[k]:
-                count += 1
+        if ring_step > 0.0:
+            horizontal = math.sqrt(local[r, 0] * local[r, 0] + local[r, 2] * local[r, 2])
+            ring = int(math.floor(math.atan2(max(vy, 0.0), horizontal) / ring_step + 0.5))
+            count = 3 if ring == 0 else (2 if ring == 1 else (1 if ring <= 3 else 0))
+            count = min(count, lod_d2.shape[0])
+        else:
+            for k in range(lod_d2.shape[0]):
+                if d2 > lod_d2[k]:
+                    count += 1
         far[r] = count
         ratio = ortho_ratio if ortho else texel_ratio * math.sqrt(d2)
         lv = 0

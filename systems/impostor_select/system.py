@@ -67,7 +67,8 @@ class ImpostorSelect(System):
         classify(agents["position"], agents["heading"], agents["anim_phase"], eye, towards,
                  camera.frustum_planes_rel(), centre_y, radius, activation, settings.lod_d2(layout.lod_levels),
                  db.keyframes, kind, choice, local, far, texel_ratio, ortho_ratio,
-                 settings.texture_levels, out.lod[:n], settings.mesh_d2(len(template.meshes)))
+                 settings.texture_levels, out.lod[:n], settings.mesh_d2(len(template.meshes)),
+                 layout.elevation_ring_step() if settings.group_rule == "elevation" else 0.0)
         layout.encode_far(local, far, kind == 0, samples)
         pages = len(db.albedo_pages)
         out.page_starts = np.zeros(pages + 1, np.int64)
