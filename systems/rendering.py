@@ -21,6 +21,7 @@ from engine.character.decimate import decimate
 from engine.character.model import CharacterModel
 from engine.character.procedural import make_walker
 from engine.city.model import City
+from engine.errors import InvalidValueError
 from engine.gl import headless_context
 from engine.impostor.baker import BakeParams
 from engine.impostor.cache import cached_bake
@@ -63,6 +64,11 @@ class RenderPlugin:
     def build(self, world: World) -> None:
         model = self.model or make_walker()
         db = self.db or cached_bake(model, self.layout, self.bake, progress=self.progress)
+        kept = db.params["kept_keyframes"]
+        if max(kept) >= model.keyframes or len(db.region_names) > len(model.region_names):
+            raise InvalidValueError(f"the impostor database (keyframes {kept}, {len(db.region_names)} regions) was "
+                                    f"not baked from {model.name!r} ({model.keyframes} keyframes, "
+                                    f"{len(model.region_names)} regions)")
         template = CrowdTemplate(model, db, make_palettes(self.palettes, len(model.region_names), seed=world.seed),
                                  tuple(decimate(model, f) for f in self.polygon_lods))
         world.declare(PALETTE, ANIM_PHASE)

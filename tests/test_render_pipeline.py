@@ -445,3 +445,12 @@ def test_the_thesis_group_rule_follows_the_elevation_ring():
                      0.0, 0.0, 0, np.zeros(n, np.int32), np.zeros(0), layout.elevation_ring_step())
     assert out[3].tolist() == [3, 2, 1, 1, 0, 0], "ring 0: group 0 only; 1: 0-1; 2-3: 0-2; higher: all"
     assert OctahedralLayout(8).elevation_ring_step() == 0.0, "a layout without rings has no such rule"
+
+
+def test_a_database_baked_from_another_template_is_refused(template):
+    model, db = template
+    other = make_walker(WalkerSpec(detail=8, keyframes=2))
+    world = World(seed=0)
+    with pytest.raises(InvalidValueError, match="was not baked from"):
+        world.add_plugin(RenderPlugin(width=W, height=H, model=other, db=db))
+    world.close()
