@@ -21,7 +21,7 @@ from engine.render.crowd import CrowdTemplate, RenderSettings
 from engine.render.frame import View, Views
 from engine.render.instances import InstanceLayout
 from engine.system import Phase, System
-from systems.impostor_select.kernels import classify, group
+from systems.impostor_select.kernels import IMPOSTOR, classify, group
 
 
 class ImpostorSelect(System):
@@ -69,7 +69,7 @@ class ImpostorSelect(System):
                  db.keyframes, kind, choice, local, far, texel_ratio, ortho_ratio,
                  settings.texture_levels, out.lod[:n], settings.mesh_d2(len(template.meshes)),
                  layout.elevation_ring_step() if settings.group_rule == "elevation" else 0.0)
-        layout.encode_far(local, far, kind == 0, samples)
+        layout.encode_far(local, far, kind == IMPOSTOR, samples)
         pages = len(db.albedo_pages)
         out.page_starts = np.zeros(pages + 1, np.int64)
         out.frame_starts = np.zeros(len(template.meshes) * db.keyframes + 1, np.int64)
