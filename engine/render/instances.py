@@ -66,7 +66,7 @@ DEFAULT_ATTRIBUTES = (
     InstanceAttribute("position", "position", 3, "f", relative=True, doc="feet, camera-relative, m"),
     InstanceAttribute("heading", "heading", 1, "f", doc="rotation about +Y, rad"),
     InstanceAttribute("sample", SELECTION_SAMPLE, 1, "i", doc="impostor record, or polygon keyframe"),
-    InstanceAttribute("lod", SELECTION_LOD, 1, "i", doc="texture level of an impostor"),
+    InstanceAttribute("lod", SELECTION_LOD, 1, "i", doc="texture level of an impostor, mesh level of a polygon"),
     InstanceAttribute("palette", "palette", 1, "i", doc="row of the palette table"),
 )
 
@@ -93,10 +93,6 @@ class InstanceLayout:
             out[a.name] = lane
             lane += a.components
         return out
-
-    def columns(self) -> tuple[str, ...]:
-        """Agent columns the gather reads."""
-        return tuple(a.source for a in self.attributes if not a.source.startswith("selection."))
 
     def empty(self, rows: int) -> np.ndarray:
         """An (rows, floats) float32 instance array."""

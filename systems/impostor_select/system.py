@@ -19,7 +19,7 @@ import numpy as np
 
 from engine.render.crowd import CrowdTemplate, RenderSettings
 from engine.render.frame import View, Views
-from engine.render.instances import InstanceLayout
+from engine.render.instances import SELECTION_LOD, SELECTION_SAMPLE, InstanceLayout
 from engine.system import Phase, System
 from systems.impostor_select.kernels import IMPOSTOR, classify, group
 
@@ -109,6 +109,6 @@ class GatherInstances(System):
             draw = view.draw
             if draw.impostors.shape != (agents.capacity, layout.floats):
                 draw.impostors, draw.polygons = layout.empty(agents.capacity), layout.empty(agents.capacity)
-            picked = {"selection.sample": draw.choice[: agents.count], "selection.lod": draw.lod[: agents.count]}
+            picked = {SELECTION_SAMPLE: draw.choice[: agents.count], SELECTION_LOD: draw.lod[: agents.count]}
             layout.gather(agents, draw.impostor_rows[: draw.n_impostors], picked, draw.eye, draw.impostors)
             layout.gather(agents, draw.polygon_rows[: draw.n_polygons], picked, draw.eye, draw.polygons)
