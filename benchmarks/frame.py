@@ -16,7 +16,9 @@ over the pixels where either shows an agent) against the truth: the
 polygon-only frame rendered at 4 x 4 samples per pixel and box-filtered
 (``psnr_db``, ``ssim``), and against the polygon-only frame at one sample
 per pixel (``psnr_1spp_db``, the old, weaker reference), from the orbit and
-from a street view.
+from a street view. Two bound rows (no timing) render the impostors
+themselves at 4 x 4 samples per pixel: the error left once silhouettes are
+anti-aliased.
 
     python -m benchmarks.frame [--counts 10000 100000] [--frames 20] [--json PATH] [--quick]
 """
@@ -147,23 +149,34 @@ def main(argv: list[str] | None = None) -> int:
 SUPERSAMPLE = 4
 
 
-def truth(world, ss: int = SUPERSAMPLE) -> tuple[np.ndarray, np.ndarray]:
-    """Polygon-only frame of the current state at ss x ss samples per pixel, box-filtered; and the empty frame."""
+BOUNDS = (("bound: impostors at 4x4 samples per pixel", {"activation": 0.0}),
+          ("bound: blended at 4x4 samples per pixel", {"activation": 0.0, "blend": True}))
+
+
+def supersampled(world, *variants: dict, ss: int = SUPERSAMPLE) -> list[np.ndarray]:
+    """Frames of the current state with each of ``variants``' settings at ss x ss samples per pixel, box-filtered."""
     views = world.resource(Views)
     main = views.main
     camera = dataclasses.replace(main.camera, width=main.target.width * ss, height=main.target.height * ss)
-    big = views.add(View("truth", camera, RenderTarget(main.target.ctx, camera.width, camera.height)))
+    big = views.add(View("supersampled", camera, RenderTarget(main.target.ctx, camera.width, camera.height)))
     images = []
     try:
-        for settings in ({"activation": 1e9, "impostors": False}, {"impostors": False, "polygons": False}):
+        for settings in variants:
             still(world, **settings)
             image = big.target.read().astype(np.float64) / 255
             h, w = main.target.height, main.target.width
             images.append(image.reshape(h, ss, w, ss, 3).mean(axis=(1, 3)))
     finally:
-        views.remove("truth")
+        views.remove("supersampled")
         big.target.release()
-    return images[0], images[1]
+    return images
+
+
+def truth(world, ss: int = SUPERSAMPLE) -> tuple[np.ndarray, np.ndarray]:
+    """Polygon-only frame of the current state at ss x ss samples per pixel, box-filtered; and the empty frame."""
+    reference, empty = supersampled(world, {"activation": 1e9, "impostors": False},
+                                    {"impostors": False, "polygons": False}, ss=ss)
+    return reference, empty
 
 
 def compare(world, report: Report, camera: str, n: int) -> list[dict]:
@@ -193,6 +206,10 @@ def compare(world, report: Report, camera: str, n: int) -> list[dict]:
                                psnr_db=psnr(image, reference_ss, mask),
                                ssim=ssim(image, reference_ss, mask),
                                psnr_1spp_db=psnr(image, one_spp, mask_1spp)))
+    for (label, _), image in zip(BOUNDS, supersampled(world, *(settings for _, settings in BOUNDS))):
+        mask = (np.abs(reference_ss - empty_ss).sum(axis=2) > 1e-3) | (np.abs(image - empty_ss).sum(axis=2) > 1e-3)
+        rows.append(report.add(table="variants", camera=camera, agents=n, variant=label,
+                               psnr_db=psnr(image, reference_ss, mask), ssim=ssim(image, reference_ss, mask)))
     return rows
 
 

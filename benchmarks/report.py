@@ -92,7 +92,8 @@ def plots(results: dict[str, dict], out: Path) -> list[str]:
         axes[0].legend()
         fig.suptitle("Impostor error against the view budget (off-sample views)")
         made.append(save(fig, out / "views_vs_error.png", plt))
-    variants = [r for r in results["frame"]["rows"] if r.get("table") == "variants" and r["variant"] != "polygons only"]
+    variants = [r for r in results["frame"]["rows"] if r.get("table") == "variants" and r.get("frame_ms") is not None
+                and r["variant"] != "polygons only"]
     if variants:
         fig, ax = plt.subplots(figsize=(8, 4.5))
         for camera, marker in (("orbit", "o"), ("street, 6 m above an agent", "s")):
