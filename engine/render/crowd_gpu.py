@@ -130,10 +130,10 @@ class CrowdGPU:
             return
         for vao in self._vaos:
             vao.release()
-        if grow or key != self._built_for:
-            self.capacity = max(rows, 2 * self.capacity) if grow else self.capacity
-            self.instances.release()
-            self.instances = self.ctx.buffer(reserve=self.capacity * self.instance_layout.floats * 4, dynamic=True)
+        if grow:
+            self.capacity = max(rows, 2 * self.capacity)
+        self.instances.release()  # a new size, or a new row width from the layout
+        self.instances = self.ctx.buffer(reserve=self.capacity * self.instance_layout.floats * 4, dynamic=True)
         generated = self._generated()
         self.impostor_program = build_program(self.ctx, "impostor", "impostor.vert", "impostor.frag", generated,
                                               self.hooks)

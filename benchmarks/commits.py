@@ -1,0 +1,103 @@
+"""Frame time of two commits on this machine, interleaved: did a change slow the frame down?
+
+Each commit is checked out into a temporary git worktree; this script then
+runs the same timing in each, alternately (A, B, A, B, ...: at least 3
+rounds), each in its own process: the demo scene for the agent count, 3
+warm-up frames, then 20 frames along the orbit path, every frame timed to
+``ctx.finish()``. It prints each commit's median of the per-run medians and
+their spread, and says "same" when the difference is inside the spread.
+The timing code copes with the scene API before and after the render stage
+was opened up (commit 7fe2ef0).
+
+    python -m benchmarks.commits 75f7c77 HEAD [--agents 10000 100000] [--rounds 3] [--json PATH]
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.protocol import Report, Timing, arguments, ratio_text  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+DRIVER = r'''
+import json, sys, time
+import numpy as np
+sys.path.insert(0, ".")
+from engine.city.model import City
+from game.scene import SceneOptions, build_scene
+import game.camera_paths as paths
+n, frames = int(sys.argv[1]), int(sys.argv[2])
+world, _, _ = build_scene(SceneOptions(agents=n), progress=False)
+try:
+    from engine.city.heightmap import Heightmap
+    from systems.rendering import main_view
+    view = main_view(world)
+    camera, target = view.camera, view.target
+    guide = paths.CameraGuide(world.resource(Heightmap))
+    place = lambda t: paths.place(camera, "orbit", t, world.resource(City).bounds, guide)
+except ImportError:  # before the render stage was opened up
+    from engine.render.view import Camera
+    from systems.crowd_draw import RenderTarget
+    camera, target = world.resource(Camera), world.resource(RenderTarget)
+    place = lambda t: paths.place(camera, "orbit", t, max(world.resource(City).size))
+def timed():
+    start = time.perf_counter(); world.step(1 / 30); target.ctx.finish()
+    return (time.perf_counter() - start) * 1e3
+for k in range(3):
+    place(0.1 + 0.001 * k); timed()
+ms = []
+for k in range(frames):
+    place(0.1 + 0.2 * k / frames); ms.append(timed())
+print(json.dumps({"median_ms": float(np.median(ms))}))
+'''
+
+
+def run(tree: Path, agents: int, frames: int) -> float:
+    out = subprocess.run([sys.executable, "-c", DRIVER, str(agents), str(frames)], cwd=tree, capture_output=True,
+                         text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])["median_ms"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = arguments("frame time of two commits, interleaved")
+    parser.add_argument("old")
+    parser.add_argument("new")
+    parser.add_argument("--agents", type=int, nargs="+", default=[10_000, 100_000])
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--frames", type=int, default=20)
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.agents, args.frames = [1000], 5
+    report = Report("benchmarks.commits")
+    with tempfile.TemporaryDirectory() as scratch:
+        trees = {}
+        for label, rev in (("old", args.old), ("new", args.new)):
+            trees[label] = Path(scratch) / label
+            subprocess.run(["git", "worktree", "add", "--detach", "-q", str(trees[label]), rev], cwd=ROOT, check=True)
+        try:
+            for n in args.agents:
+                samples = {"old": [], "new": []}
+                for _ in range(max(args.rounds, 3)):
+                    for label in ("old", "new"):
+                        samples[label].append(run(trees[label], n, args.frames))
+                old, new = Timing(tuple(samples["old"])), Timing(tuple(samples["new"]))
+                report.add(agents=n, old=args.old, new=args.new, old_frame_ms=old.median, old_low_ms=old.low,
+                           old_high_ms=old.high, new_frame_ms=new.median, new_low_ms=new.low, new_high_ms=new.high,
+                           new_over_old=ratio_text(new, old))
+        finally:
+            for tree in trees.values():
+                subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=False)
+    report.print()
+    report.write(args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
