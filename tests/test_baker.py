@@ -195,8 +195,7 @@ def test_mirroring_needs_even_keyframes(walker):
 def test_every_plane_reproduces_the_polygons_from_its_own_view(walker, plane):
     """From a sample's own view every plane must match the bake (a bookkeeping check, not accuracy).
 
-    Tilted PCA quads need the projective uv: drawn with affine uv they scored a median 22.9 dB and a
-    worst 10.6 dB here before the fix.
+    Tilted PCA quads need the projective uv: with the corner depths set to 1 (affine uv) this test fails.
     """
     db = bake(walker, LatLongLayout(16, 4), BakeParams(image_size=96, keyframes=2, plane=plane), progress=False)
     tilt = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", db.normal,

@@ -11,8 +11,8 @@ re-projected with the depth buffer). The quad lies on a plane:
 - ``pca``: least-squares plane of the visible points (the smallest principal
   axis as normal, oriented towards the eye), its tilt from the sampling
   direction capped at ``MAX_PCA_TILT_DEG`` (a plane near edge-on to the bake
-  eye casts the crop to near infinity: tilts of 82-84 degrees came out of the
-  walker's horizon and pole views).
+  eye casts the crop to near infinity: uncapped, the walker's horizon and pole
+  views came out tilted by more than 80 degrees).
 
 The quad is the crop rectangle of the visible pixels cast from the bake eye
 onto the plane (the smallest rectangle enclosing the projection of all
