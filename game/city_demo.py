@@ -37,7 +37,8 @@ def main(argv: list[str] | None = None) -> int:
                                character_options=CharacterOptions(up=args.character_up, yaw=args.character_yaw,
                                                                   height=args.character_height),
                                city_up=args.city_up, plugins=list(args.plugin), keyframes=args.keyframes,
-                               mirror=args.mirror, polygon_lods=args.polygon_lods, activation=args.activation)
+                               mirror=args.mirror, polygon_lods=args.polygon_lods, activation=args.activation,
+                               scene=args.scene, lamps=args.lamps)
         if not args.headless:
             from game.window import display_available, run_window
 

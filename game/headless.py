@@ -13,8 +13,10 @@ from engine.atomic import atomic_write
 from engine.jsonio import dumps
 from engine.city.heightmap import Heightmap
 from engine.city.model import City
+from engine.render.lights import PointLights
 from engine.world import World
 from game.camera_paths import CameraGuide, place
+from systems.lighting import LIGHTING_SYSTEMS
 from systems.navigation_metrics import CrowdMetrics
 from systems.rendering import main_view
 
@@ -45,7 +47,9 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
             Image.fromarray(image).save(out / f"frame_{k:04d}.png")
             if writer is not None:
                 writer.append_data(image)
+            lighting_ms = sum(world.timings.get(name, 0.0) for name in LIGHTING_SYSTEMS)
             records.append({"frame": k, "frame_ms": frame_ms, "systems_ms": dict(world.timings),
+                            "lighting_ms": lighting_ms,
                             "impostors": draw.n_impostors, "polygons": draw.n_polygons, "culled": draw.culled})
     except Exception as exc:
         error = exc
@@ -59,6 +63,8 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
         "height": target.height,
         "path": path,
         "mean_frame_ms": float(np.mean([r["frame_ms"] for r in records])) if records else 0.0,
+        "lights": world.resource(PointLights).count if world.has(PointLights) else 0,
+        "lighting_ms": float(np.mean([r["lighting_ms"] for r in records])) if records else 0.0,
         "video": str(out / "frames.mp4") if writer is not None else None,
         "crowd": crowd(),
         "per_frame": records,

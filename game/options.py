@@ -91,6 +91,9 @@ OPTIONS: tuple[Option, ...] = (
            "triangles, beyond 20/40/80 m; needs the lod extra)"),
     Option("mirror", bool, False, "bake one of each mirror pair of samples (half the atlas; needs a template "
            "that is its own mirror image half a cycle later, as the walker is)"),
+    Option("scene", str, "day", "day (sun and ambient map) or night (sun below the horizon, street lamps, lanterns)",
+           choices=("day", "night")),
+    Option("lamps", int, 1200, "night: street lamps (at most as many as the kerbs take at 9 m spacing)", minimum=0),
     Option("out", str, "out/demo", "headless output folder"),
 )
 

@@ -3,7 +3,8 @@
 :func:`build_scene` makes the world the city demo, the GL tests and the
 frame benchmark share: NavigationPlugin (procedural city or ``city``),
 RenderPlugin (procedural walker or ``character``, impostors from the bake
-cache), agents spawned and painted, user plugins added.
+cache), LightingPlugin (the ambient map; at night also the street lamps and
+lanterns of game/night.py), agents spawned and painted, user plugins added.
 """
 
 from __future__ import annotations
@@ -24,6 +25,10 @@ from engine.city.model import load_city
 from engine.city.procedural import make_city
 from engine.impostor.baker import bake_for_activation
 from engine.render.crowd import RenderSettings
+from engine.render.lights import PointLights
+from engine.render.frame import Views
+from game.night import NIGHT_SKY, NIGHT_SUN, light_the_night
+from systems.lighting import LightingPlugin
 from systems.locomotion import Gait
 from systems.navigation import NavigationPlugin
 from systems.rendering import RenderPlugin
@@ -47,12 +52,15 @@ class SceneOptions:
     polygon_lods: bool = False  # near agents from the thesis' 4-level polygon LOD chain (needs the lod extra)
     activation: float = 12.0
     per_pixel_depth: bool = True
-    city_size: float | None = None  # m; default: 240 m a side per 10,000 agents (at least 240 m)
+    city_size: float | None = None  # m; default: 240 m a side per 10,000 agents (at least 240 m; night 560 m)
+    scene: str = "day"  # "day": sun and ambient map; "night": sun below the horizon, street lamps, lanterns
+    lamps: int = 1200  # night: street lamps
 
 
 # Peak memory of the demo's setup and first frame, measured with /usr/bin/time -v on
 # `python game/city_demo.py --headless --frames 1 --agents 1000000`: 3.49 GB (the city grows with the crowd).
 BYTES_PER_AGENT = 3_300
+NIGHT_CITY_SIZE = 560.0  # m: a procedural city that takes 1,200 lamps 9 m apart along its building fronts
 BASE_BYTES = 400_000_000
 
 
@@ -88,14 +96,20 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
                 framebuffer: moderngl.Framebuffer | None = None, progress: bool = True):
     """(world, navigation plugin, render plugin), finalised and ready to step."""
     check_memory(options.agents)
+    if options.scene not in ("day", "night"):
+        raise InvalidValueError(f"scene must be 'day' or 'night', got {options.scene!r}")
+    night = options.scene == "night"
     world = World(seed=options.seed, capacity=max(options.agents, 1))
     if options.city:
         city = load_city(options.city, up=options.city_up)
     else:
-        size = options.city_size or 240.0 * math.sqrt(max(options.agents, 10_000) / 10_000)
+        size = options.city_size or max(240.0 * math.sqrt(max(options.agents, 10_000) / 10_000),
+                                        NIGHT_CITY_SIZE if night else 0.0)
         city = make_city(seed=options.seed, size=size)
     navigation = NavigationPlugin(city=city)
     world.add_plugin(navigation)
+    if night:
+        world.insert(NIGHT_SUN)
     model, db = load_template(options.character, options.character_options)
     render = RenderPlugin(width=options.width, height=options.height, model=model, db=db,
                           bake=bake_for_activation(options.activation or 12.0, model.bounding_sphere()[1],
@@ -105,11 +119,17 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
                           ctx=ctx, framebuffer=framebuffer, progress=progress,
                           polygon_lods=THESIS_FRACTIONS if options.polygon_lods else ())
     world.add_plugin(render)
+    lights = PointLights()
+    world.add_plugin(LightingPlugin(lights=lights, lamps=night))
     if model.cycle_length > 0:
         world.insert(Gait(model.cycle_length))
     for spec in options.plugins:
         world.add_plugin(load_plugin(spec))
     navigation.spawn(world, options.agents)
     render.paint(world)
+    if night:
+        light_the_night(world, lights, options.lamps)
+        for view in world.resource(Views):
+            view.clear_colour = NIGHT_SKY
     world.finalize()
     return world, navigation, render

@@ -21,6 +21,7 @@ from PIL import Image
 
 from engine.city.model import City
 from engine.render.crowd import RenderSettings
+from engine.render.lighting_gpu import LightingSettings
 from game.keys import KEYS, help_text
 from game.scene import SceneOptions, build_scene
 from systems.rendering import main_view
@@ -89,12 +90,13 @@ def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Pa
     options.width, options.height = width, height
     world, _, _ = build_scene(options, ctx=ctx, framebuffer=ctx.detect_framebuffer())
     view, settings = main_view(world), world.resource(RenderSettings)
+    lighting = world.resource(LightingSettings)
     camera, draw, target = view.camera, view.draw, view.target
     controller = CameraController(max(world.resource(City).size))
     state = {"drag": None, "shots": 0}
 
-    def toggle(name: str):
-        return lambda: setattr(settings, name, not getattr(settings, name))
+    def toggle(name: str, of=settings):
+        return lambda: setattr(of, name, not getattr(of, name))
 
     def switch_camera() -> None:
         if controller.mode == "orbit":
@@ -108,6 +110,8 @@ def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Pa
 
     actions = {"help": lambda: print(help_text()), "camera": switch_camera, "impostors": toggle("impostors"),
                "polygons": toggle("polygons"), "blend": toggle("blend"), "depth": toggle("per_pixel_depth"),
+               "lamps": toggle("lamps", lighting), "per_pixel": toggle("per_pixel", lighting),
+               "ambient_map": toggle("ambient_map", lighting),
                "screenshot": screenshot, "quit": lambda: glfw.set_window_should_close(window, True)}
     bindings = {getattr(glfw, f"KEY_{k.key}"): actions[k.action] for k in KEYS}
 

@@ -14,9 +14,12 @@ import abc
 
 import moderngl
 
+from engine.city.sky_view import AmbientMap
 from engine.render.crowd import RenderSettings
 from engine.render.frame import View, Views
+from engine.render.light_grid import LightGrid
 from engine.render.lighting import Sunlight
+from engine.render.lighting_gpu import LightingGPU, LightingSettings
 from engine.render.scene_gpu import SceneGPU
 from engine.system import Phase, System
 
@@ -37,6 +40,17 @@ class RenderPass(System):
     def draw(self, view: View) -> None:
         """Draw this pass into ``view`` (its target is bound)."""
 
+    def light_for(self, view: View):
+        """What lights ``view``: the Sunlight, or with the lighting plugin its SceneLight (sky map, lamps)."""
+        world = self.world
+        sun = world.resource(Sunlight)
+        if not world.has(LightingGPU):
+            return sun
+        gpu = world.resource(LightingGPU)
+        gpu.upload(world.resource(AmbientMap) if world.has(AmbientMap) else None,
+                   world.resource(LightGrid) if world.has(LightGrid) else None)
+        return gpu.light(sun, world.resource(LightingSettings), view.camera.eye)
+
 
 class ClearPass(RenderPass):
     """Clear colour and depth; depth test on, no face culling (impostor quads are seen from both sides)."""
@@ -49,14 +63,14 @@ class ClearPass(RenderPass):
 
 
 class CityPass(RenderPass):
-    """The city mesh, lit by the sun."""
+    """The city mesh, lit by the sun (and by the sky map and the lamps, per fragment, with the lighting plugin)."""
 
     needs = (Views, SceneGPU, Sunlight)
 
     def draw(self, view: View) -> None:
         city = self.world.resource(SceneGPU).city
         if city is not None:
-            city.draw(view.camera, self.world.resource(Sunlight))
+            city.draw(view.camera, self.light_for(view))
 
 
 class PolygonPass(RenderPass):
@@ -68,7 +82,7 @@ class PolygonPass(RenderPass):
         if self.world.resource(RenderSettings).polygons:
             d = view.draw
             self.world.resource(SceneGPU).crowd.draw_polygons(d.polygons[: d.n_polygons], d.frame_starts, view.camera,
-                                                              self.world.resource(Sunlight))
+                                                              self.light_for(view))
 
 
 class ImpostorPass(RenderPass):
@@ -81,6 +95,5 @@ class ImpostorPass(RenderPass):
         if settings.impostors:
             d = view.draw
             self.world.resource(SceneGPU).crowd.draw_impostors(d.impostors[: d.n_impostors], view.camera,
-                                                               self.world.resource(Sunlight),
-                                                               settings.per_pixel_depth, settings.blend,
+                                                               self.light_for(view), settings.per_pixel_depth, settings.blend,
                                                                settings.texture_levels)

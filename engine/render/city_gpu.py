@@ -7,7 +7,7 @@ import numpy as np
 
 from engine.city.model import City
 from engine.render.crowd_gpu import set_view_uniforms
-from engine.render.lighting import Sunlight
+from engine.render.lighting import ProgramLight
 from engine.render.shader_library import ShaderHooks, build_program
 from engine.render.view import Camera
 
@@ -45,7 +45,7 @@ class CityGPU:
         self.vao = self.ctx.vertex_array(self.program, [(self.vbo, "3f 3f 3f", "in_vertex", "in_normal", "in_colour")])
         self._built_for = key
 
-    def draw(self, camera: Camera, light: Sunlight) -> None:
+    def draw(self, camera: Camera, light: ProgramLight) -> None:
         self._ensure()
         set_view_uniforms(self.program, camera)
         self.program["eye_offset"].value = tuple(float(c) for c in -camera.eye)

@@ -25,7 +25,7 @@ from engine.character.model import CharacterModel
 from engine.impostor.database import ImpostorDatabase
 from engine.impostor.lod import LEVELS, build_levels
 from engine.render.instances import InstanceLayout
-from engine.render.lighting import Sunlight
+from engine.render.lighting import ProgramLight
 from engine.render.shader_library import ShaderHooks, build_program
 from engine.render.view import Camera
 
@@ -167,7 +167,7 @@ class CrowdGPU:
     def _upload(self, instances: np.ndarray) -> None:
         self.instances.write(np.ascontiguousarray(instances, np.float32).tobytes())
 
-    def draw_impostors(self, instances: np.ndarray, camera: Camera, light: Sunlight, per_pixel_depth: bool,
+    def draw_impostors(self, instances: np.ndarray, camera: Camera, light: ProgramLight, per_pixel_depth: bool,
                        blend: bool = False, levels: int = 0) -> None:
         """Draw impostor instance rows (m, lanes) float32 in one instanced call (``levels``: texture levels used)."""
         self._ensure(len(instances))
@@ -192,7 +192,7 @@ class CrowdGPU:
                 program[name].value = unit
         self.impostor_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=len(instances))
 
-    def draw_polygons(self, instances: np.ndarray, frame_starts: np.ndarray, camera: Camera, light: Sunlight) -> None:
+    def draw_polygons(self, instances: np.ndarray, frame_starts: np.ndarray, camera: Camera, light: ProgramLight) -> None:
         """Draw polygon instance rows grouped by (mesh level, keyframe) (``frame_starts``)."""
         self._ensure(len(instances))
         if len(instances) == 0:

@@ -10,7 +10,9 @@ its source (an agent column, or what the selection picked per agent:
   stored as int32 bits in their lanes);
 - the VAO format for any program (attributes a program does not use
   become padding);
-- the GLSL: ``in`` declarations ``in_<name>`` for vertex shaders, flat
+- the GLSL: ``#define INSTANCE_<name>`` for each attribute (shared code
+  such as ``crowd_light.glsl`` tests for an optional attribute with
+  ``#ifdef``), ``in`` declarations ``in_<name>`` for vertex shaders, flat
   varyings ``i_<name>`` carrying every attribute to the fragment shader,
   and ``forward_instance()``, which the vertex shader calls to fill them;
 - the gather of a view's selected rows into instance rows (numba, no
@@ -111,7 +113,8 @@ class InstanceLayout:
 
     def vertex_glsl(self) -> str:
         """Inputs, flat varyings and ``forward_instance()`` for a vertex shader."""
-        lines = [f"in {a.glsl_type} in_{a.name};  // {a.doc or a.source}" for a in self.attributes]
+        lines = self._defines()
+        lines += [f"in {a.glsl_type} in_{a.name};  // {a.doc or a.source}" for a in self.attributes]
         lines += [f"flat out {a.glsl_type} i_{a.name};" for a in self.attributes]
         lines.append("void forward_instance() {")
         lines += [f"    i_{a.name} = in_{a.name};" for a in self.attributes]
@@ -120,7 +123,11 @@ class InstanceLayout:
 
     def fragment_glsl(self) -> str:
         """The flat varyings ``i_<name>`` for a fragment shader."""
-        return "\n".join(f"flat in {a.glsl_type} i_{a.name};" for a in self.attributes)
+        return "\n".join(self._defines() + [f"flat in {a.glsl_type} i_{a.name};" for a in self.attributes])
+
+    def _defines(self) -> list[str]:
+        """``#define INSTANCE_<name>`` for each attribute, so shared GLSL can use an attribute where it exists."""
+        return [f"#define INSTANCE_{a.name}" for a in self.attributes]
 
     def gather(self, agents, rows: np.ndarray, selection: dict[str, np.ndarray], eye: np.ndarray,
                out: np.ndarray) -> None:

@@ -1,18 +1,33 @@
-"""Light of a scene (a resource): the one lighting model every draw and every accuracy render uses.
+"""The sun and the sky (a resource): the directional part of the one lighting model every draw uses.
 
-``colour = albedo * (ambient + sun_colour * max(N.L, 0))``. The GLSL is
-``engine/render/shaders/lighting.glsl``; :meth:`Sunlight.shade` is its
-numpy reference, used by the accuracy tools, so an accuracy figure and the
-demo light things the same way.
+``colour = albedo * (ambient + direct * max(N.L, 0))`` (the full model, with
+the ambient map and the point lights, is in
+``engine/render/shaders/lighting.glsl``); :meth:`Sunlight.shade` is the
+numpy reference of this part, used by the accuracy tools, so an accuracy
+figure and the demo light things the same way. The sun may be below the
+horizon (night): its direct light fades out linearly while its elevation's
+sine goes from +HORIZON_FADE to -HORIZON_FADE (half strength at the
+horizon, none below -3 degrees), so surfaces facing a set sun are not lit
+from under the ground. Point lights: :mod:`engine.render.lights`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
 from engine.errors import InvalidValueError
+
+SWITCHES = ("sky_on", "lamps_on", "per_pixel_lamps", "lamp_specular", "lamps_per_fragment")  # lighting.glsl's
+HORIZON_FADE = 0.05  # sine of the elevation over which the direct sunlight fades in (about 3 degrees)
+
+
+class ProgramLight(Protocol):
+    """What a draw lights its programs with: a Sunlight, or the lighting plugin's SceneLight."""
+
+    def apply(self, program) -> None: ...
 
 
 @dataclass
@@ -31,16 +46,33 @@ class Sunlight:
         self.direction = d / n
         self.colour = np.asarray(self.colour, np.float64).reshape(3)
         self.ambient = np.asarray(self.ambient, np.float64).reshape(3)
+        for name in ("colour", "ambient"):
+            value = getattr(self, name)
+            if not (np.isfinite(value).all() and (value >= 0).all()):
+                raise InvalidValueError(f"sun {name} {value} must be finite and >= 0")
+
+    @property
+    def direct(self) -> np.ndarray:
+        """The direct sunlight (3,): ``colour`` faded out at and below the horizon (see the module docstring)."""
+        return self.colour * float(np.clip(0.5 + self.direction[1] / (2 * HORIZON_FADE), 0.0, 1.0))
 
     def apply(self, program) -> None:
-        """Set the uniforms of ``lighting.glsl`` in ``program``."""
+        """Set the sun's uniforms of ``lighting.glsl`` in ``program`` and switch the rest of the model off.
+
+        Programs are shared between worlds in one GL context and keep their
+        uniforms, so the sky map and lamp switches a lighting plugin's
+        SceneLight set on (after this call) must be set off here.
+        """
         program["sun_direction"].value = tuple(float(c) for c in self.direction)
-        program["sun_colour"].value = tuple(float(c) for c in self.colour)
+        program["sun_colour"].value = tuple(float(c) for c in self.direct)
         program["ambient_colour"].value = tuple(float(c) for c in self.ambient)
+        for name in SWITCHES:
+            if name in program:
+                program[name].value = False
 
     def shade(self, albedo: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """Reference of the GLSL ``shade``: albedo (..., 3), normals (..., 3) (normalised here) -> (..., 3)."""
         n = np.asarray(normal, np.float64)
         n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
         diffuse = np.maximum(n @ self.direction, 0.0)[..., None]
-        return np.asarray(albedo, np.float64) * (self.ambient + self.colour * diffuse)
+        return np.asarray(albedo, np.float64) * (self.ambient + self.direct * diffuse)

@@ -20,6 +20,7 @@ flat in vec4 v_blend_weights;
 in vec3 v_position;
 out vec4 colour;
 #include "lighting.glsl"
+#include "crowd_light.glsl"
 #include "common.glsl"
 #include "impostor_common.glsl"
 #hook declarations
@@ -48,7 +49,8 @@ vec4 sample_colour(int record, vec2 uv, out float towards_eye) {
     vec3 n = baked.xyz * 2.0 - 1.0;
     if (extra.x > 0.5) n.x = -n.x;
     towards_eye = (baked.w * 2.0 - 1.0) * template_radius - extra.y;
-    vec3 lit = shade(base, turn(n, i_heading));
+    vec3 to_eye = orthographic ? -view_forward : normalize(-v_position);
+    vec3 lit = shade_with(base, turn(n, i_heading), to_eye, agent_light());
 #hook modulate_colour
     return vec4(lit, 1.0);
 }

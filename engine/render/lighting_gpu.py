@@ -1,0 +1,154 @@
+"""GPU side of the lighting plugin: the ambient map and the light-index grid as textures, and their uniforms.
+
+:class:`LightingGPU` (a resource the lighting plugin inserts when the
+world renders) uploads the AmbientMap once (R32F, linear filtered) and the
+LightGrid whenever it was rebinned: the light table (RGBA32F, the 16
+floats of ``PointLights.packed`` as 4 texels a light, 256 lights a row),
+the tiles (RG32I: first index and count per grid cell) and the index list
+(R32I, 4096 a row; the lights of infinite range after the binned ones). :meth:`LightingGPU.light` gives the object the draw
+calls hand to every program (``apply(program)``): the sun's uniforms, the
+lighting switches of :class:`LightingSettings`, and the textures and the
+eye-relative origins of the maps (float64 on the CPU, so the shaders work
+in camera-relative float32 far from the world origin).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from engine.city.sky_view import AmbientMap
+from engine.errors import InvalidValueError
+from engine.render.light_grid import LightGrid
+from engine.render.lighting import Sunlight
+
+LIGHTS_PER_ROW, INDICES_PER_ROW = 256, 4096
+UNITS = {"sky_map": 12, "lamp_table": 13, "lamp_tiles": 14, "lamp_list": 15}  # above the crowd's 0..9
+
+
+@dataclass
+class LightingSettings:
+    """Lighting switches (a resource): the window's keys and the benchmark flip them between frames."""
+
+    lamps: bool = True  # point lights on the crowd and the city
+    per_pixel: bool = True  # the key light per pixel from the baked normals; False: the thesis' flat intensity
+    specular: bool = False  # the key light's Ks (N.H)^n, per pixel
+    shininess: float = 3.0  # n (the thesis: 3)
+    specular_strength: float = 0.3  # Ks
+    ambient_map: bool = True  # scale the sky ambient by the sky-view factor
+    polygon_lamps_per_fragment: bool = False  # near polygons lit per fragment by every light (the reference)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.shininess) and self.shininess > 0):
+            raise InvalidValueError(f"specular shininess must be > 0, got {self.shininess}")
+        if not (np.isfinite(self.specular_strength) and self.specular_strength >= 0):
+            raise InvalidValueError(f"specular strength must be >= 0, got {self.specular_strength}")
+
+
+def _rows_texture(ctx: moderngl.Context, flat: np.ndarray, per_row: int, components: int, dtype: str):
+    """A texture holding ``flat`` ((k, components)) ``per_row`` items a row (at least 1x1)."""
+    rows = max(1, -(-len(flat) // per_row))
+    data = np.zeros((rows * per_row, components), flat.dtype)
+    data[: len(flat)] = flat
+    texture = ctx.texture((per_row, rows), components, data.tobytes(), dtype=dtype)
+    texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    return texture
+
+
+def _set(program, name: str, value) -> None:
+    if name in program:
+        program[name].value = value
+
+
+class LightingGPU:
+    """Textures of the ambient map and the light grid (see the module docstring)."""
+
+    def __init__(self, ctx: moderngl.Context) -> None:
+        self.ctx = ctx
+        self.sky: moderngl.Texture | None = None
+        self.ambient: AmbientMap | None = None
+        self.grid: tuple[moderngl.Texture, moderngl.Texture, moderngl.Texture] | None = None
+        self.grid_key: tuple[int, int] | None = None
+        self.bins = None
+        self.max_tile = 0  # the most lights in one tile (the city evaluates at most MAX_TILE_LIGHTS = 64)
+
+    def upload(self, ambient: AmbientMap | None, grid: LightGrid | None) -> None:
+        """Upload what changed since the last call."""
+        if ambient is not None and ambient is not self.ambient:
+            if self.sky is not None:
+                self.sky.release()
+            nz, nx = ambient.shape
+            self.sky = self.ctx.texture((nx, nz), 1, ambient.values.tobytes(), dtype="f4")
+            self.sky.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self.sky.repeat_x = self.sky.repeat_y = False
+            self.ambient = ambient
+        if grid is not None and (grid.version, grid.lights_id) != self.grid_key:
+            bins = grid.bins
+            for texture in self.grid or ():
+                texture.release()
+            tiles = np.stack([bins.starts[:-1], np.diff(bins.starts)], axis=1).astype(np.int32)
+            self.grid = (_rows_texture(self.ctx, bins.packed.reshape(-1, 4), 4 * LIGHTS_PER_ROW, 4, "f4"),
+                         self._tiles_texture(tiles.reshape(bins.nz, bins.nx, 2)),
+                         _rows_texture(self.ctx, np.concatenate([bins.binned, bins.unbounded]).reshape(-1, 1)
+                                       .astype(np.int32), INDICES_PER_ROW, 1, "i4"))
+            self.grid_key, self.bins = (grid.version, grid.lights_id), bins
+            self.max_tile = int(tiles[:, 1].max(initial=0))
+
+    def _tiles_texture(self, tiles: np.ndarray) -> moderngl.Texture:
+        nz, nx, _ = tiles.shape
+        texture = self.ctx.texture((nx, nz), 2, np.ascontiguousarray(tiles).tobytes(), dtype="i4")
+        texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        return texture
+
+    def light(self, sun: Sunlight, settings: LightingSettings, eye: np.ndarray) -> "SceneLight":
+        return SceneLight(self, sun, settings, np.asarray(eye, np.float64))
+
+    def release(self) -> None:
+        for texture in (self.sky, *(self.grid or ())):
+            if texture is not None:
+                texture.release()
+        self.sky, self.grid, self.grid_key = None, None, None
+
+
+@dataclass
+class SceneLight:
+    """Everything a program needs to light one view: ``apply(program)`` sets it (absent uniforms skipped)."""
+
+    gpu: LightingGPU
+    sun: Sunlight
+    settings: LightingSettings
+    eye: np.ndarray
+
+    def apply(self, program) -> None:
+        self.sun.apply(program)
+        s, gpu = self.settings, self.gpu
+        sky_on = bool(s.ambient_map and gpu.sky is not None)
+        lamps_on = bool(s.lamps and gpu.grid is not None)
+        for name, value in (("sky_on", sky_on), ("lamps_on", lamps_on), ("per_pixel_lamps", bool(s.per_pixel)),
+                            ("lamp_specular", bool(s.specular)), ("lamp_shininess", float(s.shininess)),
+                            ("lamp_specular_strength", float(s.specular_strength)),
+                            ("lamps_per_fragment", bool(s.polygon_lamps_per_fragment))):
+            _set(program, name, value)
+        if sky_on:
+            m = gpu.ambient
+            nz, nx = m.shape
+            _set(program, "sky_rect", (float(m.x0 - self.eye[0]), float(m.z0 - self.eye[2]),
+                                       1.0 / (nx * m.cell), 1.0 / (nz * m.cell)))
+            _set(program, "sky_cell", float(m.cell))
+            self._bind(program, "sky_map", gpu.sky)
+        if lamps_on:
+            b = gpu.bins
+            _set(program, "lamp_origin", tuple(float(v) for v in b.origin - self.eye))
+            _set(program, "lamp_grid", (float(b.x0), float(b.z0), float(b.cell), 0.0))
+            _set(program, "lamp_grid_size", (int(b.nx), int(b.nz)))
+            _set(program, "lamp_unbounded", (len(b.binned), len(b.unbounded)))
+            for name, texture in zip(("lamp_table", "lamp_tiles", "lamp_list"), gpu.grid):
+                self._bind(program, name, texture)
+
+    @staticmethod
+    def _bind(program, name: str, texture) -> None:
+        if name in program:
+            texture.use(UNITS[name])
+            program[name].value = UNITS[name]
