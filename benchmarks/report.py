@@ -9,8 +9,9 @@ gathers the tables (from the JSON rows) under a header naming the commit,
 the machine and the command, with matplotlib plots (PNG) of the trades:
 image error against views per keyframe for both layouts, frame time against
 image error for the rendering variants, navigation time against overlaps
-and stuck agents, atlas memory against error for the texture levels, and
-popping over an orbit.
+and stuck agents, atlas memory against error for the texture levels,
+popping over an orbit, and the lighting features' costs beside the error of
+the per-agent light.
 """
 
 from __future__ import annotations
@@ -24,14 +25,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import (engine_overhead, frame, impostor_bake, navigation, popping, step_undo,  # noqa: E402
-                        texture_groups)
+from benchmarks import (engine_overhead, frame, impostor_bake, lighting, navigation, popping,  # noqa: E402
+                        step_undo, texture_groups)
 from benchmarks.protocol import arguments, commit, machine  # noqa: E402
 from engine.atomic import atomic_write  # noqa: E402
 
 BENCHMARKS = (("engine_overhead", engine_overhead), ("impostor_bake", impostor_bake), ("frame", frame),
               ("popping", popping), ("texture_groups", texture_groups), ("navigation", navigation),
-              ("step_undo", step_undo))
+              ("step_undo", step_undo), ("lighting", lighting))
 
 
 def run_all(out: Path, quick: bool) -> dict[str, dict]:
@@ -130,6 +131,24 @@ def plots(results: dict[str, dict], out: Path) -> list[str]:
         ax.set(xlabel="atlas MB (albedo + normal pages)", ylabel="orbit PSNR, dB", title="Memory against error")
         ax.legend(fontsize=7)
         made.append(save(fig, out / "memory_vs_error.png", plt))
+    lit = results["lighting"]["rows"]
+    costs = [r for r in lit if r.get("table") == "frame cost" and r["feature"] != "no lighting"]
+    errors = [r for r in lit if r.get("table") == "approximation error"]
+    if costs and errors:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+        for (agents, view), marker in zip(sorted({(r["agents"], r["view"]) for r in costs}), "osv^<>"):
+            rows = [r for r in costs if (r["agents"], r["view"]) == (agents, view)]
+            axes[0].barh([f"{r['feature']} ({agents // 1000}k, {view})" for r in rows],
+                         [100 * r["overhead_frac"] for r in rows])
+        axes[0].set(xlabel="frame time over the baseline, %", title="Cost of each lighting feature")
+        axes[0].tick_params(axis="y", labelsize=5)
+        for count in sorted({r["lights_in_view"] for r in errors}):
+            rows = [r for r in errors if r["lights_in_view"] == count]
+            axes[1].bar([f"{r['variant'].split(',')[0]}\n{r['variant'].split(', ', 1)[-1]}\n{count} lights"
+                         for r in rows], [r["psnr_db"] for r in rows])
+        axes[1].set(ylabel="PSNR against per-fragment lights, dB", title="Error of the per-agent light")
+        axes[1].tick_params(axis="x", labelsize=5)
+        made.append(save(fig, out / "lighting.png", plt))
     if (out / "popping.png").exists():
         made.append("popping.png")
     return made

@@ -14,6 +14,8 @@ range's 1/256 cutoff then falls where a lamp adds 0.03, about 4 levels of
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from engine.city.heightmap import Heightmap
@@ -107,6 +109,9 @@ def light_the_night(world: World, lights: PointLights, lamps: int = 1200, lanter
     from systems.navigation import Walkable
 
     positions = street_lamps(world.resource(Heightmap), world.resource(Walkable).mask, world.rng, lamps)
+    if len(positions) < lamps:
+        print(f"throng: the kerbs of this city take {len(positions)} of the {lamps} street lamps asked for "
+              f"(9 m apart)", file=sys.stderr)
     add_street_lamps(lights, positions)
     n = world.agents.count
     if lanterns and n:

@@ -55,6 +55,8 @@ class SceneOptions:
     city_size: float | None = None  # m; default: 240 m a side per 10,000 agents (at least 240 m; night 560 m)
     scene: str = "day"  # "day": sun and ambient map; "night": sun below the horizon, street lamps, lanterns
     lamps: int = 1200  # night: street lamps
+    ambient_map: bool = True  # the sky-view factor on the crowd and the city
+    point_lights: bool = False  # the lamp machinery (columns, gather, city tiles) by day too (always at night)
 
 
 # Peak memory of the demo's setup and first frame, measured with /usr/bin/time -v on
@@ -120,7 +122,9 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
                           polygon_lods=THESIS_FRACTIONS if options.polygon_lods else ())
     world.add_plugin(render)
     lights = PointLights()
-    world.add_plugin(LightingPlugin(lights=lights, lamps=night))
+    lamps = night or bool(options.point_lights)
+    if options.ambient_map or lamps:
+        world.add_plugin(LightingPlugin(lights=lights, ambient_map=options.ambient_map, lamps=lamps))
     if model.cycle_length > 0:
         world.insert(Gait(model.cycle_length))
     for spec in options.plugins:

@@ -45,13 +45,15 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
     assert report.main(["--quick", "--out", str(out)]) == 0
     text = (out / "REPORT.md").read_text()
     assert "speed against error" in text and "Commit" in text
-    assert len(list(out.glob("*.png"))) >= 4
+    assert len(list(out.glob("*.png"))) >= 5
     columns = {"frame": {"frame_ms", "psnr_db", "ssim", "speedup", "psnr_1spp_db"},
                "navigation": {"ns_per_agent_step", "overlapping_pairs", "stuck_frac"},
                "engine_overhead": {"engine_ms", "overhead_per_system_us"},
                "popping": {"mean_change", "max_jump"}, "step_undo": {"overhead_frac"},
                "texture_groups": {"working_set_mb", "rule", "psnr_db"},
-               "impostor_bake": {"psnr_db", "tight_mb", "magnification"}}
+               "impostor_bake": {"psnr_db", "tight_mb", "magnification"},
+               "lighting": {"overhead_frac", "gather_ms", "build_ms", "mean_abs_error", "psnr_db",
+                            "most_lights_in_a_tile"}}
     for name, wanted in columns.items():
         document = json.loads((out / f"{name}.json").read_text())
         assert document["command"].startswith(f"python -m benchmarks.{name} --json")

@@ -473,3 +473,57 @@ def test_an_ambient_map_of_the_wrong_shape_is_refused():
         AmbientMap(np.ones((3, 4)), np.zeros((4, 3)), 0, 0, 1.0)
     with pytest.raises(InvalidValueError, match="in \\[0, 1\\]"):
         AmbientMap(np.full((2, 2), 1.5), np.zeros((2, 2)), 0, 0, 1.0)
+
+
+def test_the_night_demo_runs_headless_dark_with_lamps_and_says_so_in_its_metrics(tmp_path, monkeypatch):
+    import json
+
+    from PIL import Image
+
+    from game.city_demo import main
+
+    monkeypatch.setenv("THRONG_CACHE_DIR", str(tmp_path / "cache"))
+    out = tmp_path / "night"
+    assert main(["--headless", "--scene", "night", "--frames", "2", "--agents", "400", "--width", "240",
+                 "--height", "180", "--keyframes", "2", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["lights"] >= 1000 and metrics["lighting_ms"] > 0
+    assert {"LightGather", "BinLights", "AmbientLookup", "CarriedLights"} <= set(metrics["per_frame"][0]["systems_ms"])
+    image = np.asarray(Image.open(out / "frame_0001.png")).astype(float).mean(axis=2)
+    assert (image < 40).mean() > 0.6 and (image > 100).mean() > 0.002  # mostly dark, with bright lamp pools
+
+
+def test_the_lanterns_follow_their_carriers():
+    from engine.city.procedural import make_city
+    from game.night import LANTERN_HEIGHT, light_the_night
+
+    world = World(seed=2, capacity=64)
+    nav = NavigationPlugin(city=make_city(seed=2, size=120.0))
+    world.add_plugin(nav)
+    lights = PointLights()
+    world.add_plugin(LightingPlugin(lights=lights, ambient_map=False))
+    nav.spawn(world, 40)
+    light_the_night(world, lights, lamps=20, lanterns=5)
+    world.finalize()
+    carried = next(s for s in world.active_systems if type(s).__name__ == "CarriedLights")
+    for _ in range(10):
+        world.step(1 / 30)
+    rows = world.agents.rows_of(carried.carriers)
+    assert np.allclose(lights.position[carried.lights], world.agents["position"][rows] + [0, LANTERN_HEIGHT, 0],
+                       atol=1e-4)
+    world.close()
+
+
+def test_ten_thousand_lights_on_one_spot_render_a_finite_frame():
+    """The city's tile there lists 10,000 lights; it evaluates the first 256 (MAX_TILE_LIGHTS), the crowd all."""
+    lights = PointLights()
+    lights.add(np.tile([0.0, 3.0, 0.0], (10_000, 1)), diffuse=0.05, kq=attenuation_for_range(8.0))
+    world = night_world(template_small(), lights, activation=0.0)
+    world.spawn(1, position=[[1.0, 0.0, 0.0]], palette=[0])
+    camera = main_view(world).camera
+    camera.eye, camera.target = np.array([0.0, 20.0, 12.0]), np.zeros(3)
+    world.step(0.0)
+    image = world.resource(Views).main.target.read().astype(np.float64)
+    assert world.agents["lamp_light"][0].min() > 1.0 and np.isfinite(world.agents["lamp_light"]).all()
+    assert image[H // 2 - 10: H // 2 + 10, W // 2 - 10: W // 2 + 10].mean() > image[:10].mean() + 20
+    world.close()

@@ -20,7 +20,7 @@ import numpy as np
 
 from engine.errors import InvalidValueError
 
-SWITCHES = ("sky_on", "lamps_on", "per_pixel_lamps", "lamp_specular", "lamps_per_fragment")  # lighting.glsl's
+SWITCHES = ("sky_on", "lamps_on", "per_pixel_lamps", "lamp_specular", "lamps_per_fragment", "city_lit")  # lighting.glsl's
 HORIZON_FADE = 0.05  # sine of the elevation over which the direct sunlight fades in (about 3 degrees)
 
 

@@ -38,6 +38,7 @@ class LightingSettings:
     shininess: float = 3.0  # n (the thesis: 3)
     specular_strength: float = 0.3  # Ks
     ambient_map: bool = True  # scale the sky ambient by the sky-view factor
+    city: bool = True  # light the city's surfaces too (the sky map and the lamps, per fragment)
     polygon_lamps_per_fragment: bool = False  # near polygons lit per fragment by every light (the reference)
 
     def __post_init__(self) -> None:
@@ -72,7 +73,7 @@ class LightingGPU:
         self.grid: tuple[moderngl.Texture, moderngl.Texture, moderngl.Texture] | None = None
         self.grid_key: tuple[int, int] | None = None
         self.bins = None
-        self.max_tile = 0  # the most lights in one tile (the city evaluates at most MAX_TILE_LIGHTS = 64)
+        self.max_tile = 0  # the most lights in one tile (the city evaluates at most MAX_TILE_LIGHTS = 256)
 
     def upload(self, ambient: AmbientMap | None, grid: LightGrid | None) -> None:
         """Upload what changed since the last call."""
@@ -129,7 +130,7 @@ class SceneLight:
         for name, value in (("sky_on", sky_on), ("lamps_on", lamps_on), ("per_pixel_lamps", bool(s.per_pixel)),
                             ("lamp_specular", bool(s.specular)), ("lamp_shininess", float(s.shininess)),
                             ("lamp_specular_strength", float(s.specular_strength)),
-                            ("lamps_per_fragment", bool(s.polygon_lamps_per_fragment))):
+                            ("lamps_per_fragment", bool(s.polygon_lamps_per_fragment)), ("city_lit", bool(s.city))):
             _set(program, name, value)
         if sky_on:
             m = gpu.ambient

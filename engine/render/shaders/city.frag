@@ -6,9 +6,11 @@ in vec3 v_normal;
 in vec3 v_colour;
 in vec3 v_offset;
 out vec4 colour;
+uniform bool city_lit;  // LightingSettings.city: the sky map and the lamps on the city
 #hook declarations
 void main() {
-    vec3 lit = shade_with(v_colour, v_normal, normalize(-v_offset), surface_light(v_offset, v_normal));
+    Light l = city_lit ? surface_light(v_offset, v_normal) : open_sky();
+    vec3 lit = shade_with(v_colour, v_normal, normalize(-v_offset), l);
 #hook modulate_colour
     colour = vec4(lit, 1.0);
 #hook fragment_end

@@ -22,17 +22,22 @@ struct Light {
     vec3 key_colour;     // its diffuse part inside lamps (0: nothing per pixel)
 };
 Light open_sky() { return Light(1.0, 1.0, vec3(0.0), vec3(0.0, 1.0, 0.0), vec3(0.0)); }
+vec3 lamps_at(vec3 n, vec3 to_eye, Light l, out vec3 specular) {
+    // the point lights on a unit normal n: the flat sum, with the key light's share times max(N.L, 0) instead of
+    // times 1 when per_pixel_lamps, and its specular (added after the albedo)
+    specular = vec3(0.0);
+    if (!per_pixel_lamps) return l.lamps;
+    if (lamp_specular) {
+        vec3 h = normalize(l.key_direction + to_eye);
+        specular = l.key_colour * (lamp_specular_strength * pow(max(dot(n, h), 0.0), lamp_shininess));
+    }
+    return l.lamps + l.key_colour * (max(dot(n, l.key_direction), 0.0) - 1.0);
+}
 vec3 shade_with(vec3 albedo, vec3 normal, vec3 to_eye, Light l) {
     vec3 n = normalize(normal);
-    vec3 light = ambient_colour * l.sky + sun_colour * (l.sun_visible * max(dot(n, sun_direction), 0.0)) + l.lamps;
-    vec3 specular = vec3(0.0);
-    if (per_pixel_lamps) {
-        light += l.key_colour * (max(dot(n, l.key_direction), 0.0) - 1.0);
-        if (lamp_specular) {
-            vec3 h = normalize(l.key_direction + to_eye);
-            specular = l.key_colour * (lamp_specular_strength * pow(max(dot(n, h), 0.0), lamp_shininess));
-        }
-    }
-    return albedo * light + specular;
+    vec3 specular;
+    vec3 lamps = lamps_at(n, to_eye, l, specular);
+    return albedo * (ambient_colour * l.sky + sun_colour * (l.sun_visible * max(dot(n, sun_direction), 0.0)) + lamps)
+         + specular;
 }
 vec3 shade(vec3 albedo, vec3 normal) { return shade_with(albedo, normal, vec3(0.0, 1.0, 0.0), open_sky()); }

@@ -1,8 +1,8 @@
 // Light of a fixed surface (the city's ground and walls) at a camera-relative point, per fragment:
 // sky from the ambient map texture (walls read the street in front of them), and every point light of the
 // point's tile (the light-index grid of engine/render/lighting_gpu.py, as in tiled forward shading), each
-// att (ambient + diffuse max(N.L, 0)) colour, up to MAX_TILE_LIGHTS a tile (and as many of infinite range).
-#define MAX_TILE_LIGHTS 64
+// att (ambient + diffuse max(N.L, 0)) colour, up to MAX_TILE_LIGHTS (256) a tile (and as many of infinite range).
+#define MAX_TILE_LIGHTS 256
 uniform sampler2D sky_map;       // R32F sky-view factor, linear filtered
 uniform vec4 sky_rect;           // map corner relative to the eye (x, z), 1 / map size (x, z), m
 uniform float sky_cell;          // m
