@@ -14,3 +14,5 @@ KEY_LIGHT_DIRECTION = Column("key_light_direction", np.float32, (3,), (0.0, 1.0,
                              "unit direction from the agent's centre to its strongest point light (world axes)")
 KEY_LIGHT_COLOUR = Column("key_light_colour", np.float32, (3,), 0.0,
                           "att * diffuse * colour of the agent's strongest point light, RGB (per-pixel lighting)")
+LAMP_CODE = Column("lamp_code", np.int32, (3,), 0,
+                   "the three above packed for the draw (engine/render/light_code.py): RGB9E5, RGB9E5, octahedral")

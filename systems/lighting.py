@@ -9,7 +9,8 @@ heightmap, and after the render plugin when the world renders):
   attribute; the city's surfaces read the same map per fragment;
 - lamps (``lamps=True``): the PointLights resource (``lights``, or an empty
   set to fill later), the LightGrid, BinLights and LightGather (SAMPLE),
-  three per-agent columns and instance attributes; the city is lit per
+  four per-agent columns (three of them packed into the one ``lamp_code``
+  instance attribute); the city is lit per
   fragment from the same grid, as light-index tiles;
 - LightingSettings (the switches: lamps, per-pixel, specular, ambient map)
   and, in a rendering world, LightingGPU (the textures).
@@ -22,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from components.lighting import AMBIENT, KEY_LIGHT_COLOUR, KEY_LIGHT_DIRECTION, LAMP_LIGHT
+from components.lighting import AMBIENT, KEY_LIGHT_COLOUR, KEY_LIGHT_DIRECTION, LAMP_CODE, LAMP_LIGHT
 from engine.city.heightmap import Heightmap
 from engine.city.sky_view import DIRECTIONS, cached_ambient_map
 from engine.errors import InvalidValueError
@@ -36,11 +37,8 @@ from engine.world import World
 from systems.ambient_light import AmbientLookup
 from systems.point_lights import BinLights, LightGather
 
-LIGHT_ATTRIBUTES = (
-    InstanceAttribute("lamp_light", LAMP_LIGHT.name, 3, "f", doc="point lights, flat sum, RGB"),
-    InstanceAttribute("key_direction", KEY_LIGHT_DIRECTION.name, 3, "f", doc="towards the key light, unit"),
-    InstanceAttribute("key_colour", KEY_LIGHT_COLOUR.name, 3, "f", doc="the key light's diffuse part, RGB"),
-)
+LIGHT_ATTRIBUTE = InstanceAttribute("lamp_code", LAMP_CODE.name, 3, "i",
+                                    doc="point lights: flat sum, key colour, key direction (light_code.py)")
 AMBIENT_ATTRIBUTE = InstanceAttribute("ambient", AMBIENT.name, 1, "f", doc="sky-view factor 0..1")
 
 
@@ -69,10 +67,9 @@ class LightingPlugin:
         if self.lamps:
             world.insert(self.lights if self.lights is not None else PointLights())
             world.insert(LightGrid())
-            world.declare(LAMP_LIGHT, KEY_LIGHT_DIRECTION, KEY_LIGHT_COLOUR)
+            world.declare(LAMP_LIGHT, KEY_LIGHT_DIRECTION, KEY_LIGHT_COLOUR, LAMP_CODE)
             if layout is not None:
-                for attribute in LIGHT_ATTRIBUTES:
-                    layout.add(attribute)
+                layout.add(LIGHT_ATTRIBUTE)
             lift = self.lift
             if lift is None:
                 lift = float(world.resource(CrowdTemplate).db.centre[1]) if world.has(CrowdTemplate) else 0.9

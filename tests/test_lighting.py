@@ -527,3 +527,23 @@ def test_ten_thousand_lights_on_one_spot_render_a_finite_frame():
     assert world.agents["lamp_light"][0].min() > 1.0 and np.isfinite(world.agents["lamp_light"]).all()
     assert image[H // 2 - 10: H // 2 + 10, W // 2 - 10: W // 2 + 10].mean() > image[:10].mean() + 20
     world.close()
+
+
+def test_the_packed_light_code_round_trips_within_its_stated_error():
+    from engine.render.light_code import MAX_RGB9E5, decode, encode_octahedral, encode_rgb9e5
+
+    rng = np.random.default_rng(4)
+    colours = np.concatenate([rng.uniform(0, 3, (500, 3)), rng.exponential(0.01, (200, 3)),
+                              [[0, 0, 0], [1e-9, 0, 0], [70000.0, 1.0, 0.0], [5.0, 5.0, 5.0], [0.5, 0.25, 0.125]]])
+    directions = rng.normal(size=(705, 3))
+    directions[:6] = [[0, 1, 0], [0, -1, 0], [1, 0, 0], [0, 0, -1], [1e-9, -1, 1e-9], [0.6, -0.8, 0]]
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    code = np.array([[encode_rgb9e5(*c), encode_rgb9e5(*c[::-1]), encode_octahedral(*d)]
+                     for c, d in zip(colours, directions)], np.int32)
+    lamps, key, direction = decode(code)
+    clamped = np.minimum(colours, MAX_RGB9E5)
+    assert np.all(np.abs(lamps - clamped) <= clamped.max(axis=1, keepdims=True) * 2.0 ** -9 + 2.0 ** -24)
+    assert np.allclose(key, lamps[:, ::-1])
+    angle = np.degrees(np.arccos(np.clip((direction * directions).sum(axis=1), -1, 1)))
+    assert angle.max() < 0.01
+    assert encode_rgb9e5(np.nan, -1.0, 0.0) == 0 and encode_octahedral(0.0, 0.0, 0.0) == encode_octahedral(0, 1, 0)

@@ -15,14 +15,17 @@ import math
 import numba as nb
 import numpy as np
 
+from engine.render.light_code import encode_octahedral, encode_rgb9e5
+
 LUMA = (0.2126, 0.7152, 0.0722)
 NEAR = 0.1  # m: a light nearer the centre than this adds its direction in proportion (none at distance 0)
 
 
 @nb.njit(cache=True, parallel=True, fastmath=True)
 def gather_lights(position, lift, origin, packed, starts, binned, x0, z0, cell, nx, nz, unbounded, lamps,
-                  key_direction, key_colour):
-    """Per agent: lamps (n, 3), key_direction (n, 3) and key_colour (n, 3), all float32, written.
+                  key_direction, key_colour, code):
+    """Per agent: lamps (n, 3), key_direction (n, 3) and key_colour (n, 3), all float32, written, and the three
+    packed for the draw into code (n, 3) int32 (engine/render/light_code.py).
 
     position : (n, 3) float32 feet; lights are evaluated ``lift`` m above
     them (the template's centre). packed : (m, 16) float32 light rows (see
@@ -82,3 +85,8 @@ def gather_lights(position, lift, origin, packed, starts, binned, x0, z0, cell, 
         else:  # no light, or lights that balance (or one at the centre): no direction, straight up, flat
             key_direction[a, 0], key_direction[a, 1], key_direction[a, 2] = 0.0, 1.0, 0.0
             key_colour[a, 0], key_colour[a, 1], key_colour[a, 2] = 0.0, 0.0, 0.0
+        code[a, 0] = encode_rgb9e5(np.float64(lamps[a, 0]), np.float64(lamps[a, 1]), np.float64(lamps[a, 2]))
+        code[a, 1] = encode_rgb9e5(np.float64(key_colour[a, 0]), np.float64(key_colour[a, 1]),
+                                   np.float64(key_colour[a, 2]))
+        code[a, 2] = encode_octahedral(np.float64(key_direction[a, 0]), np.float64(key_direction[a, 1]),
+                                       np.float64(key_direction[a, 2]))

@@ -4,7 +4,8 @@ BinLights bins the lights again whenever they changed (they may move every
 frame) into the world's :class:`~engine.render.light_grid.LightGrid`
 (see engine/render/light_grid.py); LightGather then sums, per agent (numba, in
 parallel), ``lamp_light``, ``key_light_direction`` and ``key_light_colour``
-(see components/lighting.py). The result differs from the
+(see components/lighting.py), and their packing for the draw, ``lamp_code``.
+The result differs from the
 all-lights sum only by the contributions beyond each light's range
 (``systems/point_lights/reference.py`` computes both; the tests hold the
 kernel to it).
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from components.lighting import KEY_LIGHT_COLOUR, KEY_LIGHT_DIRECTION, LAMP_LIGHT
+from components.lighting import KEY_LIGHT_COLOUR, KEY_LIGHT_DIRECTION, LAMP_CODE, LAMP_LIGHT
 from engine.render.lights import PointLights
 from engine.system import Phase, System
 from engine.render.light_grid import LightBins, LightGrid
@@ -22,10 +23,12 @@ from systems.point_lights.kernels import gather_lights
 
 
 def gather(position: np.ndarray, lift: float, bins: LightBins, lamps: np.ndarray, key_direction: np.ndarray,
-           key_colour: np.ndarray) -> None:
-    """Fill the three per-agent arrays for feet ``position`` (n, 3) from binned lights."""
+           key_colour: np.ndarray, code: np.ndarray | None = None) -> None:
+    """Fill the per-agent arrays for feet ``position`` (n, 3) from binned lights (``code``: their packing)."""
+    if code is None:
+        code = np.zeros((len(position), 3), np.int32)
     gather_lights(position, float(lift), bins.origin, bins.packed, bins.starts, bins.binned, bins.x0, bins.z0,
-                  bins.cell, bins.nx, bins.nz, bins.unbounded, lamps, key_direction, key_colour)
+                  bins.cell, bins.nx, bins.nz, bins.unbounded, lamps, key_direction, key_colour, code)
 
 
 class BinLights(System):
@@ -45,7 +48,7 @@ class LightGather(System):
     phase = Phase.SAMPLE
     after = (BinLights,)
     reads = ("position",)
-    writes = (LAMP_LIGHT.name, KEY_LIGHT_DIRECTION.name, KEY_LIGHT_COLOUR.name)
+    writes = (LAMP_LIGHT.name, KEY_LIGHT_DIRECTION.name, KEY_LIGHT_COLOUR.name, LAMP_CODE.name)
     needs = (LightGrid,)
 
     def __init__(self, lift: float = 0.9) -> None:
@@ -57,4 +60,4 @@ class LightGather(System):
     def run(self, dt: float) -> None:
         agents = self.world.agents
         gather(agents["position"], self.lift, self.world.resource(LightGrid).bins, agents["lamp_light"],
-               agents["key_light_direction"], agents["key_light_colour"])
+               agents["key_light_direction"], agents["key_light_colour"], agents["lamp_code"])
