@@ -173,7 +173,7 @@ def gather_costs(report: Report, positions: np.ndarray, bounds: np.ndarray, coun
             end = time.perf_counter()
             bin_ms.append((middle - start) * 1e3)
             gather_ms.append((end - middle) * 1e3)
-        rows.append(report.add(table="gather", lights=count, agents=n, range_m=reach,
+        rows.append(report.add(table="gather", lights=count, agents=n, range_m=reach, kc=1.0, kl=0.0,
                                kq=float(lights.kq[0]), threads=numba.get_num_threads(),
                                bin_ms=float(np.median(bin_ms)), gather_ms=float(np.median(gather_ms)),
                                total_ms=float(np.median(np.add(bin_ms, gather_ms))),
@@ -261,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
     report.print(cost_rows, ["agents", "view", "feature", "frame_ms", "spread_ms", "baseline", "overhead_frac",
                              "significant"])
     print(f"\n2. gather, {gather_rows[0]['lights']} lights over the city of {gather_rows[0]['agents']} agents")
-    report.print(gather_rows, ["lights", "agents", "range_m", "kq", "threads", "bin_ms", "gather_ms", "total_ms",
+    report.print(gather_rows, ["lights", "agents", "range_m", "kc", "kl", "kq", "threads", "bin_ms", "gather_ms", "total_ms",
                                "lights_per_cell"])
     print("\n3. ambient map: build time, and error against rays on the exact building prisms")
     report.print(ambient_rows, ["cells", "directions", "threads", "build_ms", "points", "mean_abs_error",

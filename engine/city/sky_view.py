@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numba as nb
 import numpy as np
+from tqdm import tqdm
 
 from engine.atomic import atomic_write
 from engine.city.heightmap import Heightmap
@@ -45,6 +46,7 @@ from engine.errors import InvalidValueError
 DIRECTIONS = 16
 OPEN_SKY = 1.0  # the value outside the map and over open ground
 VERSION = 1  # of the computation: part of the cache key
+PROGRESS_CELLS = 1 << 22
 
 
 @nb.njit(cache=True, parallel=True)
@@ -91,8 +93,13 @@ def azimuths(directions: int) -> np.ndarray:
     return (np.arange(directions) + 0.5) * (2.0 * np.pi / directions)
 
 
-def sky_view_factor(hm: Heightmap, directions: int = DIRECTIONS) -> np.ndarray:
-    """Sky-view factor (nz, nx) float32 in [0, 1] of every heightmap cell (see the module docstring)."""
+def sky_view_factor(hm: Heightmap, directions: int = DIRECTIONS, progress: bool = False) -> np.ndarray:
+    """Sky-view factor (nz, nx) float32 in [0, 1] of every heightmap cell (see the module docstring).
+
+    ``progress``: a progress bar over the directions for maps of more than
+    PROGRESS_CELLS cells (the time grows with the cells: table 3 of
+    ``python -m benchmarks.lighting``).
+    """
     if int(directions) != directions or directions < 4:
         raise InvalidValueError(f"sky-view directions must be an integer >= 4, got {directions}")
     heights = np.ascontiguousarray(hm.heights, np.float32)
@@ -101,7 +108,8 @@ def sky_view_factor(hm: Heightmap, directions: int = DIRECTIONS) -> np.ndarray:
     out = np.zeros(heights.shape, np.float64)
     transposed, out_t = np.ascontiguousarray(heights.T), np.zeros(heights.shape[::-1], np.float64)
     weight = 1.0 / directions
-    for phi in azimuths(int(directions)):
+    shown = progress and heights.size > PROGRESS_CELLS
+    for phi in tqdm(azimuths(int(directions)), desc="ambient map", unit="direction", disable=not shown, leave=False):
         dx, dz = math.cos(phi), math.sin(phi)  # looking towards (dx, dz): walk the other way
         if abs(dx) >= abs(dz):  # columns (x) are the major axis
             _sweep(heights, out, hm.cell, -1 if dx > 0 else 1, dz / abs(dx), weight)
@@ -195,8 +203,8 @@ class AmbientMap:
             raise InvalidValueError("ambient map values must be finite and in [0, 1]")
 
     @classmethod
-    def from_heightmap(cls, hm: Heightmap, directions: int = DIRECTIONS) -> "AmbientMap":
-        return cls(sky_view_factor(hm, directions), hm.heights, hm.x0, hm.z0, hm.cell, directions)
+    def from_heightmap(cls, hm: Heightmap, directions: int = DIRECTIONS, progress: bool = False) -> "AmbientMap":
+        return cls(sky_view_factor(hm, directions, progress), hm.heights, hm.x0, hm.z0, hm.cell, directions)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -209,7 +217,8 @@ def content_key(hm: Heightmap, directions: int) -> str:
     return digest.hexdigest()[:24]
 
 
-def cached_ambient_map(hm: Heightmap, directions: int = DIRECTIONS, folder: str | os.PathLike | None = None) -> AmbientMap:
+def cached_ambient_map(hm: Heightmap, directions: int = DIRECTIONS, folder: str | os.PathLike | None = None,
+                       progress: bool = True) -> AmbientMap:
     """The heightmap's ambient map from the cache folder (computed and stored on a miss or a bad file)."""
     from engine.impostor.cache import cache_dir
 
@@ -220,7 +229,7 @@ def cached_ambient_map(hm: Heightmap, directions: int = DIRECTIONS, folder: str 
             return AmbientMap(values, hm.heights, hm.x0, hm.z0, hm.cell, directions)
         except (OSError, ValueError, InvalidValueError):
             pass  # unusable: computed again and replaced below
-    result = AmbientMap.from_heightmap(hm, directions)
+    result = AmbientMap.from_heightmap(hm, directions, progress)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(path) as handle:
         np.save(handle, result.values, allow_pickle=False)

@@ -37,14 +37,15 @@ def encode_rgb9e5(r, g, b):
     top = max(r, g, b)
     if top < 2.0 ** (-EXPONENT_BIAS - MANTISSA_BITS):
         return np.int32(0)
-    exponent = max(-EXPONENT_BIAS - 1, int(math.floor(math.log2(top)))) + 1 + EXPONENT_BIAS
-    scale = 2.0 ** (exponent - EXPONENT_BIAS - MANTISSA_BITS)
-    if math.floor(top / scale + 0.5) >= 512.0:
+    exponent = max(-EXPONENT_BIAS - 1, math.frexp(top)[1] - 1) + 1 + EXPONENT_BIAS  # frexp: floor(log2) + 1, exact
+    scale = math.ldexp(1.0, exponent - EXPONENT_BIAS - MANTISSA_BITS)
+    if int(top / scale + 0.5) >= 512:
         exponent += 1
         scale *= 2.0
-    mr = int(math.floor(r / scale + 0.5))
-    mg = int(math.floor(g / scale + 0.5))
-    mb = int(math.floor(b / scale + 0.5))
+    inverse = 1.0 / scale  # a power of two: exact
+    mr = int(r * inverse + 0.5)
+    mg = int(g * inverse + 0.5)
+    mb = int(b * inverse + 0.5)
     bits = mr | (mg << 9) | (mb << 18) | (exponent << 27)
     return np.int32(bits - (1 << 32) if bits >= (1 << 31) else bits)
 

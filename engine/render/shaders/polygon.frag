@@ -1,6 +1,6 @@
 #version 330
-// Near agents: the same palette lookup and the same light as the impostors, the point lights from the vertex
-// stage (or, with lamps_per_fragment, the city's per-fragment lamps: the reference the per-agent light is
+// Near agents: the same palette lookup and the same light as the impostors, per fragment (or, with
+// lamps_per_fragment, every lamp of the city's tiles per fragment: the reference the per-agent light is
 // measured against).
 uniform sampler2D palettes;
 uniform bool lamps_per_fragment;
@@ -8,19 +8,18 @@ uniform bool lamps_per_fragment;
 in vec3 v_normal;
 in vec3 v_albedo;
 in vec3 v_position;  // camera-relative
-in vec3 v_lamps;
-in vec3 v_specular;
-flat in float v_sky;
 flat in int v_region;
 out vec4 colour;
 #include "lighting.glsl"
 #include "surface_light.glsl"
+#include "crowd_light.glsl"
 #hook declarations
 void main() {
     vec3 base = v_albedo * texelFetch(palettes, ivec2(v_region, i_palette), 0).rgb;
-    Light l = Light(v_sky, 1.0, lamps_per_fragment ? surface_lamps(v_position, v_normal) : v_lamps,
-                    vec3(0.0, 1.0, 0.0), vec3(0.0));  // no key share left: lamps_at ran per vertex
-    vec3 lit = shade_with(base, v_normal, normalize(-v_position), l) + (lamps_per_fragment ? vec3(0.0) : v_specular);
+    Light l = agent_light();
+    if (lamps_per_fragment) l = Light(l.sky, l.sun_visible, surface_lamps(v_position, v_normal), vec3(0.0, 1.0, 0.0),
+                                      vec3(0.0));
+    vec3 lit = shade_with(base, v_normal, normalize(-v_position), l);
 #hook modulate_colour
     colour = vec4(lit, 1.0);
 #hook fragment_end
