@@ -4,7 +4,7 @@
    default city), orbit and street view: three worlds built alike and
    stepped alike (same seed, so the same crowd) - no lighting plugin (the
    baseline), the ambient map only, point lights only - timed interleaved
-   by the protocol (5 rounds, each the median of 3 frames with dt = 1/30).
+   by the protocol (5 rounds, each the median of 5 frames with dt = 1/30).
    On the crowd (the thesis' measure; the city unlit by them): approximate
    lights (flat, one intensity per agent) with 10, 100 and 10,000 lights of
    16 m range spread over the streets, per-pixel lighting (100 lights,
@@ -87,7 +87,7 @@ def lamps(world, count: int, rng, centre=None, radius=None, reach: float = RANGE
                    kq=attenuation_for_range(reach))
 
 
-def frames_ms(world, frames: int = 3) -> float:
+def frames_ms(world, frames: int = 5) -> float:
     return float(np.median([timed_frame(world) for _ in range(frames)]))
 
 
@@ -256,8 +256,8 @@ def main(argv: list[str] | None = None) -> int:
     gather_rows = gather_costs(report, positions, bounds, 1000 if args.quick else 10_000)
     ambient_rows = ambient_costs(report, (128, 256) if args.quick else (512, 1024, 2048), 20 if args.quick else 150)
     error_rows = approximation_error(report, counts[0], size, args.quick)
-    print("\n1. frame cost of each feature (interleaved rounds, median of 3 frames each; overhead over the "
-          "baseline named)")
+    print("\n1. frame cost of each feature (interleaved 5 rounds, 3 with --quick; median of 5 frames each; "
+          "overhead over the baseline named)")
     report.print(cost_rows, ["agents", "view", "feature", "frame_ms", "spread_ms", "baseline", "overhead_frac",
                              "significant"])
     print(f"\n2. gather, {gather_rows[0]['lights']} lights over the city of {gather_rows[0]['agents']} agents")
