@@ -4,7 +4,10 @@
    default city), orbit and street view: three worlds built alike and
    stepped alike (same seed, so the same crowd) - no lighting plugin (the
    baseline), the ambient map only, point lights only - timed interleaved
-   by the protocol (5 rounds, each the median of 5 frames with dt = 1/30).
+   by the protocol (7 rounds, each the median of 5 frames with dt = 1/30;
+   the overhead is the median of the ratios taken within each round, with
+   their range, since the host's drift between rounds is larger than the
+   costs measured).
    On the crowd (the thesis' measure; the city unlit by them): approximate
    lights (flat, one intensity per agent) with 10, 100 and 10,000 lights of
    16 m range spread over the streets, per-pixel lighting (100 lights,
@@ -43,7 +46,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.frame import still, supersampled, timed_frame  # noqa: E402
-from benchmarks.protocol import Report, arguments, differs, interleaved  # noqa: E402
+from benchmarks.protocol import Report, arguments, differs, interleaved, paired_ratio  # noqa: E402
 from engine.city.heightmap import Heightmap, rasterise_footprints  # noqa: E402
 from engine.city.model import City  # noqa: E402
 from engine.city.procedural import make_city  # noqa: E402
@@ -132,7 +135,7 @@ def frame_costs(report: Report, n: int, size: tuple[int, int], quick: bool, roun
             variants[f"{count} lights, flat (crowd)"] = run("lamps", count, per_pixel=False, city=False)
         variants["100 lights, per-pixel (crowd)"] = run("lamps", 100, per_pixel=True, city=False)
         variants["100 lights, flat (crowd and city)"] = run("lamps", 100, per_pixel=False, city=True)
-        timings = interleaved(variants, rounds=rounds)
+        timings = interleaved(variants, rounds=rounds)  # the baseline's row: ratio 1 by construction
         base = timings["no lighting"]
         against = {"100 lights, per-pixel (crowd)": "100 lights, flat (crowd)",
                    "100 lights, flat (crowd and city)": "100 lights, flat (crowd)",
@@ -140,10 +143,11 @@ def frame_costs(report: Report, n: int, size: tuple[int, int], quick: bool, roun
         for label, timing in timings.items():
             baseline = against.get(label, "no lighting")
             reference = timings[baseline]
+            ratio, low, high = paired_ratio(timing, reference)
             rows.append(report.add(
                 table="frame cost", agents=n, view=view, feature=label, frame_ms=timing.median,
-                spread_ms=timing.spread, baseline=baseline,
-                overhead_frac=timing.median / reference.median - 1.0 if label != baseline else 0.0,
+                spread_ms=timing.spread, baseline=baseline, overhead_frac=ratio - 1.0,
+                overhead_low_frac=low - 1.0, overhead_high_frac=high - 1.0,
                 significant=differs(timing, reference) if label != baseline else False))
     lit = worlds["lamps"]
     positions, bounds = lit.agents["position"].copy(), lit.resource(City).bounds
@@ -251,15 +255,16 @@ def main(argv: list[str] | None = None) -> int:
           f"numba threads: {numba.get_num_threads()}", flush=True)
     cost_rows, positions, bounds = [], None, None
     for n in counts:
-        rows, positions, bounds = frame_costs(report, n, size, args.quick, 3 if args.quick else 5)
+        rows, positions, bounds = frame_costs(report, n, size, args.quick, 3 if args.quick else 7)
         cost_rows += rows
     gather_rows = gather_costs(report, positions, bounds, 1000 if args.quick else 10_000)
     ambient_rows = ambient_costs(report, (128, 256) if args.quick else (512, 1024, 2048), 20 if args.quick else 150)
     error_rows = approximation_error(report, counts[0], size, args.quick)
-    print("\n1. frame cost of each feature (interleaved 5 rounds, 3 with --quick; median of 5 frames each; "
-          "overhead over the baseline named)")
+    print("\n1. frame cost of each feature (interleaved 7 rounds, 3 with --quick; median of 5 frames each; "
+          "overhead: median and range over the rounds of the ratio to the baseline named, taken within each round; "
+          "significant: the medians differ by more than the spreads)")
     report.print(cost_rows, ["agents", "view", "feature", "frame_ms", "spread_ms", "baseline", "overhead_frac",
-                             "significant"])
+                             "overhead_low_frac", "overhead_high_frac", "significant"])
     print(f"\n2. gather, {gather_rows[0]['lights']} lights over the city of {gather_rows[0]['agents']} agents")
     report.print(gather_rows, ["lights", "agents", "range_m", "kc", "kl", "kq", "threads", "bin_ms", "gather_ms", "total_ms",
                                "lights_per_cell"])

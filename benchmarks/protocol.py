@@ -9,7 +9,8 @@
 - :func:`interleaved` times variants A, B, A, B, ... (at least 3 rounds)
   and reports each one's median and spread (min..max); :func:`differs`
   says whether two medians differ by more than the spreads allow, so a
-  difference inside the noise is reported as none.
+  difference inside the noise is reported as none; :func:`paired_ratio`
+  gives the median and range of the per-round ratio of two variants.
 """
 
 from __future__ import annotations
@@ -76,6 +77,17 @@ def interleaved(variants: dict[str, Callable[[], float]], rounds: int = 3) -> di
 def differs(a: Timing, b: Timing) -> bool:
     """Whether the medians differ by more than the larger of the two spreads."""
     return abs(a.median - b.median) > max(a.spread, b.spread)
+
+
+def paired_ratio(new: Timing, base: Timing) -> tuple[float, float, float]:
+    """Median, min and max over the rounds of ``new / base`` taken within each round.
+
+    Interleaved variants run next to each other in every round, so the
+    ratio inside a round cancels the host's slow drift that widens the
+    spread of either variant alone.
+    """
+    ratios = np.asarray(new.samples) / np.asarray(base.samples)
+    return float(np.median(ratios)), float(ratios.min()), float(ratios.max())
 
 
 def ratio_text(new: Timing, base: Timing) -> str:

@@ -2,6 +2,7 @@
 
     python -m benchmarks.report --out docs/report          # the full run (about half an hour here)
     python -m benchmarks.report --quick --out out/report   # reduced sizes, under two minutes (CI smoke test)
+    python -m benchmarks.report --out docs/report --only lighting   # one benchmark again, the rest as they were
 
 Each benchmark runs in this process with ``--json DIR/NAME.json`` (and
 ``--quick``), its printed tables kept in ``DIR/NAME.txt``; ``DIR/REPORT.md``
@@ -35,9 +36,16 @@ BENCHMARKS = (("engine_overhead", engine_overhead), ("impostor_bake", impostor_b
               ("step_undo", step_undo), ("lighting", lighting))
 
 
-def run_all(out: Path, quick: bool) -> dict[str, dict]:
+def run_all(out: Path, quick: bool, only: list[str] | None = None) -> dict[str, dict]:
+    """Run the benchmarks (``only``: just those, the others' JSON read back from ``out``)."""
     results = {}
     for name, module in BENCHMARKS:
+        if only and name not in only:
+            path = out / f"{name}.json"
+            if not path.exists():
+                raise SystemExit(f"--only {' '.join(only)}: {path} from an earlier run is missing")
+            results[name] = json.loads(path.read_text())
+            continue
         argv = ["--json", str(out / f"{name}.json")] + (["--quick"] if quick else [])
         if name == "popping":
             argv += ["--plot", str(out / "popping.png")]
@@ -183,10 +191,12 @@ def write_report(results: dict[str, dict], out: Path, images: list[str], command
 def main(argv: list[str] | None = None) -> int:
     parser = arguments("every benchmark, one report with plots")
     parser.add_argument("--out", type=Path, default=Path("out/report"))
+    parser.add_argument("--only", nargs="+", choices=[name for name, _ in BENCHMARKS], metavar="NAME",
+                        help="run just these benchmarks; the report takes the others from the JSON in --out")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    results = run_all(args.out, args.quick)
+    results = run_all(args.out, args.quick, args.only)
     images = plots(results, args.out)
     command = "python -m benchmarks.report " + " ".join(argv if argv is not None else sys.argv[1:])
     write_report(results, args.out, images, command, time.perf_counter() - started)

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from benchmarks.protocol import Report, Timing, differs, interleaved, ratio_text
+from benchmarks.protocol import Report, Timing, differs, interleaved, paired_ratio, ratio_text
 
 
 def test_interleaved_runs_variants_in_turn_and_needs_three_rounds():
@@ -24,6 +24,14 @@ def test_a_difference_inside_the_spread_is_reported_as_none():
     assert not differs(noisy, base) and ratio_text(noisy, base).startswith("same")
     slow = Timing((20.0, 21.0, 20.5))
     assert differs(slow, base) and ratio_text(slow, base) == f"{20.5 / 11.0:.3f}"
+
+
+def test_paired_ratios_cancel_a_drift_shared_by_both_variants():
+    drift = (1.0, 2.0, 3.0, 1.5)
+    base, new = Timing(tuple(10 * d for d in drift)), Timing(tuple(11 * d for d in drift))
+    assert not differs(new, base)  # the drift hides the 10% in the spreads
+    median, low, high = paired_ratio(new, base)
+    assert median == pytest.approx(1.1) and low == pytest.approx(1.1) and high == pytest.approx(1.1)
 
 
 def test_report_json_has_command_commit_machine_and_rows_without_nan(tmp_path):

@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 from components.lighting import KEY_LIGHT_COLOUR, KEY_LIGHT_DIRECTION, LAMP_CODE, LAMP_LIGHT
+from engine.render.light_grid import LightBins, LightGrid
 from engine.render.lights import PointLights
 from engine.system import Phase, System
-from engine.render.light_grid import LightBins, LightGrid
 from systems.point_lights.kernels import gather_lights
 
 
