@@ -60,6 +60,7 @@ from engine.render.lights import PointLights, attenuation_for_range  # noqa: E40
 from game.camera_paths import CameraGuide, place  # noqa: E402
 from game.night import NIGHT_SUN, add_street_lamps  # noqa: E402
 from game.scene import SceneOptions, build_scene  # noqa: E402
+from systems.lighting import LIGHTING_SYSTEMS  # noqa: E402
 from systems.navigation import Walkable  # noqa: E402
 from systems.point_lights import gather  # noqa: E402
 from systems.rendering import main_view  # noqa: E402
@@ -90,8 +91,19 @@ def lamps(world, count: int, rng, centre=None, radius=None, reach: float = RANGE
                    kq=attenuation_for_range(reach))
 
 
-def frames_ms(world, frames: int = 5) -> float:
-    return float(np.median([timed_frame(world) for _ in range(frames)]))
+STAGES = {"lighting_ms": LIGHTING_SYSTEMS, "gather_instances_ms": ("GatherInstances",), "city_pass_ms": ("CityPass",),
+          "polygon_pass_ms": ("PolygonPass",), "impostor_pass_ms": ("ImpostorPass",)}
+
+
+def frames_ms(world, frames: int = 5, stages: dict[str, list[float]] | None = None) -> float:
+    """Median ms of ``frames`` frames; each frame's per-stage ms (STAGES, from the world's timings) into ``stages``."""
+    times = []
+    for _ in range(frames):
+        times.append(timed_frame(world))
+        if stages is not None:
+            for stage, systems in STAGES.items():
+                stages.setdefault(stage, []).append(sum(world.timings.get(name, 0.0) for name in systems))
+    return float(np.median(times))
 
 
 def set_camera(world, view: str) -> None:
@@ -114,6 +126,7 @@ def frame_costs(report: Report, n: int, size: tuple[int, int], quick: bool, roun
             set_camera(world, view)
             frames_ms(world, 2)  # warm: programs, buffers
         state = {"count": None}
+        stages: dict[str, dict[str, list[float]]] = {}
 
         def run(name: str, count: int | None = None, **switches):
             world = worlds[name]
@@ -125,7 +138,7 @@ def frame_costs(report: Report, n: int, size: tuple[int, int], quick: bool, roun
                 for key, value in switches.items():
                     setattr(world.resource(LightingSettings), key, value)
                 timed_frame(world)  # the first frame after a change rebins and uploads
-                return frames_ms(world)
+                return frames_ms(world, stages=stages.setdefault(id(go), {}))
             return go
 
         variants = {"no lighting": run("none"),
@@ -144,10 +157,11 @@ def frame_costs(report: Report, n: int, size: tuple[int, int], quick: bool, roun
             baseline = against.get(label, "no lighting")
             reference = timings[baseline]
             ratio, low, high = paired_ratio(timing, reference)
+            per_stage = {stage: float(np.median(ms)) for stage, ms in stages[id(variants[label])].items()}
             rows.append(report.add(
                 table="frame cost", agents=n, view=view, feature=label, frame_ms=timing.median,
                 spread_ms=timing.spread, baseline=baseline, overhead_frac=ratio - 1.0,
-                overhead_low_frac=low - 1.0, overhead_high_frac=high - 1.0,
+                overhead_low_frac=low - 1.0, overhead_high_frac=high - 1.0, **per_stage,
                 significant=differs(timing, reference) if label != baseline else False))
     lit = worlds["lamps"]
     positions, bounds = lit.agents["position"].copy(), lit.resource(City).bounds
@@ -265,6 +279,9 @@ def main(argv: list[str] | None = None) -> int:
           "significant: the medians differ by more than the spreads)")
     report.print(cost_rows, ["agents", "view", "feature", "frame_ms", "spread_ms", "baseline", "overhead_frac",
                              "overhead_low_frac", "overhead_high_frac", "significant"])
+    print("\n   the same frames by stage (median ms per frame, CPU side: the passes include the software "
+          "rasteriser's work; lighting = BinLights + LightGather + AmbientLookup)")
+    report.print(cost_rows, ["agents", "view", "feature", *STAGES])
     print(f"\n2. gather, {gather_rows[0]['lights']} lights over the city of {gather_rows[0]['agents']} agents")
     report.print(gather_rows, ["lights", "agents", "range_m", "kc", "kl", "kq", "threads", "bin_ms", "gather_ms", "total_ms",
                                "lights_per_cell"])
