@@ -2,12 +2,14 @@
 
 1. Frame cost, at each crowd size (10,000 and 100,000 agents in the
    default city), orbit and street view: three worlds built alike and
-   stepped alike (same seed, so the same crowd) - no lighting plugin (the
-   baseline), the ambient map only, point lights only - timed interleaved
-   by the protocol (7 rounds, each the median of 5 frames with dt = 1/30;
-   the overhead is the median of the ratios taken within each round, with
-   their range, since the host's drift between rounds is larger than the
-   costs measured).
+   walked alike (same seed, 3 s of steps, so the same crowd; then still
+   frames, dt = 0, every phase run, so the crowd stays the same while the
+   variants take turns) - no lighting plugin (the baseline), the ambient
+   map only, point lights only - timed interleaved by the protocol (7
+   rounds, each the median of 5 frames; the overhead is the median of the
+   ratios taken within each round, with their range, since the host's
+   drift between rounds is larger than the costs measured; and each
+   stage's median ms, the steadier figure here).
    On the crowd (the thesis' measure; the city unlit by them): approximate
    lights (flat, one intensity per agent) with 10, 100 and 10,000 lights of
    16 m range spread over the streets, per-pixel lighting (100 lights,
@@ -45,7 +47,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.frame import still, supersampled, timed_frame  # noqa: E402
+from benchmarks.frame import still, supersampled  # noqa: E402
 from benchmarks.protocol import Report, arguments, differs, interleaved, paired_ratio  # noqa: E402
 from engine.city.heightmap import Heightmap, rasterise_footprints  # noqa: E402
 from engine.city.model import City  # noqa: E402
@@ -54,6 +56,7 @@ from engine.city.sky_view import sky_view_factor, sky_view_of_prisms  # noqa: E4
 from engine.gl import headless_context  # noqa: E402
 from engine.image_metrics import psnr, ssim  # noqa: E402
 from engine.render.light_grid import LightBins  # noqa: E402
+from engine.render.crowd import RenderSettings  # noqa: E402
 from engine.render.lighting import Sunlight  # noqa: E402
 from engine.render.lighting_gpu import LightingGPU, LightingSettings  # noqa: E402
 from engine.render.lights import PointLights, attenuation_for_range  # noqa: E402
@@ -66,6 +69,7 @@ from systems.point_lights import gather  # noqa: E402
 from systems.rendering import main_view  # noqa: E402
 
 LIGHT_COUNTS = (10, 100, 10_000)
+WALK_STEPS = 90  # 3 s of walking before the frames are timed
 RANGE = 16.0  # m
 
 
@@ -95,11 +99,30 @@ STAGES = {"lighting_ms": LIGHTING_SYSTEMS, "gather_instances_ms": ("GatherInstan
           "polygon_pass_ms": ("PolygonPass",), "impostor_pass_ms": ("ImpostorPass",)}
 
 
+def walk(world, steps: int) -> None:
+    """Simulate ``steps`` steps of 1/30 s with nothing drawn (the crowd leaves its spawn state)."""
+    render = world.resource(RenderSettings)
+    saved = render.impostors, render.polygons
+    render.impostors = render.polygons = False
+    for _ in range(steps):
+        world.step(1 / 30)
+    render.impostors, render.polygons = saved
+
+
+def still_ms(world) -> float:
+    """One frame of the current crowd (dt = 0: every phase runs, nothing moves), to the GPU's finish."""
+    target = main_view(world).target
+    start = time.perf_counter()
+    world.step(0.0)
+    target.ctx.finish()
+    return (time.perf_counter() - start) * 1e3
+
+
 def frames_ms(world, frames: int = 5, stages: dict[str, list[float]] | None = None) -> float:
-    """Median ms of ``frames`` frames; each frame's per-stage ms (STAGES, from the world's timings) into ``stages``."""
+    """Median ms of ``frames`` still frames; each one's per-stage ms (STAGES, the world's timings) into ``stages``."""
     times = []
     for _ in range(frames):
-        times.append(timed_frame(world))
+        times.append(still_ms(world))
         if stages is not None:
             for stage, systems in STAGES.items():
                 stages.setdefault(stage, []).append(sum(world.timings.get(name, 0.0) for name in systems))
@@ -120,6 +143,8 @@ def frame_costs(report: Report, n: int, size: tuple[int, int], quick: bool, roun
     worlds = {"none": build_scene(SceneOptions(ambient_map=False, **common), progress=False)[0],
               "ambient": build_scene(SceneOptions(ambient_map=True, **common), progress=False)[0],
               "lamps": build_scene(SceneOptions(ambient_map=False, point_lights=True, **common), progress=False)[0]}
+    for world in worlds.values():
+        walk(world, WALK_STEPS)  # the same seed and steps: the same crowd in every world
     rows = []
     for view in ("orbit", "street"):
         for world in worlds.values():
@@ -137,7 +162,7 @@ def frame_costs(report: Report, n: int, size: tuple[int, int], quick: bool, roun
                     state["count"] = count
                 for key, value in switches.items():
                     setattr(world.resource(LightingSettings), key, value)
-                timed_frame(world)  # the first frame after a change rebins and uploads
+                still_ms(world)  # the first frame after a change rebins and uploads
                 return frames_ms(world, stages=stages.setdefault(id(go), {}))
             return go
 
