@@ -24,6 +24,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks import (engine_overhead, frame, impostor_bake, lighting, navigation, popping,  # noqa: E402
@@ -143,19 +145,26 @@ def plots(results: dict[str, dict], out: Path) -> list[str]:
     costs = [r for r in lit if r.get("table") == "frame cost" and r["feature"] != "no lighting"]
     errors = [r for r in lit if r.get("table") == "approximation error"]
     if costs and errors:
-        fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-        for (agents, view), marker in zip(sorted({(r["agents"], r["view"]) for r in costs}), "osv^<>"):
-            rows = [r for r in costs if (r["agents"], r["view"]) == (agents, view)]
-            axes[0].barh([f"{r['feature']} ({agents // 1000}k, {view})" for r in rows],
-                         [100 * r["overhead_frac"] for r in rows])
-        axes[0].set(xlabel="frame time over the baseline, %", title="Cost of each lighting feature")
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+        labels = [f"{r['feature']} ({r['agents'] // 1000}k, {r['view']})" for r in costs]
+        middle = [100 * r["overhead_frac"] for r in costs]
+        spread = [[100 * (r["overhead_frac"] - r["overhead_low_frac"]) for r in costs],
+                  [100 * (r["overhead_high_frac"] - r["overhead_frac"]) for r in costs]]
+        axes[0].barh(labels, middle, xerr=spread, error_kw={"elinewidth": 0.6})
+        axes[0].set(xlabel="frame time over the baseline, % (median and range of per-round ratios)",
+                    title="Cost of each lighting feature")
         axes[0].tick_params(axis="y", labelsize=5)
-        for count in sorted({r["lights_in_view"] for r in errors}):
-            rows = [r for r in errors if r["lights_in_view"] == count]
-            axes[1].bar([f"{r['variant'].split(',')[0]}\n{r['variant'].split(', ', 1)[-1]}\n{count} lights"
-                         for r in rows], [r["psnr_db"] for r in rows])
+        variants = list(dict.fromkeys(r["variant"] for r in errors))
+        counts = sorted({r["lights_in_view"] for r in errors})
+        width = 0.8 / len(counts)
+        for k, count in enumerate(counts):
+            values = [next(r["psnr_db"] for r in errors if r["variant"] == v and r["lights_in_view"] == count)
+                      for v in variants]
+            axes[1].bar(np.arange(len(variants)) + k * width, values, width, label=f"{count} lights in view")
+        axes[1].set_xticks(np.arange(len(variants)) + width * (len(counts) - 1) / 2)
+        axes[1].set_xticklabels([v.replace(", ", "\n", 1) for v in variants], fontsize=6)
         axes[1].set(ylabel="PSNR against per-fragment lights, dB", title="Error of the per-agent light")
-        axes[1].tick_params(axis="x", labelsize=5)
+        axes[1].legend(fontsize=7)
         made.append(save(fig, out / "lighting.png", plt))
     if (out / "popping.png").exists():
         made.append("popping.png")
@@ -171,11 +180,12 @@ def save(fig, path: Path, plt) -> str:
 
 def write_report(results: dict[str, dict], out: Path, images: list[str], command: str, seconds: float) -> None:
     parts = [f"# Throng: speed against error\n\nCommit `{commit()}`, {machine()}; made by `{command}` in "
-             f"{seconds / 60:.1f} min. Every table below is a benchmark's JSON rows "
+             f"{seconds / 60:.1f} min (with --only, the other sections are from earlier runs: each names its "
+             f"command and commit). Every table below is a benchmark's JSON rows "
              f"({', '.join(f'`{n}.json`' for n, _ in BENCHMARKS)}, printed output in the `.txt` beside).\n"]
     for name, _ in BENCHMARKS:
         doc = results[name]
-        parts.append(f"\n## {name}\n\n`{doc['command']}` ({doc['seconds']:.0f} s)\n")
+        parts.append(f"\n## {name}\n\n`{doc['command']}` ({doc['seconds']:.0f} s, commit `{doc['commit']}`)\n")
         tables = {}
         for row in doc["rows"]:
             tables.setdefault(row.get("table", ""), []).append(row)
