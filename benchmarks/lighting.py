@@ -308,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
           "rasteriser's work; lighting = BinLights + LightGather + AmbientLookup)")
     report.print(cost_rows, ["agents", "view", "feature", *STAGES])
     print(f"\n2. gather, {gather_rows[0]['lights']} lights over the city of {gather_rows[0]['agents']} agents")
-    report.print(gather_rows, ["lights", "agents", "range_m", "kc", "kl", "kq", "threads", "bin_ms", "gather_ms", "total_ms",
+    report.print(gather_rows, ["lights", "agents", "range_m", "kc", "kl", "kq", "threads", "bin_ms", "gather_ms",
+                               "total_ms",
                                "lights_per_cell"])
     print("\n3. ambient map: build time, and error against rays on the exact building prisms")
     report.print(ambient_rows, ["cells", "directions", "threads", "build_ms", "points", "mean_abs_error",

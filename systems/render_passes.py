@@ -95,5 +95,5 @@ class ImpostorPass(RenderPass):
         if settings.impostors:
             d = view.draw
             self.world.resource(SceneGPU).crowd.draw_impostors(d.impostors[: d.n_impostors], view.camera,
-                                                               self.light_for(view), settings.per_pixel_depth, settings.blend,
-                                                               settings.texture_levels)
+                                                               self.light_for(view), settings.per_pixel_depth,
+                                                               settings.blend, settings.texture_levels)

@@ -192,7 +192,8 @@ class CrowdGPU:
                 program[name].value = unit
         self.impostor_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=len(instances))
 
-    def draw_polygons(self, instances: np.ndarray, frame_starts: np.ndarray, camera: Camera, light: ProgramLight) -> None:
+    def draw_polygons(self, instances: np.ndarray, frame_starts: np.ndarray, camera: Camera,
+                      light: ProgramLight) -> None:
         """Draw polygon instance rows grouped by (mesh level, keyframe) (``frame_starts``)."""
         self._ensure(len(instances))
         if len(instances) == 0:

@@ -20,7 +20,8 @@ import numpy as np
 
 from engine.errors import InvalidValueError
 
-SWITCHES = ("sky_on", "lamps_on", "per_pixel_lamps", "lamp_specular", "lamps_per_fragment", "city_lit")  # lighting.glsl's
+# lighting.glsl's switches, set off by Sunlight.apply and on by the lighting plugin's SceneLight
+SWITCHES = ("sky_on", "lamps_on", "per_pixel_lamps", "lamp_specular", "lamps_per_fragment", "city_lit")
 HORIZON_FADE = 0.05  # sine of the elevation over which the direct sunlight fades in (about 3 degrees)
 
 

@@ -5,11 +5,12 @@ world renders) uploads the AmbientMap once (R32F, linear filtered) and the
 LightGrid whenever it was rebinned: the light table (RGBA32F, the 16
 floats of ``PointLights.packed`` as 4 texels a light, 256 lights a row),
 the tiles (RG32I: first index and count per grid cell) and the index list
-(R32I, 4096 a row; the lights of infinite range after the binned ones). :meth:`LightingGPU.light` gives the object the draw
-calls hand to every program (``apply(program)``): the sun's uniforms, the
-lighting switches of :class:`LightingSettings`, and the textures and the
-eye-relative origins of the maps (float64 on the CPU, so the shaders work
-in camera-relative float32 far from the world origin).
+(R32I, 4096 a row; the lights of infinite range after the binned ones).
+:meth:`LightingGPU.light` gives the object the draw calls hand to every
+program (``apply(program)``): the sun's uniforms, the lighting switches of
+:class:`LightingSettings`, and the textures and the eye-relative origins
+of the maps (float64 on the CPU, so the shaders work in camera-relative
+float32 far from the world origin).
 """
 
 from __future__ import annotations

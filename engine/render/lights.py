@@ -26,7 +26,10 @@ FIELDS = ("position", "colour", "ambient", "diffuse", "kc", "kl", "kq")
 
 
 def light_range(kc: np.ndarray, kl: np.ndarray, kq: np.ndarray) -> np.ndarray:
-    """Distance (m) where ``1 / (kc + kl d + kq d^2)`` reaches CUTOFF: 0 when kc alone is below it, inf when it never fades."""
+    """Distance (m) where ``1 / (kc + kl d + kq d^2)`` reaches CUTOFF.
+
+    0 when kc alone is below it, inf when it never fades (kl = kq = 0).
+    """
     kc, kl, kq = (np.asarray(v, np.float64) for v in (kc, kl, kq))
     need = np.maximum(1.0 / CUTOFF - kc, 0.0)  # kl d + kq d^2 = need
     with np.errstate(divide="ignore", invalid="ignore"):

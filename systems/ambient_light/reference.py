@@ -18,7 +18,8 @@ def lookup_reference(position: np.ndarray, values: np.ndarray, heights: np.ndarr
             continue
         j0, i0 = math.floor(fx - 0.5), math.floor(fz - 0.5)
         tx, tz = fx - 0.5 - j0, fz - 0.5 - i0
-        corners = [(i0 + di, j0 + dj, (tz if di else 1 - tz) * (tx if dj else 1 - tx)) for di in (0, 1) for dj in (0, 1)]
+        corners = [(i0 + di, j0 + dj, (tz if di else 1 - tz) * (tx if dj else 1 - tx))
+                   for di in (0, 1) for dj in (0, 1)]
         kept = [(i, j, w) for i, j, w in corners
                 if 0 <= i < nz and 0 <= j < nx and abs(float(heights[i, j]) - y) <= tolerance]
         weight = sum(w for _, _, w in kept)
