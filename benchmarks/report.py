@@ -41,12 +41,14 @@ BENCHMARKS = (("engine_overhead", engine_overhead), ("impostor_bake", impostor_b
 def run_all(out: Path, quick: bool, only: list[str] | None = None) -> dict[str, dict]:
     """Run the benchmarks (``only``: just those, the others' JSON read back from ``out``)."""
     results = {}
+    if only:
+        missing = [str(out / f"{name}.json") for name, _ in BENCHMARKS
+                   if name not in only and not (out / f"{name}.json").exists()]
+        if missing:
+            raise SystemExit(f"--only {' '.join(only)}: the JSON of an earlier run is missing: {', '.join(missing)}")
     for name, module in BENCHMARKS:
         if only and name not in only:
-            path = out / f"{name}.json"
-            if not path.exists():
-                raise SystemExit(f"--only {' '.join(only)}: {path} from an earlier run is missing")
-            results[name] = json.loads(path.read_text())
+            results[name] = json.loads((out / f"{name}.json").read_text())
             continue
         argv = ["--json", str(out / f"{name}.json")] + (["--quick"] if quick else [])
         if name == "popping":

@@ -66,3 +66,13 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
         document = json.loads((out / f"{name}.json").read_text())
         assert document["command"].startswith(f"python -m benchmarks.{name} --json")
         assert wanted <= set().union(*document["rows"]), name
+    # one benchmark again: the report keeps the others' tables from their JSON, each section naming its commit
+    before = {name: (out / f"{name}.json").read_text() for name in columns if name != "engine_overhead"}
+    assert report.main(["--quick", "--out", str(out), "--only", "engine_overhead"]) == 0
+    assert all((out / f"{name}.json").read_text() == text for name, text in before.items())
+    again = (out / "REPORT.md").read_text()
+    assert all(f"## {name}" in again for name in columns) and again.count(", commit `") == len(columns)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(SystemExit, match="missing"):
+        report.main(["--quick", "--out", str(empty), "--only", "engine_overhead"])
