@@ -5,7 +5,9 @@ runs the same timing in each, alternately (A, B, A, B, ...: at least 3
 rounds), each in its own process: the demo scene for the agent count, 3
 warm-up frames, then 20 frames along the orbit path, every frame timed to
 ``ctx.finish()``. It prints each commit's median of the per-run medians and
-their spread, and says "same" when the difference is inside the spread.
+their spread, and says "same" when the difference is inside the spread;
+then each system's median ms in both (where the old commit records them),
+to trace a difference to a stage.
 The timing code copes with the scene API before and after the render stage
 was opened up (commit 7fe2ef0).
 
@@ -19,6 +21,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -52,17 +56,21 @@ def timed():
     return (time.perf_counter() - start) * 1e3
 for k in range(3):
     place(0.1 + 0.001 * k); timed()
-ms = []
+ms, systems = [], {}
 for k in range(frames):
     place(0.1 + 0.2 * k / frames); ms.append(timed())
-print(json.dumps({"median_ms": float(np.median(ms))}))
+    for name, value in getattr(world, "timings", {}).items():
+        systems.setdefault(name, []).append(value)
+print(json.dumps({"median_ms": float(np.median(ms)),
+                  "systems_ms": {name: float(np.median(v)) for name, v in systems.items()}}))
 '''
 
 
-def run(tree: Path, agents: int, frames: int) -> float:
+def run(tree: Path, agents: int, frames: int) -> dict:
+    """One timing run in ``tree``: {"median_ms": frame, "systems_ms": {system: median ms}}."""
     out = subprocess.run([sys.executable, "-c", DRIVER, str(agents), str(frames)], cwd=tree, capture_output=True,
                          text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])["median_ms"]
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -84,17 +92,33 @@ def main(argv: list[str] | None = None) -> int:
         try:
             for n in args.agents:
                 samples = {"old": [], "new": []}
+                systems = {"old": {}, "new": {}}
                 for _ in range(max(args.rounds, 3)):
                     for label in ("old", "new"):
-                        samples[label].append(run(trees[label], n, args.frames))
+                        result = run(trees[label], n, args.frames)
+                        samples[label].append(result["median_ms"])
+                        for name, ms in result.get("systems_ms", {}).items():
+                            systems[label].setdefault(name, []).append(ms)
                 old, new = Timing(tuple(samples["old"])), Timing(tuple(samples["new"]))
-                report.add(agents=n, old=args.old, new=args.new, old_frame_ms=old.median, old_low_ms=old.low,
-                           old_high_ms=old.high, new_frame_ms=new.median, new_low_ms=new.low, new_high_ms=new.high,
-                           new_over_old=ratio_text(new, old))
+                report.add(table="frames", agents=n, old=args.old, new=args.new, old_frame_ms=old.median,
+                           old_low_ms=old.low, old_high_ms=old.high, new_frame_ms=new.median, new_low_ms=new.low,
+                           new_high_ms=new.high, new_over_old=ratio_text(new, old))
+                for name in dict.fromkeys([*systems["old"], *systems["new"]]):
+                    a, b = (float(np.median(systems[label][name])) if name in systems[label] else None
+                            for label in ("old", "new"))
+                    report.add(table="systems", agents=n, system=name, old_ms=a, new_ms=b,
+                               new_minus_old_ms=None if a is None or b is None else b - a)
         finally:
             for tree in trees.values():
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=False)
-    report.print()
+    print("frames (median of the per-run medians, and their range):")
+    report.print([r for r in report.rows if r["table"] == "frames"],
+                 ["agents", "old", "new", "old_frame_ms", "old_low_ms", "old_high_ms", "new_frame_ms", "new_low_ms",
+                  "new_high_ms", "new_over_old"])
+    print("\nper system (median over the runs of each run's median ms; CPU side, the passes include the software "
+          "rasteriser's work):")
+    report.print([r for r in report.rows if r["table"] == "systems"],
+                 ["agents", "system", "old_ms", "new_ms", "new_minus_old_ms"])
     report.write(args.json)
     return 0
 
