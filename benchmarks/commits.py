@@ -7,7 +7,8 @@ warm-up frames, then 20 frames along the orbit path, every frame timed to
 ``ctx.finish()``. It prints each commit's median of the per-run medians and
 their spread, and says "same" when the difference is inside the spread;
 then each system's median ms in both (where the old commit records them),
-to trace a difference to a stage.
+the whole step, the systems summed and the wait for the GPU after the
+step, to trace a difference to a stage.
 The timing code copes with the scene API before and after the render stage
 was opened up (commit 7fe2ef0).
 
@@ -51,16 +52,25 @@ except ImportError:  # before the render stage was opened up
     from systems.crowd_draw import RenderTarget
     camera, target = world.resource(Camera), world.resource(RenderTarget)
     place = lambda t: paths.place(camera, "orbit", t, max(world.resource(City).size))
+waits = []
 def timed():
-    start = time.perf_counter(); world.step(1 / 30); target.ctx.finish()
-    return (time.perf_counter() - start) * 1e3
+    start = time.perf_counter(); world.step(1 / 30); stepped = time.perf_counter(); target.ctx.finish()
+    end = time.perf_counter()
+    waits.append(((stepped - start) * 1e3, (end - stepped) * 1e3))
+    return (end - start) * 1e3
 for k in range(3):
     place(0.1 + 0.001 * k); timed()
 ms, systems = [], {}
+waits.clear()
 for k in range(frames):
     place(0.1 + 0.2 * k / frames); ms.append(timed())
     for name, value in getattr(world, "timings", {}).items():
         systems.setdefault(name, []).append(value)
+steps, finishes = zip(*waits)
+summed = [float(sum(v[k] for v in systems.values() if len(v) == len(ms))) for k in range(len(ms))]
+systems["(step, all of it)"] = list(steps)
+systems["(systems, summed)"] = summed
+systems["(GPU finish after the step)"] = list(finishes)
 print(json.dumps({"median_ms": float(np.median(ms)),
                   "systems_ms": {name: float(np.median(v)) for name, v in systems.items()}}))
 '''
@@ -115,8 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     report.print([r for r in report.rows if r["table"] == "frames"],
                  ["agents", "old", "new", "old_frame_ms", "old_low_ms", "old_high_ms", "new_frame_ms", "new_low_ms",
                   "new_high_ms", "new_over_old"])
-    print("\nper system (median over the runs of each run's median ms; CPU side, the passes include the software "
-          "rasteriser's work):")
+    print("\nper system (median over the runs of each run's median ms; CPU side: a software rasteriser does part of "
+          "the passes' work while they run and the rest at the finish):")
     report.print([r for r in report.rows if r["table"] == "systems"],
                  ["agents", "system", "old_ms", "new_ms", "new_minus_old_ms"])
     report.write(args.json)

@@ -304,8 +304,9 @@ def main(argv: list[str] | None = None) -> int:
           "significant: the medians differ by more than the spreads)")
     report.print(cost_rows, ["agents", "view", "feature", "frame_ms", "spread_ms", "baseline", "overhead_frac",
                              "overhead_low_frac", "overhead_high_frac", "significant"])
-    print("\n   the same frames by stage (median ms per frame, CPU side: the passes include the software "
-          "rasteriser's work; lighting = BinLights + LightGather + AmbientLookup)")
+    print("\n   the same frames by stage (median ms per frame, CPU side: a software rasteriser does part of the "
+          "passes' work while they run and the rest at the frame's finish, which no stage holds; lighting = "
+          "BinLights + LightGather + AmbientLookup)")
     report.print(cost_rows, ["agents", "view", "feature", *STAGES])
     print(f"\n2. gather, {gather_rows[0]['lights']} lights over the city of {gather_rows[0]['agents']} agents")
     report.print(gather_rows, ["lights", "agents", "range_m", "kc", "kl", "kq", "threads", "bin_ms", "gather_ms",
