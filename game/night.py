@@ -49,6 +49,8 @@ def _dilate(mask: np.ndarray, cells: int) -> np.ndarray:
 def street_lamps(hm: Heightmap, walkable: np.ndarray, rng: np.random.Generator, count: int = 1200,
                  spacing: float = 9.0) -> np.ndarray:
     """Up to ``count`` lamp positions (k, 3) along the building fronts, at least ``spacing`` m apart."""
+    if count <= 0:
+        return np.zeros((0, 3))
     blocked = ~walkable
     near, too_near = _dilate(blocked, max(1, round(3.5 / hm.cell))), _dilate(blocked, max(1, round(2.5 / hm.cell)))
     kerb = walkable & near & ~too_near & (np.abs(hm.heights) < 0.05)

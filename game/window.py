@@ -90,7 +90,7 @@ def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Pa
     options.width, options.height = width, height
     world, _, _ = build_scene(options, ctx=ctx, framebuffer=ctx.detect_framebuffer())
     view, settings = main_view(world), world.resource(RenderSettings)
-    lighting = world.resource(LightingSettings)
+    lighting = world.resource(LightingSettings) if world.has(LightingSettings) else LightingSettings()
     camera, draw, target = view.camera, view.draw, view.target
     controller = CameraController(max(world.resource(City).size))
     state = {"drag": None, "shots": 0}

@@ -446,6 +446,7 @@ def test_the_night_lamps_stand_on_the_street_near_the_building_fronts():
     assert walkable[i, j].all() and np.all(hm.heights[i, j] < 0.05)
     gaps = np.linalg.norm(lamps[:, None, [0, 2]] - lamps[None, :, [0, 2]], axis=2) + np.eye(len(lamps)) * 1e9
     assert gaps.min() >= 9.0
+    assert street_lamps(hm, walkable, np.random.default_rng(0), 0).shape == (0, 3)  # --lamps 0: none
     world.close()
 
 
