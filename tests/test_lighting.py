@@ -548,3 +548,22 @@ def test_the_packed_light_code_round_trips_within_its_stated_error():
     angle = np.degrees(np.arccos(np.clip((direction * directions).sum(axis=1), -1, 1)))
     assert angle.max() < 0.01
     assert encode_rgb9e5(np.nan, -1.0, 0.0) == 0 and encode_octahedral(0.0, 0.0, 0.0) == encode_octahedral(0, 1, 0)
+
+
+def test_moving_lights_rewrite_the_city_light_textures_in_place():
+    from engine.render.lighting_gpu import LightingGPU
+
+    lights = PointLights()
+    lights.add([[0.0, 4.0, 0.0]], diffuse=8.0, kq=attenuation_for_range(16.0))
+    world = night_world(template_small(), lights)
+    camera = main_view(world).camera
+    camera.eye, camera.target = np.array([0.0, 40.0, 0.01]), np.zeros(3)
+    world.step(0.0)
+    first = world.resource(Views).main.target.read().astype(np.float64)
+    textures = [id(t) for t in world.resource(LightingGPU).grid]
+    lights.move([0], [[0.0, 4.0, 0.5]])  # a small move: the same grid size, so the same textures, new contents
+    world.step(0.0)
+    moved = world.resource(Views).main.target.read().astype(np.float64)
+    assert [id(t) for t in world.resource(LightingGPU).grid] == textures
+    assert np.abs(moved - first).max() > 0  # the pool moved with the lamp
+    world.close()

@@ -2,7 +2,8 @@
 
 :class:`LightingGPU` (a resource the lighting plugin inserts when the
 world renders) uploads the AmbientMap once (R32F, linear filtered) and the
-LightGrid whenever it was rebinned: the light table (RGBA32F, the 16
+LightGrid whenever it was rebinned (into the same textures while their
+sizes fit, as with lanterns that move every frame): the light table (RGBA32F, the 16
 floats of ``PointLights.packed`` as 4 texels a light, 256 lights a row),
 the tiles (RG32I: first index and count per grid cell) and the index list
 (R32I, 4096 a row; the lights of infinite range after the binned ones).
@@ -22,6 +23,7 @@ import numpy as np
 
 from engine.city.sky_view import AmbientMap
 from engine.errors import InvalidValueError
+from engine.render.crowd_gpu import set_uniforms
 from engine.render.light_grid import LightGrid
 from engine.render.lighting import Sunlight
 
@@ -49,19 +51,12 @@ class LightingSettings:
             raise InvalidValueError(f"specular strength must be >= 0, got {self.specular_strength}")
 
 
-def _rows_texture(ctx: moderngl.Context, flat: np.ndarray, per_row: int, components: int, dtype: str):
-    """A texture holding ``flat`` ((k, components)) ``per_row`` items a row (at least 1x1)."""
+def _rows(flat: np.ndarray, per_row: int) -> tuple[tuple[int, int], np.ndarray]:
+    """``flat`` ((k, components)) laid out ``per_row`` items a row, zero-padded: (texture size, data)."""
     rows = max(1, -(-len(flat) // per_row))
-    data = np.zeros((rows * per_row, components), flat.dtype)
+    data = np.zeros((rows * per_row, flat.shape[1]), flat.dtype)
     data[: len(flat)] = flat
-    texture = ctx.texture((per_row, rows), components, data.tobytes(), dtype=dtype)
-    texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
-    return texture
-
-
-def _set(program, name: str, value) -> None:
-    if name in program:
-        program[name].value = value
+    return (per_row, rows), data
 
 
 class LightingGPU:
@@ -88,19 +83,28 @@ class LightingGPU:
             self.ambient = ambient
         if grid is not None and (grid.version, grid.lights_id) != self.grid_key:
             bins = grid.bins
-            for texture in self.grid or ():
-                texture.release()
             tiles = np.stack([bins.starts[:-1], np.diff(bins.starts)], axis=1).astype(np.int32)
-            self.grid = (_rows_texture(self.ctx, bins.packed.reshape(-1, 4), 4 * LIGHTS_PER_ROW, 4, "f4"),
-                         self._tiles_texture(tiles.reshape(bins.nz, bins.nx, 2)),
-                         _rows_texture(self.ctx, np.concatenate([bins.binned, bins.unbounded]).reshape(-1, 1)
-                                       .astype(np.int32), INDICES_PER_ROW, 1, "i4"))
+            indices = np.concatenate([bins.binned, bins.unbounded]).astype(np.int32).reshape(-1, 1)
+            layouts = (_rows(bins.packed.reshape(-1, 4), 4 * LIGHTS_PER_ROW), ((bins.nx, bins.nz), tiles),
+                       _rows(indices, INDICES_PER_ROW))
+            old = self.grid or (None, None, None)
+            self.grid = tuple(self._fill(texture, size, data, dtype)
+                              for texture, (size, data), dtype in zip(old, layouts, ("f4", "i4", "i4")))
             self.grid_key, self.bins = (grid.version, grid.lights_id), bins
             self.max_tile = int(tiles[:, 1].max(initial=0))
 
-    def _tiles_texture(self, tiles: np.ndarray) -> moderngl.Texture:
-        nz, nx, _ = tiles.shape
-        texture = self.ctx.texture((nx, nz), 2, np.ascontiguousarray(tiles).tobytes(), dtype="i4")
+    def _fill(self, texture: moderngl.Texture | None, size: tuple[int, int], data: np.ndarray,
+              dtype: str) -> moderngl.Texture:
+        """``texture`` written with ``data`` when its size and format still fit (lights that move are rebinned every
+        frame), else a new one in its place."""
+        components = data.shape[-1]
+        data = np.ascontiguousarray(data)
+        if texture is not None and texture.size == size and texture.components == components:
+            texture.write(data.tobytes())
+            return texture
+        if texture is not None:
+            texture.release()
+        texture = self.ctx.texture(size, components, data.tobytes(), dtype=dtype)
         texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         return texture
 
@@ -128,24 +132,23 @@ class SceneLight:
         s, gpu = self.settings, self.gpu
         sky_on = bool(s.ambient_map and gpu.sky is not None)
         lamps_on = bool(s.lamps and gpu.grid is not None)
-        for name, value in (("sky_on", sky_on), ("lamps_on", lamps_on), ("per_pixel_lamps", bool(s.per_pixel)),
-                            ("lamp_specular", bool(s.specular)), ("lamp_shininess", float(s.shininess)),
-                            ("lamp_specular_strength", float(s.specular_strength)),
-                            ("lamps_per_fragment", bool(s.polygon_lamps_per_fragment)), ("city_lit", bool(s.city))):
-            _set(program, name, value)
+        set_uniforms(program, {"sky_on": sky_on, "lamps_on": lamps_on, "per_pixel_lamps": bool(s.per_pixel),
+                               "lamp_specular": bool(s.specular), "lamp_shininess": float(s.shininess),
+                               "lamp_specular_strength": float(s.specular_strength),
+                               "lamps_per_fragment": bool(s.polygon_lamps_per_fragment), "city_lit": bool(s.city)})
         if sky_on:
             m = gpu.ambient
             nz, nx = m.shape
-            _set(program, "sky_rect", (float(m.x0 - self.eye[0]), float(m.z0 - self.eye[2]),
-                                       1.0 / (nx * m.cell), 1.0 / (nz * m.cell)))
-            _set(program, "sky_cell", float(m.cell))
+            set_uniforms(program, {"sky_rect": (float(m.x0 - self.eye[0]), float(m.z0 - self.eye[2]),
+                                                1.0 / (nx * m.cell), 1.0 / (nz * m.cell)),
+                                   "sky_cell": float(m.cell)})
             self._bind(program, "sky_map", gpu.sky)
         if lamps_on:
             b = gpu.bins
-            _set(program, "lamp_origin", tuple(float(v) for v in b.origin - self.eye))
-            _set(program, "lamp_grid", (float(b.x0), float(b.z0), float(b.cell), 0.0))
-            _set(program, "lamp_grid_size", (int(b.nx), int(b.nz)))
-            _set(program, "lamp_unbounded", (len(b.binned), len(b.unbounded)))
+            set_uniforms(program, {"lamp_origin": tuple(float(v) for v in b.origin - self.eye),
+                                   "lamp_grid": (float(b.x0), float(b.z0), float(b.cell), 0.0),
+                                   "lamp_grid_size": (int(b.nx), int(b.nz)),
+                                   "lamp_unbounded": (len(b.binned), len(b.unbounded))})
             for name, texture in zip(("lamp_table", "lamp_tiles", "lamp_list"), gpu.grid):
                 self._bind(program, name, texture)
 
