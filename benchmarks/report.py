@@ -11,8 +11,9 @@ the machine and the command, with matplotlib plots (PNG) of the trades:
 image error against views per keyframe for both layouts, frame time against
 image error for the rendering variants, navigation time against overlaps
 and stuck agents, atlas memory against error for the texture levels,
-popping over an orbit, and the lighting features' costs beside the error of
-the per-agent light.
+popping over an orbit, the lighting features' costs beside the error of
+the per-agent light, and the shadow modes' costs beside the shadow height
+map's build time against its resolution.
 """
 
 from __future__ import annotations
@@ -29,13 +30,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks import (engine_overhead, frame, impostor_bake, lighting, navigation, popping,  # noqa: E402
-                        step_undo, texture_groups)
+                        shadows, step_undo, texture_groups)
 from benchmarks.protocol import arguments, commit, machine  # noqa: E402
 from engine.atomic import atomic_write  # noqa: E402
 
 BENCHMARKS = (("engine_overhead", engine_overhead), ("impostor_bake", impostor_bake), ("frame", frame),
               ("popping", popping), ("texture_groups", texture_groups), ("navigation", navigation),
-              ("step_undo", step_undo), ("lighting", lighting))
+              ("step_undo", step_undo), ("lighting", lighting), ("shadows", shadows))
 
 
 def run_all(out: Path, quick: bool, only: list[str] | None = None) -> dict[str, dict]:
@@ -148,14 +149,7 @@ def plots(results: dict[str, dict], out: Path) -> list[str]:
     errors = [r for r in lit if r.get("table") == "approximation error"]
     if costs and errors:
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
-        labels = [f"{r['feature']} ({r['agents'] // 1000}k, {r['view']})" for r in costs]
-        middle = [100 * r["overhead_frac"] for r in costs]
-        spread = [[100 * (r["overhead_frac"] - r["overhead_low_frac"]) for r in costs],
-                  [100 * (r["overhead_high_frac"] - r["overhead_frac"]) for r in costs]]
-        axes[0].barh(labels, middle, xerr=spread, error_kw={"elinewidth": 0.6})
-        axes[0].set(xlabel="frame time over the baseline, % (median and range of per-round ratios)",
-                    title="Cost of each lighting feature")
-        axes[0].tick_params(axis="y", labelsize=5)
+        overhead_bars(axes[0], costs, "feature", "the baseline", "Cost of each lighting feature", 5)
         variants = list(dict.fromkeys(r["variant"] for r in errors))
         counts = sorted({r["lights_in_view"] for r in errors})
         width = 0.8 / len(counts)
@@ -168,9 +162,33 @@ def plots(results: dict[str, dict], out: Path) -> list[str]:
         axes[1].set(ylabel="PSNR against per-fragment lights, dB", title="Error of the per-agent light")
         axes[1].legend(fontsize=7)
         made.append(save(fig, out / "lighting.png", plt))
+    shade = results["shadows"]["rows"] if "shadows" in results else []
+    costs = [r for r in shade if r.get("table") == "frame cost" and r["mode"] != "none"]
+    builds = [r for r in shade if r.get("table") == "height map build"]
+    if costs and builds:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+        overhead_bars(axes[0], costs, "mode", "no shadows", "Cost of each shadow mode, moving crowd", 6)
+        for builder in dict.fromkeys(r["builder"] for r in builds):
+            mine = [r for r in builds if r["builder"] == builder]
+            cells = [int(r["cells"].split("x")[0]) * int(r["cells"].split("x")[1]) for r in mine]
+            axes[1].loglog(cells, [r["build_ms"] for r in mine], "o-", label=builder)
+        axes[1].set(xlabel="heightmap cells", ylabel="build ms", title="Shadow height map build")
+        axes[1].legend(fontsize=7)
+        made.append(save(fig, out / "shadows.png", plt))
     if (out / "popping.png").exists():
         made.append("popping.png")
     return made
+
+
+def overhead_bars(ax, rows: list[dict], key: str, baseline: str, title: str, labelsize: int) -> None:
+    """Horizontal bars of each row's ``overhead_frac`` (%) with its per-round range, labelled by ``key``."""
+    labels = [f"{r[key]} ({r['agents'] // 1000}k, {r['view']})" for r in rows]
+    middle = [100 * r["overhead_frac"] for r in rows]
+    spread = [[100 * (r["overhead_frac"] - r["overhead_low_frac"]) for r in rows],
+              [100 * (r["overhead_high_frac"] - r["overhead_frac"]) for r in rows]]
+    ax.barh(labels, middle, xerr=spread, error_kw={"elinewidth": 0.6})
+    ax.set(xlabel=f"frame time over {baseline}, % (median and range of per-round ratios)", title=title)
+    ax.tick_params(axis="y", labelsize=labelsize)
 
 
 def save(fig, path: Path, plt) -> str:

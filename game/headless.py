@@ -14,9 +14,12 @@ from engine.jsonio import dumps
 from engine.city.heightmap import Heightmap
 from engine.city.model import City
 from engine.render.lights import PointLights
+from engine.render.shadow_gpu import ShadowSettings
 from engine.world import World
 from game.camera_paths import CameraGuide, place
 from systems.lighting import LIGHTING_SYSTEMS
+from systems.shadow_coverage import classes
+from systems.shadows import SHADOW_SYSTEMS
 from systems.navigation_metrics import CrowdMetrics
 from systems.rendering import main_view
 
@@ -49,7 +52,7 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
                 writer.append_data(image)
             lighting_ms = sum(world.timings.get(name, 0.0) for name in LIGHTING_SYSTEMS)
             records.append({"frame": k, "frame_ms": frame_ms, "systems_ms": dict(world.timings),
-                            "lighting_ms": lighting_ms,
+                            "lighting_ms": lighting_ms, **shadow_metrics(world),
                             "impostors": draw.n_impostors, "polygons": draw.n_polygons, "culled": draw.culled})
     except Exception as exc:
         error = exc
@@ -65,6 +68,8 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
         "mean_frame_ms": float(np.mean([r["frame_ms"] for r in records])) if records else 0.0,
         "lights": world.resource(PointLights).count if world.has(PointLights) else 0,
         "lighting_ms": float(np.mean([r["lighting_ms"] for r in records])) if records else 0.0,
+        "shadows": world.resource(ShadowSettings).mode if world.has(ShadowSettings) else "none",
+        "shadows_ms": float(np.mean([r["shadows_ms"] for r in records])) if records else 0.0,
         "video": str(out / "frames.mp4") if writer is not None else None,
         "crowd": crowd(),
         "per_frame": records,
@@ -86,3 +91,13 @@ def open_video(path: Path):
         return imageio.get_writer(path, fps=30, codec="libx264", quality=7)
     except Exception:  # no imageio, or no ffmpeg backend: the PNG frames are still written
         return None
+
+
+def shadow_metrics(world) -> dict:
+    """This frame's shadow figures: the shadow systems' ms and, with the height map, agents per coverage class."""
+    out = {"shadows_ms": sum(world.timings.get(name, 0.0) for name in (*SHADOW_SYSTEMS, "ShadowCasterPass",
+                                                                      "FakeShadowPass"))}
+    if "shadow" in world.agents:
+        counts = np.bincount(classes(world.agents["shadow"][:, 0]), minlength=3)
+        out.update(uncovered=int(counts[0]), partly_covered=int(counts[1]), fully_covered=int(counts[2]))
+    return out

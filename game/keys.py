@@ -29,6 +29,9 @@ KEYS: tuple[Key, ...] = (
     Key("L", "lamps", "toggle the point lights (lamps and lanterns)"),
     Key("N", "per_pixel", "toggle per-pixel lighting from the baked normals (off: one intensity per agent)"),
     Key("M", "ambient_map", "toggle the ambient map (sky-view factor)"),
+    Key("O", "shadows", "toggle the shadows (of the --shadows mode)"),
+    Key("COMMA", "sun_earlier", "move the sun 15 minutes earlier (solar time at --latitude, --date)"),
+    Key("PERIOD", "sun_later", "move the sun 15 minutes later (solar time at --latitude, --date)"),
     Key("F12", "screenshot", "save a screenshot to out/"),
     Key("ESCAPE", "quit", "quit"),
 )

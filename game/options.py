@@ -94,6 +94,13 @@ OPTIONS: tuple[Option, ...] = (
     Option("scene", str, "day", "day (sun and ambient map) or night (sun below the horizon, street lamps, lanterns)",
            choices=("day", "night")),
     Option("lamps", int, 1200, "night: street lamps (at most as many as the kerbs take at 9 m spacing)", minimum=0),
+    Option("shadows", str, "thesis", "none; thesis (shadow height map on the crowd and the ground, fake ground "
+           "shadows); shadowmap (sun shadow maps for everything); hybrid (height map for the buildings, shadow maps "
+           "for the crowd's shadows on the city and on itself)", choices=("none", "thesis", "shadowmap", "hybrid")),
+    Option("sun", str, None, "day: the sun's compass azimuth and elevation, degrees, AZ,EL (e.g. 250,12)"),
+    Option("sun_time", str, None, "day: the sun at this local solar time, HH:MM (with --latitude and --date)"),
+    Option("latitude", float, 48.85, "latitude for --sun-time, degrees"),
+    Option("date", str, "06-21", "date for --sun-time, MM-DD"),
     Option("out", str, "out/demo", "headless output folder"),
 )
 

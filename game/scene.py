@@ -4,7 +4,8 @@
 frame benchmark share: NavigationPlugin (procedural city or ``city``),
 RenderPlugin (procedural walker or ``character``, impostors from the bake
 cache), LightingPlugin (the ambient map; at night also the street lamps and
-lanterns of game/night.py), agents spawned and painted, user plugins added.
+lanterns of game/night.py), ShadowPlugin (the sun's shadows, in the mode
+asked for), agents spawned and painted, user plugins added.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import moderngl
+import numpy as np
 
 from engine import InvalidValueError, World, load_plugin
 from engine.character.decimate import THESIS_FRACTIONS
@@ -25,13 +27,18 @@ from engine.city.model import load_city
 from engine.city.procedural import make_city
 from engine.impostor.baker import bake_for_activation
 from engine.render.crowd import RenderSettings
+from engine.render.lighting import Sunlight
 from engine.render.lights import PointLights
+from engine.render.shadow_gpu import ShadowSettings
+from engine.render.sun_position import (DEFAULT_DATE, DEFAULT_LATITUDE, direction_from_angles, parse_angles,
+                                        parse_time, solar_direction)
 from engine.render.frame import Views
 from game.night import NIGHT_SKY, NIGHT_SUN, light_the_night
 from systems.lighting import LightingPlugin
 from systems.locomotion import Gait
 from systems.navigation import NavigationPlugin
 from systems.rendering import RenderPlugin
+from systems.shadows import ShadowPlugin
 
 
 @dataclass
@@ -57,6 +64,21 @@ class SceneOptions:
     lamps: int = 1200  # night: street lamps
     ambient_map: bool = True  # the sky-view factor on the crowd and the city
     point_lights: bool = False  # the lamp machinery (columns, gather, city tiles) by day too (always at night)
+    shadows: str = "thesis"  # none | thesis | shadowmap | hybrid (systems/shadows.py)
+    sun: str | None = None  # day: "AZ,EL" degrees
+    sun_time: str | None = None  # day: "HH:MM" local solar time, at latitude and date
+    latitude: float = DEFAULT_LATITUDE
+    date: str = DEFAULT_DATE
+
+    def sun_direction(self) -> np.ndarray | None:
+        """The day sun's direction asked for (None: the default sun); a clear error for both or bad values."""
+        if self.sun is not None and self.sun_time is not None:
+            raise InvalidValueError("give the sun as --sun AZ,EL or as --sun-time HH:MM, not both")
+        if self.sun is not None:
+            return direction_from_angles(*parse_angles(self.sun))
+        if self.sun_time is not None:
+            return solar_direction(parse_time(self.sun_time), self.latitude, self.date)
+        return None
 
 
 # Peak memory of the demo's setup and first frame, measured with /usr/bin/time -v on
@@ -110,8 +132,13 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
         city = make_city(seed=options.seed, size=size)
     navigation = NavigationPlugin(city=city)
     world.add_plugin(navigation)
+    sun = options.sun_direction()
     if night:
+        if sun is not None:
+            raise InvalidValueError("the night scene has its own moonless sky: --sun and --sun-time are for the day")
         world.insert(NIGHT_SUN)
+    elif sun is not None:
+        world.insert(Sunlight(direction=sun))
     model, db = load_template(options.character, options.character_options)
     render = RenderPlugin(width=options.width, height=options.height, model=model, db=db,
                           bake=bake_for_activation(options.activation or 12.0, model.bounding_sphere()[1],
@@ -125,6 +152,7 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
     lamps = night or bool(options.point_lights)
     if options.ambient_map or lamps:
         world.add_plugin(LightingPlugin(lights=lights, ambient_map=options.ambient_map, lamps=lamps))
+    world.add_plugin(ShadowPlugin(ShadowSettings(mode=options.shadows)))
     if model.cycle_length > 0:
         world.insert(Gait(model.cycle_length))
     for spec in options.plugins:

@@ -21,7 +21,10 @@ from PIL import Image
 
 from engine.city.model import City
 from engine.render.crowd import RenderSettings
+from engine.render.lighting import Sunlight
 from engine.render.lighting_gpu import LightingSettings
+from engine.render.shadow_gpu import ShadowSettings
+from engine.render.sun_position import parse_time, solar_direction
 from game.keys import KEYS, help_text
 from game.scene import SceneOptions, build_scene
 from systems.rendering import main_view
@@ -91,9 +94,15 @@ def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Pa
     world, _, _ = build_scene(options, ctx=ctx, framebuffer=ctx.detect_framebuffer())
     view, settings = main_view(world), world.resource(RenderSettings)
     lighting = world.resource(LightingSettings) if world.has(LightingSettings) else LightingSettings()
+    shadows = world.resource(ShadowSettings) if world.has(ShadowSettings) else ShadowSettings()
     camera, draw, target = view.camera, view.draw, view.target
     controller = CameraController(max(world.resource(City).size))
-    state = {"drag": None, "shots": 0}
+    state = {"drag": None, "shots": 0, "hours": parse_time(options.sun_time) if options.sun_time else 17.5}
+
+    def move_sun(minutes: float) -> None:
+        state["hours"] = min(max(state["hours"] + minutes / 60.0, 0.0), 24.0)
+        world.resource(Sunlight).direction = solar_direction(state["hours"], options.latitude, options.date)
+        print(f"sun at {int(state['hours']):02d}:{int(round(state['hours'] % 1 * 60)) % 60:02d} solar time")
 
     def toggle(name: str, of=settings):
         return lambda: setattr(of, name, not getattr(of, name))
@@ -111,7 +120,8 @@ def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Pa
     actions = {"help": lambda: print(help_text()), "camera": switch_camera, "impostors": toggle("impostors"),
                "polygons": toggle("polygons"), "blend": toggle("blend"), "depth": toggle("per_pixel_depth"),
                "lamps": toggle("lamps", lighting), "per_pixel": toggle("per_pixel", lighting),
-               "ambient_map": toggle("ambient_map", lighting),
+               "ambient_map": toggle("ambient_map", lighting), "shadows": toggle("enabled", shadows),
+               "sun_earlier": lambda: move_sun(-15), "sun_later": lambda: move_sun(15),
                "screenshot": screenshot, "quit": lambda: glfw.set_window_should_close(window, True)}
     bindings = {getattr(glfw, f"KEY_{k.key}"): actions[k.action] for k in KEYS}
 

@@ -14,6 +14,7 @@ import abc
 
 import moderngl
 
+from engine.city.shadow_height import ShadowHeightMap
 from engine.city.sky_view import AmbientMap
 from engine.render.crowd import RenderSettings
 from engine.render.frame import View, Views
@@ -21,6 +22,7 @@ from engine.render.light_grid import LightGrid
 from engine.render.lighting import Sunlight
 from engine.render.lighting_gpu import LightingGPU, LightingSettings
 from engine.render.scene_gpu import SceneGPU
+from engine.render.shadow_gpu import ShadowGPU
 from engine.system import Phase, System
 
 
@@ -41,15 +43,20 @@ class RenderPass(System):
         """Draw this pass into ``view`` (its target is bound)."""
 
     def light_for(self, view: View):
-        """What lights ``view``: the Sunlight, or with the lighting plugin its SceneLight (sky map, lamps)."""
+        """What lights ``view``: the Sunlight, or with the lighting plugin its SceneLight (sky map, lamps); with
+        the shadow plugin, wrapped in its ShadowLight (height map, shadow maps)."""
         world = self.world
-        sun = world.resource(Sunlight)
-        if not world.has(LightingGPU):
-            return sun
-        gpu = world.resource(LightingGPU)
-        gpu.upload(world.resource(AmbientMap) if world.has(AmbientMap) else None,
-                   world.resource(LightGrid) if world.has(LightGrid) else None)
-        return gpu.light(sun, world.resource(LightingSettings), view.camera.eye)
+        light = world.resource(Sunlight)
+        if world.has(LightingGPU):
+            gpu = world.resource(LightingGPU)
+            gpu.upload(world.resource(AmbientMap) if world.has(AmbientMap) else None,
+                       world.resource(LightGrid) if world.has(LightGrid) else None)
+            light = gpu.light(light, world.resource(LightingSettings), view.camera.eye)
+        if world.has(ShadowGPU):
+            shadows = world.resource(ShadowGPU)
+            shadows.upload(world.resource(ShadowHeightMap) if world.has(ShadowHeightMap) else None)
+            light = shadows.light(light, view.camera)
+        return light
 
 
 class ClearPass(RenderPass):

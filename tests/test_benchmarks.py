@@ -53,7 +53,7 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
     assert report.main(["--quick", "--out", str(out)]) == 0
     text = (out / "REPORT.md").read_text()
     assert "speed against error" in text and "Commit" in text
-    assert len(list(out.glob("*.png"))) >= 5
+    assert len(list(out.glob("*.png"))) >= 6
     columns = {"frame": {"frame_ms", "psnr_db", "ssim", "speedup", "psnr_1spp_db"},
                "navigation": {"ns_per_agent_step", "overlapping_pairs", "stuck_frac"},
                "engine_overhead": {"engine_ms", "overhead_per_system_us"},
@@ -61,7 +61,9 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
                "texture_groups": {"working_set_mb", "rule", "psnr_db"},
                "impostor_bake": {"psnr_db", "tight_mb", "magnification"},
                "lighting": {"overhead_frac", "gather_ms", "build_ms", "mean_abs_error", "psnr_db",
-                            "most_lights_in_a_tile"}}
+                            "most_lights_in_a_tile"},
+               "shadows": {"overhead_frac", "build_ms", "texel_m", "coverage_error", "misclassified_frac",
+                           "shadow_line_cm", "ground_iou", "crowd_shadow_iou"}}
     for name, wanted in columns.items():
         document = json.loads((out / f"{name}.json").read_text())
         assert document["command"].startswith(f"python -m benchmarks.{name} --json")

@@ -130,14 +130,29 @@ void main() { colour = vec4(1.0); }
 def render_heightmap(city: City, cell: float = 0.5, ctx: moderngl.Context | None = None) -> Heightmap:
     """GPU heightmap: the city mesh drawn top-down, heights read from the depth buffer."""
     nz, nx = grid_for(city, cell)
-    if max(nz, nx) > MAX_TEXTURE:
-        raise InvalidValueError(f"a {nx} x {nz} heightmap exceeds {MAX_TEXTURE} cells a side; use a larger cell")
-    ctx = ctx or headless_context()
     mesh = city.mesh()
     vertices = np.asarray(mesh.vertices, np.float64)
     y_lo = min(0.0, float(vertices[:, 1].min()))
-    y_hi = float(vertices[:, 1].max()) + 1.0
     x0, z0 = float(city.bounds[0]), float(city.bounds[1])
+    heights = render_top_down(vertices, np.asarray(mesh.faces), x0, z0, cell, (nz, nx),
+                              (y_lo, float(vertices[:, 1].max()) + 1.0), ctx)
+    return Heightmap(heights.astype(np.float32), x0, z0, cell)
+
+
+def render_top_down(vertices: np.ndarray, faces: np.ndarray, x0: float, z0: float, cell: float,
+                    shape: tuple[int, int], y_range: tuple[float, float],
+                    ctx: moderngl.Context | None = None) -> np.ndarray:
+    """Highest surface (nz, nx) float64 of triangles drawn top-down (orthographic, depth test) over a grid.
+
+    Cell (i, j) reads the height at its centre; where nothing was drawn
+    inside ``y_range`` (y_lo, y_hi) it reads y_lo (geometry outside the
+    range is clipped).
+    """
+    nz, nx = shape
+    if max(nz, nx) > MAX_TEXTURE:
+        raise InvalidValueError(f"a {nx} x {nz} heightmap exceeds {MAX_TEXTURE} cells a side; use a larger cell")
+    ctx = ctx or headless_context()
+    y_lo, y_hi = y_range
     width, depth = nx * cell, nz * cell
     # x -> ndc x, z -> ndc y (row 0 = z0), higher y -> smaller depth so the top surface wins
     projection = np.array([
@@ -147,8 +162,8 @@ def render_heightmap(city: City, cell: float = 0.5, ctx: moderngl.Context | None
         [0, 0, 0, 1],
     ])
     program = ctx.program(vertex_shader=TOP_DOWN_VERTEX, fragment_shader=TOP_DOWN_FRAGMENT)
-    vbo = ctx.buffer(vertices.astype(np.float32).tobytes())
-    ibo = ctx.buffer(np.asarray(mesh.faces, np.uint32).tobytes())
+    vbo = ctx.buffer(np.asarray(vertices, np.float32).tobytes())
+    ibo = ctx.buffer(np.asarray(faces, np.uint32).tobytes())
     vao = ctx.vertex_array(program, [(vbo, "3f", "in_position")], index_buffer=ibo)
     fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer((nx, nz), 4)],
                           depth_attachment=ctx.depth_texture((nx, nz)))
@@ -164,8 +179,7 @@ def render_heightmap(city: City, cell: float = 0.5, ctx: moderngl.Context | None
     finally:
         for obj in (fbo, vao, ibo, vbo, program):
             obj.release()
-    heights = y_lo + (1.0 - window_depth) * (y_hi - y_lo)  # depth 0..1 maps to y_hi..y_lo
-    return Heightmap(heights.astype(np.float32), x0, z0, cell)
+    return y_lo + (1.0 - window_depth) * (y_hi - y_lo)  # depth 0..1 maps to y_hi..y_lo
 
 
 @nb.njit(cache=True)
@@ -223,6 +237,37 @@ def clamped_index(v, n):
     if v >= n - 1.0:
         return n - 1
     return int(v)
+
+
+@nb.njit(cache=True, inline="always")
+def level_bilinear(values, heights, x0, z0, cell, x, y, z, tolerance, outside):
+    """``values`` (nz, nx) at the point (x, z) for something standing at height y (numba, scalar, float64).
+
+    Bilinear between the four cell centres around the point, counting only
+    the cells whose surface (``heights``) is within ``tolerance`` m of y (a
+    point on a roof edge reads the roof, not the street below; the weights
+    are renormalised); with none at its height, the nearest cell; off the
+    map or NaN, ``outside``.
+    """
+    nz, nx = values.shape
+    fx, fz = (x - x0) / cell, (z - z0) / cell
+    if not (fx >= 0.0 and fz >= 0.0 and fx < nx and fz < nz):  # off the map, or NaN
+        return outside
+    gx, gz = fx - 0.5, fz - 0.5
+    j0, i0 = int(math.floor(gx)), int(math.floor(gz))
+    tx, tz = gx - j0, gz - i0
+    total, weight = 0.0, 0.0
+    for di in range(2):
+        for dj in range(2):
+            i, j = i0 + di, j0 + dj
+            if i < 0 or j < 0 or i >= nz or j >= nx or abs(heights[i, j] - y) > tolerance:
+                continue
+            w = (tz if di else 1.0 - tz) * (tx if dj else 1.0 - tx)
+            total += w * values[i, j]
+            weight += w
+    if weight > 1e-9:
+        return total / weight
+    return np.float64(values[clamped_index(fz, nz), clamped_index(fx, nx)])
 
 
 @nb.njit(cache=True)

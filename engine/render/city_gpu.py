@@ -1,4 +1,5 @@
-"""Drawing the city mesh: flat-shaded triangles lit by the shared light (shaders city.vert / city.frag)."""
+"""Drawing the city mesh: flat-shaded triangles lit by the shared light (shaders city.vert / city.frag), and its
+casters (every triangle above the ground) depth only into the sun's shadow maps."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from engine.render.shader_library import ShaderHooks, build_program
 from engine.render.view import Camera
 
 GROUND, STEP, WALL_TOP = (0.52, 0.52, 0.50), (0.62, 0.58, 0.52), (0.78, 0.74, 0.68)
+CASTS_ABOVE = 0.05  # m: triangles whose top is lower lie on the ground and cast no shadow
 
 
 class CityGPU:
@@ -32,8 +34,10 @@ class CityGPU:
         data = np.concatenate([tri.reshape(-1, 3), np.repeat(normal, 3, axis=0), np.repeat(colour, 3, axis=0)], axis=1)
         self.vbo = ctx.buffer(data.astype(np.float32).tobytes())
         self.triangles = len(tri)
+        casters = data.reshape(-1, 3, 9)[top > CASTS_ABOVE]  # the ground shadows nothing: not drawn into shadow maps
+        self.caster_vbo = ctx.buffer(casters.astype(np.float32).tobytes()) if len(casters) else None
         self._built_for = None
-        self.vao = None
+        self.vao = self.caster_vao = None
 
     def _ensure(self) -> None:
         key = tuple(self.hooks.hooks)
@@ -43,6 +47,11 @@ class CityGPU:
             self.vao.release()
         self.program = build_program(self.ctx, "city", "city.vert", "city.frag", hooks=self.hooks)
         self.vao = self.ctx.vertex_array(self.program, [(self.vbo, "3f 3f 3f", "in_vertex", "in_normal", "in_colour")])
+        if self.caster_vbo is not None:
+            if self.caster_vao is not None:
+                self.caster_vao.release()
+            self.depth_program = build_program(self.ctx, "city_depth", "city.vert", "depth_only.frag")
+            self.caster_vao = self.ctx.vertex_array(self.depth_program, [(self.caster_vbo, "3f 36x", "in_vertex")])
         self._built_for = key
 
     def draw(self, camera: Camera, light: ProgramLight) -> None:
@@ -52,7 +61,16 @@ class CityGPU:
         light.apply(self.program)
         self.vao.render(moderngl.TRIANGLES)
 
+    def draw_depth(self, camera: Camera) -> None:
+        """Depth only, without the ground: the city as a shadow caster."""
+        self._ensure()
+        if self.caster_vao is None:
+            return
+        set_view_uniforms(self.depth_program, camera)
+        self.depth_program["eye_offset"].value = tuple(float(c) for c in -camera.eye)
+        self.caster_vao.render(moderngl.TRIANGLES)
+
     def release(self) -> None:
-        for obj in (self.vao, self.vbo):
+        for obj in (self.vao, self.caster_vao, self.vbo, self.caster_vbo):
             if obj is not None:
                 obj.release()

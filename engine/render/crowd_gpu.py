@@ -168,8 +168,9 @@ class CrowdGPU:
         self.instances.write(np.ascontiguousarray(instances, np.float32).tobytes())
 
     def draw_impostors(self, instances: np.ndarray, camera: Camera, light: ProgramLight, per_pixel_depth: bool,
-                       blend: bool = False, levels: int = 0) -> None:
-        """Draw impostor instance rows (m, lanes) float32 in one instanced call (``levels``: texture levels used)."""
+                       blend: bool = False, levels: int = 0, depth_only: bool = False) -> None:
+        """Draw impostor instance rows (m, lanes) float32 in one instanced call (``levels``: texture levels used;
+        ``depth_only``: shadow casters, the silhouette at its depth, no shading)."""
         self._ensure(len(instances))
         if len(instances) == 0:
             return
@@ -180,6 +181,7 @@ class CrowdGPU:
         set_view_uniforms(program, camera)
         set_uniforms(program, {"per_pixel_depth": bool(per_pixel_depth), "template_radius": float(self.db.radius),
                                "blend": bool(blend), "views": int(self.db.layout.count),
+                               "depth_only": bool(depth_only),
                                "centre_y": float(self.db.centre[1]), **self.db.layout.shader_uniforms()})
         light.apply(program)
         textures = [("albedo_pages", self.pages[0]), ("normal_pages", self.pages[1]), ("samples", self.samples),

@@ -21,7 +21,12 @@ import numpy as np
 from engine.errors import InvalidValueError
 
 # lighting.glsl's switches, set off by Sunlight.apply and on by the lighting plugin's SceneLight
-SWITCHES = ("sky_on", "lamps_on", "per_pixel_lamps", "lamp_specular", "lamps_per_fragment", "city_lit")
+SWITCHES = ("sky_on", "lamps_on", "per_pixel_lamps", "lamp_specular", "lamps_per_fragment", "city_lit",
+            "shadow_heights_on", "shadow_map_on")
+# texture units of the optional maps, above the crowd's 0..9; every program points its samplers here even when
+# nothing is bound, so no two sampler types ever share a unit
+UNITS = {"sky_map": 12, "lamp_table": 13, "lamp_tiles": 14, "lamp_list": 15, "shadow_heights": 16,
+         "sun_shadow0": 17, "sun_shadow1": 18, "sun_shadow2": 19}
 HORIZON_FADE = 0.05  # sine of the elevation over which the direct sunlight fades in (about 3 degrees)
 
 
@@ -70,6 +75,9 @@ class Sunlight:
         for name in SWITCHES:
             if name in program:
                 program[name].value = False
+        for name, unit in UNITS.items():
+            if name in program:
+                program[name].value = unit
 
     def shade(self, albedo: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """Reference of the GLSL ``shade``: albedo (..., 3), normals (..., 3) (normalised here) -> (..., 3)."""

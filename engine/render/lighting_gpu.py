@@ -25,10 +25,9 @@ from engine.city.sky_view import AmbientMap
 from engine.errors import InvalidValueError
 from engine.render.crowd_gpu import set_uniforms
 from engine.render.light_grid import LightGrid
-from engine.render.lighting import Sunlight
+from engine.render.lighting import UNITS, Sunlight
 
 LIGHTS_PER_ROW, INDICES_PER_ROW = 256, 4096
-UNITS = {"sky_map": 12, "lamp_table": 13, "lamp_tiles": 14, "lamp_list": 15}  # above the crowd's 0..9
 
 
 @dataclass

@@ -45,6 +45,9 @@ class ImpostorSelect(System):
             self._far = np.zeros(capacity, np.int8)
             self._view = np.zeros(capacity, np.int32)
         for view in self.world.resource(Views):
+            if view.target is None:  # a view switched off (a shadow cascade with nothing to receive)
+                view.draw.n_impostors = view.draw.n_polygons = 0
+                continue
             self.select(view)
 
     def select(self, view: View) -> None:

@@ -9,6 +9,7 @@ uniform sampler2DArray normal_lod1, normal_lod2, normal_lod3;
 uniform sampler2D palettes;   // (regions, palettes) RGBA8
 uniform mat4 view_proj;
 uniform bool per_pixel_depth;
+uniform bool depth_only;   // shadow casters: no palette, no light
 uniform bool blend;
 uniform float template_radius;
 uniform bool orthographic;
@@ -36,43 +37,36 @@ vec4 normal_at(vec3 p) {
     if (i_lod == 3) return texture(normal_lod3, p);
     return texture(normal_pages, p);
 }
+vec3 surface_at(float towards_eye) {
+    // the camera-relative point this fragment shows: the quad point moved along the plane normal by the baked depth
+    return v_position + turn(texelFetch(samples, ivec2(5, i_sample), 0).xyz, i_heading) * towards_eye;
+}
 vec4 sample_colour(int record, vec2 uv, out float towards_eye) {
     // lit colour of one record at uv (alpha 0 where the record shows nothing), from the instance's level
     float page = page_of(record, i_lod);
     vec4 albedo = albedo_at(vec3(uv, page));
     towards_eye = 0.0;
     if (albedo.a == 0.0) return vec4(0.0);
-    int region = int(albedo.a * 255.0 + 0.5) - 1;
-    vec3 base = albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
     vec4 baked = normal_at(vec3(uv, page));
     vec4 extra = texelFetch(samples, ivec2(6, record), 0);  // mirrored, plane depth
+    towards_eye = (baked.w * 2.0 - 1.0) * template_radius - extra.y;
+    if (depth_only) return vec4(0.0, 0.0, 0.0, 1.0);  // a shadow caster: the silhouette and its depth
+    int region = int(albedo.a * 255.0 + 0.5) - 1;
+    vec3 base = albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
     vec3 n = baked.xyz * 2.0 - 1.0;
     if (extra.x > 0.5) n.x = -n.x;
-    towards_eye = (baked.w * 2.0 - 1.0) * template_radius - extra.y;
     vec3 to_eye = orthographic ? -view_forward : normalize(-v_position);
-    vec3 lit = shade_with(base, turn(n, i_heading), to_eye, agent_light());
+    vec3 normal = turn(n, i_heading);
+    Light l = agent_light();
+    l.sun_visible = agent_sun_visible(surface_at(towards_eye), normal);  // at the baked depth, not on the quad
+    vec3 lit = shade_with(base, normal, to_eye, l);
 #hook modulate_colour
     return vec4(lit, 1.0);
 }
 vec2 uv_on(int record) {
     // where the eye ray through this fragment meets the record's quad, as uv (outside the quad: -1)
-    vec3 c0 = i_position + turn(texelFetch(samples, ivec2(0, record), 0).xyz, i_heading);
-    vec3 e1 = turn(texelFetch(samples, ivec2(1, record), 0).xyz, i_heading) + i_position - c0;
-    vec3 e3 = turn(texelFetch(samples, ivec2(3, record), 0).xyz, i_heading) + i_position - c0;
-    vec3 normal = cross(e1, e3);
-    vec3 origin = orthographic ? v_position : vec3(0.0);  // camera-relative: a perspective eye is at 0
-    vec3 ray = orthographic ? view_forward : v_position;
-    float denom = dot(ray, normal);
-    if (abs(denom) < 1e-12) return vec2(-1.0);
-    vec3 q = origin + ray * (dot(c0 - origin, normal) / denom) - c0;
-    vec2 st = vec2(dot(q, e1) / dot(e1, e1), dot(q, e3) / dot(e3, e3));
-    if (any(lessThan(st, vec2(0.0))) || any(greaterThan(st, vec2(1.0)))) return vec2(-1.0);
-    vec4 rect = rect_of(record, i_lod);
-    vec4 z = texelFetch(samples, ivec2(7, record), 0);  // corners 0 (u0 v0), 1 (u1 v0), 3 (u0 v1)
-    float zp = z.x + st.x * (z.y - z.x) + st.y * (z.w - z.x);  // depth is affine on the quad; uv z too
-    vec2 uvz = rect.xy * z.x + st.x * (vec2(rect.z, rect.y) * z.y - rect.xy * z.x)
-             + st.y * (vec2(rect.x, rect.w) * z.w - rect.xy * z.x);
-    return uvz / zp;
+    return quad_uv(record, i_lod, i_position, i_heading, orthographic ? v_position : vec3(0.0),
+                   orthographic ? view_forward : v_position);  // camera-relative: a perspective eye is at 0
 }
 void main() {
     float towards_eye;
@@ -100,8 +94,7 @@ void main() {
     }
     colour = result;
     if (per_pixel_depth) {
-        vec3 surface = v_position + turn(texelFetch(samples, ivec2(5, i_sample), 0).xyz, i_heading) * towards_eye;
-        vec4 clip = view_proj * vec4(surface, 1.0);
+        vec4 clip = view_proj * vec4(surface_at(towards_eye), 1.0);
         gl_FragDepth = clamp(clip.z / clip.w * 0.5 + 0.5, 0.0, 1.0);
     } else {
         gl_FragDepth = gl_FragCoord.z;

@@ -8,3 +8,22 @@ vec4 rect_of(int record, int level) {
 float page_of(int record, int level) {
     return level == 0 ? texelFetch(samples, ivec2(5, record), 0).w : texelFetch(samples, ivec2(7 + 2 * level, record), 0).x;
 }
+vec2 quad_uv(int record, int level, vec3 feet, float heading, vec3 origin, vec3 ray) {
+    // where the ray origin + t ray meets the quad of ``record`` standing at ``feet`` turned by ``heading``, as uv
+    // of texture level ``level`` (projective: the depth of the bake eye is affine on the quad); outside: -1
+    vec3 c0 = feet + turn(texelFetch(samples, ivec2(0, record), 0).xyz, heading);
+    vec3 e1 = turn(texelFetch(samples, ivec2(1, record), 0).xyz, heading) + feet - c0;
+    vec3 e3 = turn(texelFetch(samples, ivec2(3, record), 0).xyz, heading) + feet - c0;
+    vec3 normal = cross(e1, e3);
+    float denom = dot(ray, normal);
+    if (abs(denom) < 1e-12) return vec2(-1.0);
+    vec3 q = origin + ray * (dot(c0 - origin, normal) / denom) - c0;
+    vec2 st = vec2(dot(q, e1) / dot(e1, e1), dot(q, e3) / dot(e3, e3));
+    if (any(lessThan(st, vec2(0.0))) || any(greaterThan(st, vec2(1.0)))) return vec2(-1.0);
+    vec4 rect = rect_of(record, level);
+    vec4 z = texelFetch(samples, ivec2(7, record), 0);  // corners 0 (u0 v0), 1 (u1 v0), 3 (u0 v1)
+    float zp = z.x + st.x * (z.y - z.x) + st.y * (z.w - z.x);
+    vec2 uvz = rect.xy * z.x + st.x * (vec2(rect.z, rect.y) * z.y - rect.xy * z.x)
+             + st.y * (vec2(rect.x, rect.w) * z.w - rect.xy * z.x);
+    return uvz / zp;
+}

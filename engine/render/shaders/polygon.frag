@@ -19,6 +19,7 @@ void main() {
     Light l = agent_light();
     if (lamps_per_fragment) l = Light(l.sky, l.sun_visible, surface_lamps(v_position, v_normal), vec3(0.0, 1.0, 0.0),
                                       vec3(0.0));
+    l.sun_visible = agent_sun_visible(v_position, v_normal);
     vec3 lit = shade_with(base, v_normal, normalize(-v_position), l);
 #hook modulate_colour
     colour = vec4(lit, 1.0);
