@@ -53,6 +53,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks.lighting import set_camera, walk  # noqa: E402
 from benchmarks.protocol import Report, arguments, differs, interleaved, paired_ratio  # noqa: E402
 from engine.city.heightmap import points_in_polygon, rasterise_footprints  # noqa: E402
+from engine.city.model import City  # noqa: E402
 from engine.city.procedural import make_city  # noqa: E402
 from engine.city.shadow_height import (agreement, render_shadow_heights, shadow_top_of_prisms,  # noqa: E402
                                        sweep_shadow_heights)
@@ -183,17 +184,17 @@ def ground_errors(report: Report, quick: bool) -> list[dict]:
     """Building shadows on the ground (per mode) and the crowd's shadows (impostor against polygon casters)."""
     rows, side = [], 60.0 if quick else 120.0
     pixels = int(side / 0.25)
-    city = make_city(seed=2, size=side)
     x0 = z0 = -side / 2
     px, pz = np.meshgrid(x0 + (np.arange(pixels) + 0.5) * 0.25, z0 + (np.arange(pixels) + 0.5) * 0.25)
     points = np.c_[px.ravel(), pz.ravel()]
+    sun = solar_direction(17.5)
+    common = dict(width=pixels, height=pixels, city_size=side, ambient_map=False, sun_time=SUN_TIME,
+                  keyframes=2 if quick else None)
+    city = make_city(seed=SceneOptions().seed, size=side)  # the scene's own procedural city
     roof = np.zeros(len(points), bool)
     for ring in city.footprints:
         roof |= points_in_polygon(points[:, 0], points[:, 1], ring)
-    sun = solar_direction(17.5)
     truth = shadow_top_of_prisms(city.footprints, city.heights, points, sun) > 0.01
-    common = dict(width=pixels, height=pixels, city_size=side, ambient_map=False, sun_time=SUN_TIME,
-                  keyframes=2 if quick else None)
 
     def shadowed(world) -> np.ndarray:
         s = world.resource(Sunlight)
@@ -203,6 +204,7 @@ def ground_errors(report: Report, quick: bool) -> list[dict]:
 
     for mode in ("thesis", "shadowmap", "hybrid"):
         world = build_scene(SceneOptions(agents=0, shadows=mode, **common), progress=False)[0]
+        assert np.array_equal(world.resource(City).heights, city.heights)
         top_down(world, x0, z0, side, pixels)
         world.step(0.0)
         got = shadowed(world)
@@ -219,11 +221,12 @@ def ground_errors(report: Report, quick: bool) -> list[dict]:
         for view in world.resource(Views):
             if view.name.startswith("sun"):
                 view.polygons = settings.polygon_casters
-        world.resource(RenderSettings).activation = 1e4 if casters == "polygons" else 12.0
+        render = world.resource(RenderSettings)
+        render.activation = 1e4 if casters == "polygons" else 12.0  # in the sun's views: every caster a polygon
         walk(world, 30)
         top_down(world, x0, z0, side, pixels)
-        render = world.resource(RenderSettings)
-        render.impostors = render.polygons = False  # only the shadows on the ground are compared
+        main_view(world).polygons = False  # the camera shows no agent (impostors off): only their shadows
+        render.impostors, render.polygons = False, True
         world.step(0.0)
         crowd[casters] = shadowed(world) & ~roof & ~truth  # off the buildings' shadows
         world.close()

@@ -4,6 +4,8 @@ kernel against its reference and against rays on the prisms, the fake ground sha
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -252,7 +254,7 @@ def luminance(image):
 def test_building_shadows_on_the_ground_match_the_prisms_shadow_polygons(template, mode):
     c = make_city(seed=2, size=100)
     x0, z0, x1, z1 = -50.0, -50.0, 50.0, 50.0
-    world = shadow_world(template, c, mode, SUNSET, size=(400, 400), cascades=1, map_size=4096)
+    world = shadow_world(template, c, mode, SUNSET, size=(400, 400))  # the default 2 cascades of 2048
     world.finalize()
     top_view(world, x0, z0, x1, z1)
     world.step(0.0)
@@ -383,7 +385,7 @@ def test_cascades_cover_the_receivers_in_front_of_the_camera_and_switch_off_with
     fits = fit_cascades(camera, SUNSET, receivers, 30.0, 2048, 3, 0.8)
     cameras = [f[0] for f in fits]
     assert all(c is not None for c in cameras)
-    assert [f[1] for f in fits] == sorted(f[1] for f in fits)
+    assert [f[1] for f in fits] == sorted(f[1] for f in fits) and fits[-1][1] == math.inf
     texels = [2 * c.half_height / c.height for c in cameras]
     assert texels[0] < texels[1] < texels[2] and texels[0] < 0.1
     for c in cameras:  # a receiver point in the slice lands inside that cascade's map

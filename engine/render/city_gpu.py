@@ -51,7 +51,7 @@ class CityGPU:
             if self.caster_vao is not None:
                 self.caster_vao.release()
             self.depth_program = build_program(self.ctx, "city_depth", "city.vert", "depth_only.frag")
-            self.caster_vao = self.ctx.vertex_array(self.depth_program, [(self.caster_vbo, "3f 36x", "in_vertex")])
+            self.caster_vao = self.ctx.vertex_array(self.depth_program, [(self.caster_vbo, "3f 24x", "in_vertex")])
         self._built_for = key
 
     def draw(self, camera: Camera, light: ProgramLight) -> None:

@@ -176,8 +176,9 @@ def fit_cascades(camera: Camera, sun: np.ndarray, receivers: np.ndarray | None, 
         back = min(back, 4.0 * float(np.linalg.norm(hi - lo)) + 10.0)
         start = float(w.min()) - back
         eye = uc * right + vc * up + start * forward
+        last = k == count - 1  # the farthest receivers sit on the last split: it must not cut them off
         out.append((OrthoCamera(eye=eye, target=eye + forward, up=up, half_height=half, width=size, height=size,
-                                near=0.0, far=float(w.max()) - start + 1.0), float(cuts[k + 1])))
+                                near=0.0, far=float(w.max()) - start + 1.0), math.inf if last else float(cuts[k + 1])))
     return out
 
 
@@ -256,7 +257,7 @@ class ShadowLight:
         if not gpu.cascades or not live:
             return
         matrices = np.zeros((MAX_CASCADES, 4, 4), np.float32)
-        split = np.full(MAX_CASCADES, -1.0, np.float32)
+        split = np.full(MAX_CASCADES, -1.0, np.float32)  # inf for the last: float32 keeps it
         offset, bias = np.zeros(MAX_CASCADES, np.float32), np.zeros(MAX_CASCADES, np.float32)
         for k, c in enumerate(gpu.cascades):
             if c.camera is None:
