@@ -122,21 +122,19 @@ def build_costs(report: Report, sides: tuple[int, ...]) -> list[dict]:
     for side in sides:
         city = make_city(seed=0, size=side * 0.5)
         hm = rasterise_footprints(city, 0.5)
-        results = {}
-        for builder, build in (("cpu sweep", lambda: sweep_shadow_heights(hm, sun)),
-                               ("gpu shadow volumes", lambda: render_shadow_heights(city, hm, sun, ctx))):
-            results[builder] = build()  # warm: the kernel's compile, the program
+        builders = {"cpu sweep": lambda: sweep_shadow_heights(hm, sun),
+                    "gpu shadow volumes": lambda: render_shadow_heights(city, hm, sun, ctx)}
+        built = {name: build() for name, build in builders.items()}  # warm: the kernel's compile, the program
+        share, mean = agreement(built["cpu sweep"], built["gpu shadow volumes"])
+        for name, build in builders.items():
             times = []
             for _ in range(5):
                 start = time.perf_counter()
                 build()
                 times.append((time.perf_counter() - start) * 1e3)
-            rows.append({"builder": builder, "cells": f"{hm.shape[1]}x{hm.shape[0]}",
-                         "build_ms": float(np.median(times)), "threads": numba.get_num_threads() if builder == "cpu sweep" else "-"})
-        share, mean = agreement(results["cpu sweep"], results["gpu shadow volumes"])
-        for row in rows[-2:]:
-            rows[rows.index(row)] = report.add(table="height map build", **row, agreement_frac=share,
-                                               mean_difference_m=mean)
+            rows.append(report.add(table="height map build", builder=name, cells=f"{hm.shape[1]}x{hm.shape[0]}",
+                                   threads=numba.get_num_threads() if name == "cpu sweep" else "-",
+                                   build_ms=float(np.median(times)), agreement_frac=share, mean_difference_m=mean))
     return rows
 
 

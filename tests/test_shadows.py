@@ -14,7 +14,7 @@ from engine.character.procedural import WalkerSpec, make_walker
 from engine.city.heightmap import Heightmap, points_in_polygon, rasterise_footprints
 from engine.city.model import City
 from engine.city.procedural import make_city
-from engine.city.shadow_height import (agreement, render_shadow_heights,
+from engine.city.shadow_height import (ShadowHeightMap, agreement, render_shadow_heights,
                                        shadow_top_of_prisms, sweep_shadow_heights)
 from engine.impostor.baker import BakeParams, bake
 from engine.impostor.layouts import LatLongLayout
@@ -151,6 +151,25 @@ def test_a_city_with_no_buildings_has_no_shadow():
     assert (sweep_shadow_heights(hm, SUNSET).heights == 0).all()
     assert (render_shadow_heights(empty, hm, SUNSET).heights == 0).all()
     assert (shadow_top_of_prisms([], [], np.zeros((3, 2)), SUNSET) == 0).all()
+
+
+def test_a_shadow_height_map_off_the_heightmaps_grid_never_reaches_the_kernel():
+    c = City([rect(0, 0, 4, 4)], [6.0], [-10, -10, 10, 10])
+    world = World(seed=0, capacity=4)
+    navigation = NavigationPlugin(city=c, cell=0.5)
+    world.add_plugin(navigation)
+    world.insert(Sunlight(direction=SUNSET))
+    world.add_plugin(ShadowPlugin(ShadowSettings(mode="thesis")))
+    navigation.spawn(world, 4)
+    world.finalize()
+    world.insert(ShadowHeightMap(np.zeros((3, 3), np.float32), -10.0, -10.0, 0.5, SUNSET))  # a user's, too small
+    with pytest.raises(InvalidValueError, match="not on the Heightmap's grid"):
+        world.step(0.0)
+    world.close()
+    with pytest.raises(InvalidValueError):
+        ShadowHeightMap(np.array([[0.0, np.nan]]), 0.0, 0.0, 0.5, SUNSET)
+    with pytest.raises(InvalidValueError):
+        ShadowHeightMap(np.zeros((2, 2)), 0.0, 0.0, 0.0, SUNSET)
 
 
 def test_non_finite_heights_and_directions_are_refused():

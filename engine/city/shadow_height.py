@@ -71,6 +71,19 @@ class ShadowHeightMap:
     cell: float
     sun: np.ndarray
 
+    def __post_init__(self) -> None:
+        self.heights = np.ascontiguousarray(self.heights, dtype=np.float32)
+        self.sun = np.asarray(self.sun, np.float64).reshape(3)
+        if self.heights.ndim != 2 or min(self.heights.shape) < 1 or not np.isfinite(self.heights).all():
+            raise InvalidValueError(f"shadow heights must be a finite non-empty (nz, nx) array, got "
+                                    f"{self.heights.shape}")
+        if not (math.isfinite(self.cell) and self.cell > 0):
+            raise InvalidValueError(f"shadow height map cell must be > 0 m, got {self.cell}")
+
+    def matches(self, hm: Heightmap) -> bool:
+        """Whether this map lies on ``hm``'s grid (the coverage kernel reads both at the same indices)."""
+        return self.shape == hm.shape and (self.x0, self.z0, self.cell) == (hm.x0, hm.z0, hm.cell)
+
     @property
     def shape(self) -> tuple[int, int]:
         return self.heights.shape

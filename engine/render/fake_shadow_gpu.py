@@ -39,8 +39,10 @@ class FakeShadowGPU:
 
     def __init__(self, ctx: moderngl.Context, crowd: CrowdGPU, layout: InstanceLayout, hooks: ShaderHooks) -> None:
         self.ctx, self.crowd, self.layout, self.hooks = ctx, crowd, layout, hooks
-        self.rows: dict[str, np.ndarray] = {}
-        self.records = np.zeros(0, np.int32)
+        self.rows: dict[str, np.ndarray] = {}  # this frame's rows: a slice of ``instances``
+        self.instances: dict[str, np.ndarray] = {}  # per view, (agent capacity, lanes), kept between frames
+        self.records = np.zeros(0, np.int32)  # per agent: its sun-view record
+        self.levels = np.zeros(0, np.int32)
         self.capacity = 0
         self.buffer: moderngl.Buffer | None = None
         self.vao: moderngl.VertexArray | None = None

@@ -56,8 +56,8 @@ class FakeShadowSelect(System):
     phase = Phase.VISIBILITY
     after = (GatherInstances,)
     reads = ("position", "heading", "anim_phase", "palette", SHADOW.name)
-    needs = (CrowdTemplate, InstanceLayout, Sunlight, FakeShadowGPU, ShadowSettings)
-    needs_mut = (Views,)
+    needs = (CrowdTemplate, InstanceLayout, Sunlight, ShadowSettings, Views)
+    needs_mut = (FakeShadowGPU,)
 
     def run(self, dt: float) -> None:
         world, agents = self.world, self.world.agents
@@ -68,6 +68,8 @@ class FakeShadowSelect(System):
             return
         if gpu.records.size < agents.capacity:
             gpu.records = np.zeros(agents.capacity, np.int32)
+            gpu.levels = np.zeros(agents.capacity, np.int32)  # fake shadows read level 0
+        picked = {SELECTION_SAMPLE: gpu.records[: agents.count], SELECTION_LOD: gpu.levels[: agents.count]}
         line = agents["shadow"][:, 1]
         for view in world.resource(Views):
             if not view.draws(FakeShadowPass.label()):
@@ -76,10 +78,11 @@ class FakeShadowSelect(System):
             drawn = np.concatenate([d.impostor_rows[: d.n_impostors], d.polygon_rows[: d.n_polygons]])
             rows, records = sun_records(world, drawn[line[drawn] < FEET_LIT], sun)
             gpu.records[rows] = records
-            out = layout.empty(len(rows))
-            layout.gather(agents, rows, {SELECTION_SAMPLE: gpu.records[: agents.count],
-                                         SELECTION_LOD: np.zeros(agents.count, np.int32)}, d.eye, out)
-            gpu.rows[view.name] = out
+            out = gpu.instances.get(view.name)
+            if out is None or out.shape != (agents.capacity, layout.floats):
+                out = gpu.instances[view.name] = layout.empty(agents.capacity)
+            layout.gather(agents, rows, picked, d.eye, out)
+            gpu.rows[view.name] = out[: len(rows)]
 
 
 class FakeShadowPass(RenderPass):

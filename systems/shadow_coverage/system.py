@@ -86,5 +86,9 @@ class ShadowCoverage(System):
             out[:] = (1.0, self.body + 1.0, 0.0, 0.0)
             return
         tops, hm = world.resource(ShadowHeightMap), world.resource(Heightmap)
+        if not tops.matches(hm):  # the kernel indexes both with one grid: a mismatch must never reach it
+            raise InvalidValueError(f"the ShadowHeightMap ({tops.shape}, corner {tops.x0}, {tops.z0}, cell "
+                                    f"{tops.cell}) is not on the Heightmap's grid ({hm.shape}, corner {hm.x0}, "
+                                    f"{hm.z0}, cell {hm.cell})")
         shadow_coverage(agents["position"], tops.heights, hm.heights, hm.x0, hm.z0, hm.cell, HEIGHT_TOLERANCE,
                         self.body, SPAN, out)
