@@ -19,8 +19,9 @@
    engine.city.shadow_height.agreement).
 3. Cascades: the shadow-map texel size per cascade in the orbit and the
    street view of the first crowd (m per texel across the sun's view, and
-   on the street: divided by sin(elevation)), for the default 2 x 2048^2 and
-   for 1 and 3 cascades.
+   on the street: divided by sin(elevation)), and the texels a side each
+   uses (no finer than the camera's pixels there), for the default
+   2 x 2048^2 and for 1 and 3 cascades.
 4. Error, against independent truths:
    - city on crowd: agents spawned over the city, their coverage (the
      shipped ShadowCoverage on the CPU-swept map) against rays from points
@@ -149,9 +150,10 @@ def cascade_texels(report: Report, world) -> list[dict]:
             fits = fit_cascades(main_view(world).camera, sun, receivers, float(receivers[1, 1]), size, count,
                                 ShadowSettings().split_lambda)
             for k, (camera, split) in enumerate(fits):
-                texel = 0.0 if camera is None else 2 * camera.half_height / size
+                texel = 0.0 if camera is None else 2 * camera.half_height / camera.height
                 rows.append(report.add(table="cascades", view=view, cascades=count, map_texels=size, cascade=k,
-                                       up_to_m=split, texel_m=texel, street_texel_m=texel / elevation,
+                                       up_to_m=split, texels_used=0 if camera is None else camera.height,
+                                       texel_m=texel, street_texel_m=texel / elevation,
                                        covers_m=0.0 if camera is None else 2 * camera.half_height))
     return rows
 
@@ -268,8 +270,8 @@ def main(argv: list[str] | None = None) -> int:
     print("\n2. shadow height map build against resolution (median of 5 after a warm-up)")
     report.print(build_rows, ["builder", "cells", "threads", "build_ms", "agreement_frac", "mean_difference_m"])
     print("\n3. shadow-map cascades: texel size (m across the sun's view; on the street: / sin(elevation))")
-    report.print(cascade_rows, ["view", "cascades", "map_texels", "cascade", "up_to_m", "texel_m", "street_texel_m",
-                                "covers_m"])
+    report.print(cascade_rows, ["view", "cascades", "map_texels", "cascade", "up_to_m", "texels_used", "texel_m",
+                                "street_texel_m", "covers_m"])
     print("\n4. error: the buildings' shadow on the crowd against rays on the exact prisms")
     report.print(coverage_rows, ["sun", "cell_m", "agents", "coverage_error", "misclassified_frac", "shadow_line_cm",
                                  "partial_frac"])

@@ -103,6 +103,8 @@ class ShadowViews(System):
             view = views[sun_view_name(k)]
             if camera is not None:
                 view.camera = camera
+            if camera is not None:  # the corner of the map it uses
+                cascade.target.width = cascade.target.height = camera.height
             view.target = cascade.target if camera is not None else None  # off: neither selected for nor drawn
 
 

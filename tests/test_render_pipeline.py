@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -232,7 +233,9 @@ def test_a_shader_compile_error_names_the_file_and_line(template):
         world.step(0.0)
     world.close()
     ctx = main_view(world).target.ctx
-    with pytest.raises(ShaderError, match=r"impostor\.vert:20: error: no function with name 'forward_instance'"):
+    source = (Path(__file__).resolve().parent.parent / "engine/render/shaders/impostor.vert").read_text()
+    line = next(k for k, text in enumerate(source.splitlines(), 1) if "forward_instance();" in text)
+    with pytest.raises(ShaderError, match=rf"impostor\.vert:{line}: error: no function with name 'forward_instance'"):
         build_program(ctx, "impostor", "impostor.vert", "impostor.frag", {"instance_inputs": "",
                                                                           "instance_varyings": "",
                                                                           "layout_blend": ""})

@@ -15,6 +15,10 @@ every frame:
   centre snapped to whole texels (no shimmering as the camera moves), and
   reaches back towards the sun to the top of the city, so every caster in
   front of the box is in the map;
+- a cascade draws into as many texels of its map as its slice needs, no
+  finer than the camera's pixels at the slice's nearest receiver (in steps
+  of 64, at most ``map_size``): far slices and high views fill far fewer
+  texels, which on a software rasteriser is most of a cascade's cost;
 - a cascade whose slice holds no receiver is switched off.
 
 :meth:`ShadowGPU.light` wraps the view's light (Sunlight or the lighting
@@ -168,7 +172,9 @@ def fit_cascades(camera: Camera, sun: np.ndarray, receivers: np.ndarray | None, 
                             for z in (cut_lo[2], cut_hi[2])])
         u, v, w = corners @ right, corners @ up, corners @ forward
         half = 0.5 * max(u.max() - u.min(), v.max() - v.min()) * 1.02 + 0.5
-        texel = 2.0 * half / size
+        nearest = max(float(cuts[k]), float(((corners - camera.eye) @ forward_c).min()))
+        texels = used_texels(2.0 * half, pixel_footprint(camera, nearest), size)
+        texel = 2.0 * half / texels
         uc = math.floor(0.5 * (u.max() + u.min()) / texel) * texel  # whole texels: a stable map
         vc = math.floor(0.5 * (v.max() + v.min()) / texel) * texel
         climb = max(caster_top - cut_lo[1], 0.0) + 1.0
@@ -177,9 +183,23 @@ def fit_cascades(camera: Camera, sun: np.ndarray, receivers: np.ndarray | None, 
         start = float(w.min()) - back
         eye = uc * right + vc * up + start * forward
         last = k == count - 1  # the farthest receivers sit on the last split: it must not cut them off
-        out.append((OrthoCamera(eye=eye, target=eye + forward, up=up, half_height=half, width=size, height=size,
+        out.append((OrthoCamera(eye=eye, target=eye + forward, up=up, half_height=half, width=texels, height=texels,
                                 near=0.0, far=float(w.max()) - start + 1.0), math.inf if last else float(cuts[k + 1])))
     return out
+
+
+def pixel_footprint(camera: Camera, depth: float) -> float:
+    """Metres one of the camera's pixels spans at view depth ``depth``."""
+    if camera.orthographic:
+        return 2.0 * camera.half_height / camera.height
+    return 2.0 * max(depth, 1e-3) * math.tan(camera.fovy / 2.0) / camera.height
+
+
+def used_texels(extent: float, footprint: float, size: int) -> int:
+    """Texels a side a cascade of ``extent`` m uses: no finer than the camera's pixels there (``footprint`` m at
+    the slice's nearest receiver), at most ``size``, in steps of 64 (at least 64)."""
+    wanted = math.ceil(extent / max(footprint, 1e-6) / 64.0) * 64
+    return int(min(size, max(64, wanted)))
 
 
 class ShadowGPU:
@@ -188,6 +208,7 @@ class ShadowGPU:
     def __init__(self, ctx: moderngl.Context, settings: ShadowSettings) -> None:
         self.ctx, self.settings = ctx, settings
         self.heights: moderngl.Texture | None = None
+        self.size = settings.map_size
         self.height_map: ShadowHeightMap | None = None
         self.cascades: list[Cascade] = []
         if settings.shadow_maps:
@@ -225,11 +246,14 @@ class ShadowGPU:
         self.heights, self.cascades = None, []
 
 
-def cascade_matrix(cascade_camera: OrthoCamera, eye: np.ndarray) -> np.ndarray:
-    """(4, 4) from points relative to ``eye`` to the cascade's [0, 1]^3 (float64; the translation taken first)."""
+def cascade_matrix(cascade_camera: OrthoCamera, eye: np.ndarray, size: int) -> np.ndarray:
+    """(4, 4) from points relative to ``eye`` to the cascade's texture coordinates and depth (float64; the
+    translation taken first): x and y within [0, used / size], the corner of the ``size`` texture its
+    ``used`` x ``used`` texels (the camera's image size) were drawn into; depth within [0, 1]."""
     translate = np.eye(4)
     translate[:3, 3] = np.asarray(eye, np.float64) - cascade_camera.eye
-    return NDC_TO_TEXTURE @ cascade_camera.view_proj_rel() @ translate
+    corner = np.diag([cascade_camera.width / size, cascade_camera.height / size, 1.0, 1.0])
+    return corner @ NDC_TO_TEXTURE @ cascade_camera.view_proj_rel() @ translate
 
 
 @dataclass
@@ -259,17 +283,20 @@ class ShadowLight:
         matrices = np.zeros((MAX_CASCADES, 4, 4), np.float32)
         split = np.full(MAX_CASCADES, -1.0, np.float32)  # inf for the last: float32 keeps it
         offset, bias = np.zeros(MAX_CASCADES, np.float32), np.zeros(MAX_CASCADES, np.float32)
+        extent = np.zeros(MAX_CASCADES, np.float32)
         for k, c in enumerate(gpu.cascades):
             if c.camera is None:
                 continue
-            matrices[k] = cascade_matrix(c.camera, eye).T  # column-major for GL
+            matrices[k] = cascade_matrix(c.camera, eye, gpu.size).T  # column-major for GL
+            extent[k] = c.camera.height / gpu.size
             split[k], offset[k] = c.split, 1.5 * c.texel
             bias[k] = DEPTH_BIAS_M / (c.camera.far - c.camera.near)
             self._bind(program, f"sun_shadow{k}", c.texture)
         set_uniforms(program, {"shadow_map_on": True, "shadow_cascades": len(gpu.cascades),
                                "shadow_view_forward": tuple(float(v) for v in self.camera.direction())})
         for name, values in (("sun_shadow_matrix", matrices), ("sun_shadow_split", split),
-                             ("sun_shadow_offset", offset), ("sun_shadow_bias", bias)):
+                             ("sun_shadow_offset", offset), ("sun_shadow_bias", bias),
+                             ("sun_shadow_extent", extent)):
             if name in program:
                 program[name].write(values.tobytes())
 

@@ -1,5 +1,7 @@
 // Shared helpers of the crowd programs.
+vec3 turn_by(vec3 p, vec2 cs) {  // rotation about +Y by the angle whose (cos, sin) is cs
+    return vec3(cs.x * p.x + cs.y * p.z, p.y, -cs.y * p.x + cs.x * p.z);
+}
 vec3 turn(vec3 p, float h) {  // rotation about +Y by h: +Z goes to (sin h, 0, cos h)
-    float c = cos(h), s = sin(h);
-    return vec3(c * p.x + s * p.z, p.y, -s * p.x + c * p.z);
+    return turn_by(p, vec2(cos(h), sin(h)));
 }

@@ -19,6 +19,8 @@ in vec3 v_uvz;
 flat in ivec4 v_blend_records;
 flat in vec4 v_blend_weights;
 in vec3 v_position;
+flat in vec2 v_turn;
+flat in vec3 v_plane_normal;
 out vec4 colour;
 #include "lighting.glsl"
 #include "crowd_light.glsl"
@@ -39,7 +41,7 @@ vec4 normal_at(vec3 p) {
 }
 vec3 surface_at(float towards_eye) {
     // the camera-relative point this fragment shows: the quad point moved along the plane normal by the baked depth
-    return v_position + turn(texelFetch(samples, ivec2(5, i_sample), 0).xyz, i_heading) * towards_eye;
+    return v_position + v_plane_normal * towards_eye;
 }
 vec4 sample_colour(int record, vec2 uv, out float towards_eye) {
     // lit colour of one record at uv (alpha 0 where the record shows nothing), from the instance's level
@@ -56,7 +58,7 @@ vec4 sample_colour(int record, vec2 uv, out float towards_eye) {
     vec3 n = baked.xyz * 2.0 - 1.0;
     if (extra.x > 0.5) n.x = -n.x;
     vec3 to_eye = orthographic ? -view_forward : normalize(-v_position);
-    vec3 normal = turn(n, i_heading);
+    vec3 normal = turn_by(n, v_turn);
     Light l = agent_light();
     l.sun_visible = agent_sun_visible(surface_at(towards_eye), normal);  // at the baked depth, not on the quad
     vec3 lit = shade_with(base, normal, to_eye, l);
@@ -65,7 +67,7 @@ vec4 sample_colour(int record, vec2 uv, out float towards_eye) {
 }
 vec2 uv_on(int record) {
     // where the eye ray through this fragment meets the record's quad, as uv (outside the quad: -1)
-    return quad_uv(record, i_lod, i_position, i_heading, orthographic ? v_position : vec3(0.0),
+    return quad_uv(record, i_lod, i_position, v_turn, orthographic ? v_position : vec3(0.0),
                    orthographic ? view_forward : v_position);  // camera-relative: a perspective eye is at 0
 }
 void main() {

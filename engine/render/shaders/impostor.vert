@@ -12,6 +12,8 @@ out vec3 v_uvz;             // (u z, v z, z), z the corner's depth from the bake
 flat out ivec4 v_blend_records;
 flat out vec4 v_blend_weights;
 out vec3 v_position;
+flat out vec2 v_turn;       // (cos, sin) of the heading, once per instance
+flat out vec3 v_plane_normal;  // the quad's normal (the bake eye's direction), turned
 #include "common.glsl"
 #include "impostor_common.glsl"
 #generated layout_blend
@@ -32,7 +34,9 @@ void main() {
     vec4 rect = rect_of(record, i_lod);
     float z = texelFetch(samples, ivec2(7, record), 0)[corner];
     v_uvz = vec3(vec2(corner == 1 || corner == 2 ? rect.z : rect.x, corner >= 2 ? rect.w : rect.y) * z, z);
-    v_position = in_position + turn(local, in_heading);
+    v_turn = vec2(cos(in_heading), sin(in_heading));
+    v_plane_normal = turn_by(texelFetch(samples, ivec2(5, record), 0).xyz, v_turn);
+    v_position = in_position + turn_by(local, v_turn);
     gl_Position = view_proj * vec4(v_position, 1.0);
 #hook vertex_end
 }

@@ -8,12 +8,13 @@ vec4 rect_of(int record, int level) {
 float page_of(int record, int level) {
     return level == 0 ? texelFetch(samples, ivec2(5, record), 0).w : texelFetch(samples, ivec2(7 + 2 * level, record), 0).x;
 }
-vec2 quad_uv(int record, int level, vec3 feet, float heading, vec3 origin, vec3 ray) {
-    // where the ray origin + t ray meets the quad of ``record`` standing at ``feet`` turned by ``heading``, as uv
+vec2 quad_uv(int record, int level, vec3 feet, vec2 heading_cs, vec3 origin, vec3 ray) {
+    // where the ray origin + t ray meets the quad of ``record`` standing at ``feet`` turned by the heading whose
+    // (cos, sin) is ``heading_cs`` (taken once per instance in the vertex shader, not per fragment), as uv
     // of texture level ``level`` (projective: the depth of the bake eye is affine on the quad); outside: -1
-    vec3 c0 = feet + turn(texelFetch(samples, ivec2(0, record), 0).xyz, heading);
-    vec3 e1 = turn(texelFetch(samples, ivec2(1, record), 0).xyz, heading) + feet - c0;
-    vec3 e3 = turn(texelFetch(samples, ivec2(3, record), 0).xyz, heading) + feet - c0;
+    vec3 c0 = feet + turn_by(texelFetch(samples, ivec2(0, record), 0).xyz, heading_cs);
+    vec3 e1 = turn_by(texelFetch(samples, ivec2(1, record), 0).xyz, heading_cs) + feet - c0;
+    vec3 e3 = turn_by(texelFetch(samples, ivec2(3, record), 0).xyz, heading_cs) + feet - c0;
     vec3 normal = cross(e1, e3);
     float denom = dot(ray, normal);
     if (abs(denom) < 1e-12) return vec2(-1.0);

@@ -10,10 +10,11 @@ uniform float eye_height;          // the eye's y, m (the map holds absolute hei
 uniform bool shadow_map_on;
 uniform int shadow_cascades;
 uniform sampler2DShadow sun_shadow0, sun_shadow1, sun_shadow2;
-uniform mat4 sun_shadow_matrix[MAX_CASCADES];  // camera-relative point -> the cascade's [0, 1]^3
+uniform mat4 sun_shadow_matrix[MAX_CASCADES];  // camera-relative point -> the cascade's texture (x, y), depth
 uniform float sun_shadow_split[MAX_CASCADES];  // view depth, m, up to which each cascade is used
 uniform float sun_shadow_offset[MAX_CASCADES]; // normal offset, m (1.5 texels)
 uniform float sun_shadow_bias[MAX_CASCADES];   // depth bias in the map's units
+uniform float sun_shadow_extent[MAX_CASCADES]; // the used corner of each map: [0, extent]^2 of its texture
 uniform vec3 shadow_view_forward;              // the drawing camera's direction
 float shadow_top_at(vec2 xz) {
     vec2 uv = (xz - shadow_rect.xy) * shadow_rect.zw;
@@ -39,7 +40,7 @@ float shadow_map_visibility(vec3 p, vec3 n) {
     for (int k = 0; k < MAX_CASCADES; ++k) {
         if (k >= shadow_cascades || depth > sun_shadow_split[k]) continue;
         vec3 s = (sun_shadow_matrix[k] * vec4(p + normalize(n) * sun_shadow_offset[k], 1.0)).xyz;
-        if (any(lessThan(s, vec3(0.0))) || any(greaterThan(s, vec3(1.0)))) return 1.0;
+        if (any(lessThan(s, vec3(0.0))) || any(greaterThan(s, vec3(vec2(sun_shadow_extent[k]), 1.0)))) return 1.0;
         s.z -= sun_shadow_bias[k];
         if (k == 0) return pcf(sun_shadow0, s);
         if (k == 1) return pcf(sun_shadow1, s);
