@@ -412,6 +412,15 @@ def test_cascades_cover_the_receivers_in_front_of_the_camera_and_switch_off_with
     assert all(c is None for c, _ in fit_cascades(camera, SUNSET, None, 30.0, 2048, 2, 0.8))
     overhead = fit_cascades(camera, [0.0, 1.0, 0.0], receivers, 30.0, 512, 1, 0.5)[0][0]
     assert overhead is not None and np.isfinite(overhead.view_proj_rel()).all()  # the view straight down
+    # a cascade uses only the texels the camera's pixels need there (times sin(elevation): the stretch on the ground)
+    far_view = OrthoCamera(eye=np.array([0.0, 300.0, 0.0]), target=np.zeros(3), up=np.array([0.0, 0.0, -1.0]),
+                           half_height=100.0, width=400, height=400, near=1.0, far=600.0)  # 0.5 m pixels
+    box = np.array([[-100.0, 0.0, -100.0], [100.0, 2.0, 100.0]])
+    straight_down = fit_cascades(far_view, [0.0, 1.0, 0.0], box, 2.0, 2048, 1, 0.8)[0][0]
+    low = fit_cascades(far_view, SUNSET, box, 2.0, 2048, 1, 0.8)[0][0]
+    assert straight_down.height == 448  # 205 m of view at 0.5 m texels, in steps of 64
+    assert 2 * low.half_height / low.height <= 0.5 * SUNSET[1] + 1e-9 or low.height == 2048
+    assert low.height > straight_down.height
     cuts = splits(0.3, 300.0, 3, 0.8)
     assert cuts[0] == pytest.approx(0.3) and cuts[-1] == pytest.approx(300.0)
 

@@ -15,9 +15,10 @@ every frame:
   centre snapped to whole texels (no shimmering as the camera moves), and
   reaches back towards the sun to the top of the city, so every caster in
   front of the box is in the map;
-- a cascade draws into as many texels of its map as its slice needs, no
-  finer than the camera's pixels at the slice's nearest receiver (in steps
-  of 64, at most ``map_size``): far slices and high views fill far fewer
+- a cascade draws into as many texels of its map as its slice needs: a
+  texel on the ground, stretched by 1 / sin(elevation) along the sun, no
+  larger than the camera's pixel at the slice's nearest receiver (in steps
+  of 64, at most ``map_size``): far slices and high views fill fewer
   texels, which on a software rasteriser is most of a cascade's cost;
 - a cascade whose slice holds no receiver is switched off.
 
@@ -173,7 +174,8 @@ def fit_cascades(camera: Camera, sun: np.ndarray, receivers: np.ndarray | None, 
         u, v, w = corners @ right, corners @ up, corners @ forward
         half = 0.5 * max(u.max() - u.min(), v.max() - v.min()) * 1.02 + 0.5
         nearest = max(float(cuts[k]), float(((corners - camera.eye) @ forward_c).min()))
-        texels = used_texels(2.0 * half, pixel_footprint(camera, nearest), size)
+        # a texel lies on the ground stretched 1 / sin(elevation) along the sun: finer by that much
+        texels = used_texels(2.0 * half, pixel_footprint(camera, nearest) * max(-forward[1], 0.1), size)
         texel = 2.0 * half / texels
         uc = math.floor(0.5 * (u.max() + u.min()) / texel) * texel  # whole texels: a stable map
         vc = math.floor(0.5 * (v.max() + v.min()) / texel) * texel
@@ -196,7 +198,7 @@ def pixel_footprint(camera: Camera, depth: float) -> float:
 
 
 def used_texels(extent: float, footprint: float, size: int) -> int:
-    """Texels a side a cascade of ``extent`` m uses: no finer than the camera's pixels there (``footprint`` m at
+    """Texels a side a cascade of ``extent`` m uses: texels of ``footprint`` m (what the camera's pixel needs at
     the slice's nearest receiver), at most ``size``, in steps of 64 (at least 64)."""
     wanted = math.ceil(extent / max(footprint, 1e-6) / 64.0) * 64
     return int(min(size, max(64, wanted)))
