@@ -23,8 +23,9 @@
    uses (no finer than the camera's pixels there), for the default
    2 x 2048^2 and for 1 and 3 cascades.
 4. Error, against independent truths:
-   - city on crowd: agents spawned over the city, their coverage (the
-     shipped ShadowCoverage on the CPU-swept map) against rays from points
+   - city on crowd: agents spawned over the city and walked for 10 s, their
+     coverage (the shipped ShadowCoverage, on the CPU-swept map and on the
+     GPU-built one, exact at cell centres) against rays from points
      every 5 cm up each agent's axis on the exact prisms
      (engine.city.shadow_height.coverage_of_prisms): ``coverage_error``
      (mean absolute covered fraction), ``misclassified_frac`` (uncovered /
@@ -163,9 +164,10 @@ def coverage_errors(report: Report, cells: tuple[float, ...], n: int, size: floa
     city = make_city(seed=0, size=size)
     for sun_name, sun in (("17:30 (az 281, el 22)", solar_direction(17.5)),
                           ("az 225, el 45", direction_from_angles(225.0, 45.0))):
-        for cell in cells:
-            rows.append(report.add(table="coverage error", sun=sun_name, cell_m=cell, agents=n,
-                                   **coverage_accuracy(city, sun, n, cell)))
+        for builder in ("cpu", "gpu"):
+            for cell in cells:
+                rows.append(report.add(table="coverage error", sun=sun_name, builder=builder, cell_m=cell, agents=n,
+                                       **coverage_accuracy(city, sun, n, cell, builder=builder)))
     return rows
 
 
@@ -273,8 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     report.print(cascade_rows, ["view", "cascades", "map_texels", "cascade", "up_to_m", "texels_used", "texel_m",
                                 "street_texel_m", "covers_m"])
     print("\n4. error: the buildings' shadow on the crowd against rays on the exact prisms")
-    report.print(coverage_rows, ["sun", "cell_m", "agents", "coverage_error", "misclassified_frac", "shadow_line_cm",
-                                 "partial_frac"])
+    report.print(coverage_rows, ["sun", "builder", "cell_m", "agents", "coverage_error", "misclassified_frac",
+                                 "shadow_line_cm", "partial_frac"])
     print("\n   shadows on the ground against the exact prisms' shadows (IoU of shadowed ground pixels), and the "
           "crowd's shadows with impostor casters against polygon casters")
     report.print(ground_rows, ["case", "mode", "pixel_m", "ground_iou"])

@@ -18,10 +18,11 @@ from systems.shadows import ShadowPlugin
 
 
 def coverage_accuracy(city: City, sun: np.ndarray, agents: int, cell: float = 0.5, seed: int = 1,
-                      body: float = 1.75, steps: int = 300) -> dict[str, float]:
+                      body: float = 1.75, steps: int = 300, builder: str = "cpu") -> dict[str, float]:
     """``coverage_error`` (mean |covered fraction - truth|), ``misclassified_frac`` (uncovered / partial / full),
     ``shadow_line_cm`` (mean over the truly partial agents), ``partial_frac`` and ``partial_agents``, for
-    ``agents`` spawned by the navigation plugin on a heightmap of ``cell`` m (thesis mode, the CPU sweep),
+    ``agents`` spawned by the navigation plugin on a heightmap of ``cell`` m (thesis mode; ``builder``: the
+    height map's CPU sweep or GPU shadow volumes),
     after ``steps`` steps of 1/30 s (the default 10 s: the crowd has left its uniform spawn for the streets and
     the walls, where shadow edges are)."""
     world = World(seed=seed, capacity=max(agents, 1))
@@ -29,7 +30,7 @@ def coverage_accuracy(city: City, sun: np.ndarray, agents: int, cell: float = 0.
         navigation = NavigationPlugin(city=city, cell=cell)
         world.add_plugin(navigation)
         world.insert(Sunlight(direction=sun))
-        world.add_plugin(ShadowPlugin(ShadowSettings(mode="thesis")))
+        world.add_plugin(ShadowPlugin(ShadowSettings(mode="thesis"), builder=builder))
         navigation.spawn(world, agents)
         world.finalize()
         for _ in range(steps):
