@@ -29,14 +29,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import (engine_overhead, frame, impostor_bake, lighting, navigation, popping,  # noqa: E402
-                        shadows, step_undo, texture_groups)
+from benchmarks import (culling, engine_overhead, frame, impostor_bake, lighting, navigation,  # noqa: E402
+                        popping, shadows, step_undo, texture_groups)
 from benchmarks.protocol import arguments, commit, machine  # noqa: E402
 from engine.atomic import atomic_write  # noqa: E402
 
 BENCHMARKS = (("engine_overhead", engine_overhead), ("impostor_bake", impostor_bake), ("frame", frame),
               ("popping", popping), ("texture_groups", texture_groups), ("navigation", navigation),
-              ("step_undo", step_undo), ("lighting", lighting), ("shadows", shadows))
+              ("step_undo", step_undo), ("lighting", lighting), ("shadows", shadows), ("culling", culling))
 
 
 def run_all(out: Path, quick: bool, only: list[str] | None = None) -> dict[str, dict]:
@@ -175,6 +175,24 @@ def plots(results: dict[str, dict], out: Path) -> list[str]:
         axes[1].set(xlabel="heightmap cells", ylabel="build ms", title="Shadow height map build")
         axes[1].legend(fontsize=7)
         made.append(save(fig, out / "shadows.png", plt))
+    speed = [r for r in results["culling"]["rows"] if r.get("table") == "speed"] if "culling" in results else []
+    if speed:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+        groups = list(dict.fromkeys((r["agents"], r["view"]) for r in speed))
+        methods = list(dict.fromkeys(r["method"] for r in speed))
+        width = 0.8 / len(methods)
+        for k, method in enumerate(methods):
+            mine = {(r["agents"], r["view"]): r for r in speed if r["method"] == method}
+            x = np.arange(len(groups)) + k * width
+            axes[0].bar(x, [100 * mine[g]["culled_frac"] for g in groups], width, label=method)
+            axes[1].bar(x, [mine[g]["speedup"] for g in groups], width, label=method)
+        for ax in axes:
+            ax.set_xticks(np.arange(len(groups)) + width * (len(methods) - 1) / 2)
+            ax.set_xticklabels([f"{v}\n{n // 1000}k" for n, v in groups], fontsize=6)
+            ax.legend(fontsize=7)
+        axes[0].set(ylabel="% of the agents in the frustum culled (0 false culls)", title="Occlusion culled")
+        axes[1].set(ylabel="VISIBILITY + DRAW speed-up over frustum only", title="What culling saves")
+        made.append(save(fig, out / "culling.png", plt))
     if (out / "popping.png").exists():
         made.append("popping.png")
     return made

@@ -39,7 +39,8 @@ def main(argv: list[str] | None = None) -> int:
                                city_up=args.city_up, plugins=list(args.plugin), keyframes=args.keyframes,
                                mirror=args.mirror, polygon_lods=args.polygon_lods, activation=args.activation,
                                scene=args.scene, lamps=args.lamps, shadows=args.shadows, sun=args.sun,
-                               sun_time=args.sun_time, latitude=args.latitude, date=args.date)
+                               sun_time=args.sun_time, latitude=args.latitude, date=args.date,
+                               culling=args.culling)
         if not args.headless:
             from game.window import display_available, run_window
 

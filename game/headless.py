@@ -17,6 +17,7 @@ from engine.render.lights import PointLights
 from engine.render.shadow_gpu import ShadowSettings
 from engine.world import World
 from game.camera_paths import CameraGuide, place
+from systems.culling import CullingSettings
 from systems.lighting import LIGHTING_SYSTEMS
 from systems.shadow_coverage import classes
 from systems.shadows import SHADOW_SYSTEMS
@@ -53,7 +54,8 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
             lighting_ms = sum(world.timings.get(name, 0.0) for name in LIGHTING_SYSTEMS)
             records.append({"frame": k, "frame_ms": frame_ms, "systems_ms": dict(world.timings),
                             "lighting_ms": lighting_ms, **shadow_metrics(world),
-                            "impostors": draw.n_impostors, "polygons": draw.n_polygons, "culled": draw.culled})
+                            "impostors": draw.n_impostors, "polygons": draw.n_polygons, "culled": draw.culled,
+                            **culling_metrics(draw)})
     except Exception as exc:
         error = exc
     finally:
@@ -70,6 +72,9 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
         "lighting_ms": float(np.mean([r["lighting_ms"] for r in records])) if records else 0.0,
         "shadows": world.resource(ShadowSettings).mode if world.has(ShadowSettings) else "none",
         "shadows_ms": float(np.mean([r["shadows_ms"] for r in records])) if records else 0.0,
+        "culling": world.resource(CullingSettings).method if world.has(CullingSettings) else "none",
+        **{f"mean_{k}": float(np.mean([r[k] for r in records])) if records else 0.0
+           for k in ("frustum_culled", "occluded", "drawn", "culling_ms")},
         "video": str(out / "frames.mp4") if writer is not None else None,
         "crowd": crowd(),
         "per_frame": records,
@@ -91,6 +96,12 @@ def open_video(path: Path):
         return imageio.get_writer(path, fps=30, codec="libx264", quality=7)
     except Exception:  # no imageio, or no ffmpeg backend: the PNG frames are still written
         return None
+
+
+def culling_metrics(draw) -> dict:
+    """This frame's culling counts of the main view and the culler's ms."""
+    return {"frustum_culled": draw.frustum_culled, "occluded": draw.occluded,
+            "drawn": draw.n_impostors + draw.n_polygons, "culling_ms": draw.culling_ms}
 
 
 def shadow_metrics(world) -> dict:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from engine.errors import InvalidValueError
-from game.camera_paths import PATHS
+from game.camera_paths import PATH_NAMES
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,8 @@ OPTIONS: tuple[Option, ...] = (
     Option("plugin", list, [], "add a user plugin, module:Name (repeatable)"),
     Option("width", int, 1024, "image width, pixels", minimum=1),
     Option("height", int, 768, "image height, pixels", minimum=1),
-    Option("path", str, "orbit", "headless camera path", choices=tuple(PATHS)),
+    Option("path", str, "orbit", "headless camera path (street: a walk along the streets at eye height)",
+           choices=PATH_NAMES),
     Option("activation", float, 12.0, "polygon/impostor switch distance, m", minimum=0.0),
     Option("keyframes", int, None, "keyframes kept in the impostor bake (default all)", minimum=1),
     Option("polygon_lods", bool, False, "near agents from a 4-level polygon LOD chain (100/25/9/4% of the "
@@ -101,6 +102,8 @@ OPTIONS: tuple[Option, ...] = (
     Option("sun_time", str, None, "day: the sun at this local solar time, HH:MM (with --latitude and --date)"),
     Option("latitude", float, 48.85, "latitude for --sun-time, degrees"),
     Option("date", str, "06-21", "date for --sun-time, MM-DD"),
+    Option("culling", str, "2.5d", "occlusion culling of the crowd: none (frustum only); 2.5d (the thesis' kd-tree "
+           "and occlusion horizon); hiz (the buildings' depth pyramid)", choices=("none", "2.5d", "hiz")),
     Option("out", str, "out/demo", "headless output folder"),
 )
 

@@ -37,6 +37,7 @@ from game.night import NIGHT_SKY, NIGHT_SUN, light_the_night
 from systems.lighting import LightingPlugin
 from systems.locomotion import Gait
 from systems.navigation import NavigationPlugin
+from systems.culling import CullingPlugin, CullingSettings
 from systems.rendering import RenderPlugin
 from systems.shadows import ShadowPlugin
 
@@ -69,6 +70,7 @@ class SceneOptions:
     sun_time: str | None = None  # day: "HH:MM" local solar time, at latitude and date
     latitude: float = DEFAULT_LATITUDE
     date: str = DEFAULT_DATE
+    culling: str = "2.5d"  # none | 2.5d | hiz (systems/culling)
 
     def sun_direction(self) -> np.ndarray | None:
         """The day sun's direction asked for (None: the default sun); a clear error for both or bad values."""
@@ -153,6 +155,7 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
     if options.ambient_map or lamps:
         world.add_plugin(LightingPlugin(lights=lights, ambient_map=options.ambient_map, lamps=lamps))
     world.add_plugin(ShadowPlugin(ShadowSettings(mode=options.shadows)))
+    world.add_plugin(CullingPlugin(CullingSettings(method=options.culling)))
     if model.cycle_length > 0:
         world.insert(Gait(model.cycle_length))
     for spec in options.plugins:

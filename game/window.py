@@ -4,7 +4,8 @@ The keys are declared once in :mod:`game.keys` (H prints them); this
 module binds each action name to what it does. Orbit camera: drag with the
 left button to turn, scroll to zoom; fly camera: W A S D to move, Q E
 down/up, drag to look, Shift to run. The title shows fps, agents, visible
-impostors and polygons, and the slowest systems.
+impostors and polygons, the culling counts (frustum culled, occluded,
+drawn) and the culler's ms, and the slowest systems.
 """
 
 from __future__ import annotations
@@ -168,6 +169,8 @@ def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Pa
             slowest = sorted(world.timings.items(), key=lambda kv: -kv[1])[:3]
             glfw.set_window_title(window, f"Throng | {fps:.1f} fps | {world.agents.count} agents | "
                                   f"{draw.n_impostors} impostors {draw.n_polygons} polygons | "
+                                  f"frustum culled {draw.frustum_culled} occluded {draw.occluded} "
+                                  f"drawn {draw.n_impostors + draw.n_polygons} culling {draw.culling_ms:.1f}ms | "
                                   + " ".join(f"{k} {v:.1f}ms" for k, v in slowest))
     world.close()
     glfw.terminate()

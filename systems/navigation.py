@@ -57,7 +57,7 @@ class NavigationPlugin:
         world.declare(SPEED, RADIUS, GOAL, STEP, MOVED, ANIM_PHASE)
         source = self.heightmap
         if source == "auto":
-            source = "cpu" if city.footprints and city.mesh_data is None else "gpu"
+            source = "cpu" if city.footprints and not city.loaded_mesh else "gpu"
         if source not in ("cpu", "gpu"):
             raise InvalidValueError(f"heightmap must be 'auto', 'cpu' or 'gpu', got {self.heightmap!r}")
         hm = rasterise_footprints(city, self.cell) if source == "cpu" else render_heightmap(city, self.cell)

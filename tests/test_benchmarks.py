@@ -63,7 +63,8 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
                "lighting": {"overhead_frac", "gather_ms", "build_ms", "mean_abs_error", "psnr_db",
                             "most_lights_in_a_tile"},
                "shadows": {"overhead_frac", "build_ms", "texel_m", "coverage_error", "misclassified_frac",
-                           "shadow_line_cm", "ground_iou", "crowd_shadow_iou"}}
+                           "shadow_line_cm", "ground_iou", "crowd_shadow_iou"},
+               "culling": {"false_culls", "speedup", "culled_frac", "hidden_frac", "culling_ms", "frame_speedup"}}
     for name, wanted in columns.items():
         document = json.loads((out / f"{name}.json").read_text())
         assert document["command"].startswith(f"python -m benchmarks.{name} --json")

@@ -277,8 +277,9 @@ def test_selection_kernels_match_the_numpy_reference(layout, ortho):
     kind, choice = np.zeros(n, np.int8), np.zeros(n, np.int32)
     local, far, view = np.zeros((n, 3), np.float32), np.zeros(n, np.int8), np.zeros(n, np.int32)
     level = np.zeros(n, np.int32)
+    hidden = (rng.random(n) < 0.2).astype(np.uint8)  # the culler's flags: occluded where inside the frustum
     kernels.classify(position, heading, phase, eye, towards, planes, 0.9, 1.0, 45.0, lod, keyframes, kind, choice,
-                     local, far, 0.01, 3.0, 3, level, np.array([100.0, 900.0]), 0.0)
+                     local, far, 0.01, 3.0, 3, level, np.array([100.0, 900.0]), 0.0, hidden)
     layout.encode_far(local, far, kind == kernels.IMPOSTOR, view)
     starts = np.zeros(2, np.int64), np.zeros(keyframes + 1, np.int64)
     imp_rows, poly_rows = np.zeros(n, np.int32), np.zeros(n, np.int32)
@@ -287,9 +288,10 @@ def test_selection_kernels_match_the_numpy_reference(layout, ortho):
     m_imp, m_poly = kernels.group(kind, choice, view, layout.count, record_page_pages, 1, keyframes, imp_rows,
                                   poly_rows, *starts, level)
     ref_kind, ref_choice = reference_select(position, heading, phase, eye, towards, planes, 0.9, 1.0, 45.0, lod,
-                                            layout, keyframes, record_page_pages)
+                                            layout, keyframes, record_page_pages, hidden)
     assert np.array_equal(kind, ref_kind)
-    shown = kind != kernels.CULLED
+    assert (kind == kernels.OCCLUDED).sum() > 0
+    shown = (kind != kernels.CULLED) & (kind != kernels.OCCLUDED)
     assert np.array_equal(choice[shown], ref_choice[shown])
     assert m_imp == (kind == kernels.IMPOSTOR).sum() and m_poly == (kind == kernels.POLYGON).sum() > 0
     assert set(imp_rows[:m_imp]) == set(np.flatnonzero(kind == kernels.IMPOSTOR))
@@ -445,7 +447,8 @@ def test_the_thesis_group_rule_follows_the_elevation_ring():
     out = [np.zeros(n, np.int8), np.zeros(n, np.int32), np.zeros((n, 3), np.float32), np.zeros(n, np.int8)]
     kernels.classify(position, np.zeros(n, np.float32), np.zeros(n, np.float32), eye, np.zeros(3),
                      no_culling, 0.9, 1.0, 0.0, RenderSettings().lod_d2(layout.lod_levels), 2, out[0], out[1], out[2], out[3],
-                     0.0, 0.0, 0, np.zeros(n, np.int32), np.zeros(0), layout.elevation_ring_step())
+                     0.0, 0.0, 0, np.zeros(n, np.int32), np.zeros(0), layout.elevation_ring_step(),
+                     np.zeros(0, np.uint8))
     assert out[3].tolist() == [3, 2, 1, 1, 0, 0], "ring 0: group 0 only; 1: 0-1; 2-3: 0-2; higher: all"
     assert OctahedralLayout(8).elevation_ring_step() == 0.0, "a layout without rings has no such rule"
 

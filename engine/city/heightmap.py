@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import moderngl
 import numba as nb
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from engine.camera import gl_bytes
 from engine.city.model import City
@@ -315,3 +316,17 @@ def nearest_walkable(hm: Heightmap, walkable: np.ndarray, x: np.ndarray, z: np.n
     out[bad, 0] = hm.x0 + (target % nx + 0.5) * hm.cell
     out[bad, 1] = hm.z0 + (target // nx + 0.5) * hm.cell
     return out
+
+
+def clearance(hm: Heightmap, below: float = 0.4) -> np.ndarray:
+    """Metres (nz, nx) float64 from each cell centre to the nearest cell higher than ``below`` (the distance
+    between centres less half a cell, so a lower bound to that cell's edge; 0 on such cells).
+
+    Cells off the map count as open. Camera paths and probes use it to keep
+    an eye out of walls (scipy's exact Euclidean distance transform).
+    """
+    heights = np.where(np.isfinite(hm.heights), hm.heights, np.inf)
+    open_cells = heights <= below
+    if open_cells.all():
+        return np.full(hm.shape, np.inf)
+    return np.maximum(distance_transform_edt(open_cells) - 0.5, 0.0) * hm.cell

@@ -78,6 +78,7 @@ class City:
         x0, z0, x1, z1 = self.bounds
         if not (np.isfinite(self.bounds).all() and x1 > x0 and z1 > z0):
             raise InvalidValueError(f"{self.name}: bounds {self.bounds.tolist()} must be finite with max > min")
+        self.loaded_mesh = self.mesh_data is not None  # False: mesh() extrudes the footprints (and caches it)
 
     @property
     def size(self) -> tuple[float, float]:

@@ -30,7 +30,9 @@ class DrawList:
     by keyframe (``page_starts`` (pages + 1,), ``frame_starts`` (keyframes + 1,));
     impostors, polygons : their instance rows (InstanceLayout lanes), filled by GatherInstances;
     kind, choice : per agent (n,) int8 CULLED/IMPOSTOR/POLYGON and int32 record or keyframe;
-    lod : per agent (n,) int32 texture level of an impostor (0: full resolution).
+    lod : per agent (n,) int32 texture level of an impostor (0: full resolution);
+    hidden : per agent (n,) uint8, 1 where the culling system found the agent occluded (empty: no occlusion
+    culling in this view); frustum_culled, occluded : this frame's counts (culled = every agent not drawn).
     """
 
     impostor_rows: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
@@ -46,6 +48,10 @@ class DrawList:
     n_impostors: int = 0
     n_polygons: int = 0
     culled: int = 0
+    hidden: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
+    frustum_culled: int = 0
+    occluded: int = 0
+    culling_ms: float = 0.0
 
 
 class RenderTarget:

@@ -3,7 +3,8 @@
 An :class:`InstanceAttribute` names one per-instance value: its GLSL name,
 its source (an agent column, or what the selection picked per agent:
 ``selection.sample``, the impostor record or polygon keyframe, and
-``selection.lod``, the impostor's texture level), its component count and type. The
+``selection.lod``, the impostor's texture level, and ``selection.row``, the
+agent's live row), its component count and type. The
 :class:`InstanceLayout` generates from the list:
 
 - the numpy row (``floats`` 4-byte lanes per instance; int attributes are
@@ -35,6 +36,7 @@ from engine.errors import InvalidValueError
 
 SELECTION_SAMPLE = "selection.sample"
 SELECTION_LOD = "selection.lod"
+SELECTION_ROW = "selection.row"
 _GLSL = {("f", 1): "float", ("f", 2): "vec2", ("f", 3): "vec3", ("f", 4): "vec4",
          ("i", 1): "int", ("i", 2): "ivec2", ("i", 3): "ivec3", ("i", 4): "ivec4"}
 

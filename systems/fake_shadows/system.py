@@ -2,7 +2,8 @@
 
 FakeShadowSelect (VISIBILITY, after the instance gather) takes, in every
 view that draws the FakeShadowPass, the agents drawn there (impostors and
-polygons) whose feet are in sunlight (ShadowCoverage's line below 2 cm over
+polygons) and those the occlusion culler hid (a shadow can fall where its
+caster cannot be seen) whose feet are in sunlight (ShadowCoverage's line below 2 cm over
 the feet), picks for each the impostor record of its keyframe seen from the
 sun (the view layout's encoder on the sun's direction in the agent's
 frame: the same rule as the selection for an eye), and gathers their
@@ -28,6 +29,7 @@ from engine.render.shadow_gpu import ShadowSettings
 from engine.system import Phase, System
 from systems.fake_shadows.kernels import sun_in_agent_frame
 from systems.impostor_select import GatherInstances
+from systems.impostor_select.kernels import OCCLUDED
 from systems.render_passes import CityPass, RenderPass
 
 FEET_LIT = 0.02  # m: agents whose shadow line is below this over the feet cast a fake shadow
@@ -75,7 +77,10 @@ class FakeShadowSelect(System):
             if not view.draws(FakeShadowPass.label()):
                 continue
             d = view.draw
-            drawn = np.concatenate([d.impostor_rows[: d.n_impostors], d.polygon_rows[: d.n_polygons]])
+            # occlusion-culled agents too: an agent hidden behind a wall may cast its shadow into the street
+            hidden = (np.flatnonzero(d.kind[: agents.count] == OCCLUDED).astype(np.int32) if d.occluded
+                      else np.zeros(0, np.int32))
+            drawn = np.concatenate([d.impostor_rows[: d.n_impostors], d.polygon_rows[: d.n_polygons], hidden])
             rows, records = sun_records(world, drawn[line[drawn] < FEET_LIT], sun)
             gpu.records[rows] = records
             out = gpu.instances.get(view.name)

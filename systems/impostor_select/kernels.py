@@ -12,11 +12,13 @@ import numba as nb
 import numpy as np
 
 CULLED, IMPOSTOR, POLYGON = -1, 0, 1
+OCCLUDED = -2  # inside the frustum, hidden behind the city (the culling system's flag)
 
 
 @nb.njit(cache=True, parallel=True)
 def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, radius, activation, lod_d2,
-             keyframes, kind, choice, local, far, texel_ratio, ortho_ratio, max_level, level, mesh_d2, ring_step):
+             keyframes, kind, choice, local, far, texel_ratio, ortho_ratio, max_level, level, mesh_d2, ring_step,
+             hidden):
     """Per agent: frustum cull, then polygon or impostor, keyframe, and the eye direction in the agent frame.
 
     position (n, 3) float32, heading, anim_phase (n,) float32; eye (3,)
@@ -37,7 +39,9 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
     between elevation rings) the azimuth groups follow the thesis' rule
     instead of distance: an agent seen from elevation ring 0 uses group 0
     only, ring 1 groups 0-1, rings 2-3 groups 0-2, higher rings all (``far``
-    3, 2, 1, 0, capped by the layout's levels).
+    3, 2, 1, 0, capped by the layout's levels). ``hidden`` (n,) uint8 (or
+    empty: none) flags agents the culling system found occluded: inside the
+    frustum they become OCCLUDED.
     """
     ortho = ortho_towards[0] != 0.0 or ortho_towards[1] != 0.0 or ortho_towards[2] != 0.0
     for r in nb.prange(position.shape[0]):
@@ -51,6 +55,9 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
                 break
         if not visible:
             kind[r] = CULLED
+            continue
+        if r < hidden.shape[0] and hidden[r] != 0:
+            kind[r] = OCCLUDED
             continue
         phase = np.float64(anim_phase[r])
         if not (phase >= 0.0 and phase < 1.0):  # NaN or out of range: keyframe 0, never int() of NaN

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from systems.impostor_select.kernels import CULLED, IMPOSTOR, POLYGON
+from systems.impostor_select.kernels import CULLED, IMPOSTOR, OCCLUDED, POLYGON
 
 
 def texture_level(d2, ortho, texel_ratio, ortho_ratio, max_level):
@@ -16,8 +16,9 @@ def texture_level(d2, ortho, texel_ratio, ortho_ratio, max_level):
 
 
 def select(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, radius, activation, lod_d2, layout,
-           keyframes, record_page):
-    """(kind (n,) int8, choice (n,) int32: record or keyframe) as classify + encode_far + group give them."""
+           keyframes, record_page, hidden=None):
+    """(kind (n,) int8, choice (n,) int32: record or keyframe) as classify + encode_far + group give them;
+    ``hidden`` (n,) bool: agents the culler flagged (OCCLUDED where inside the frustum)."""
     rel = position.astype(np.float64) - eye
     rel[:, 1] += centre_y
     visible = ((rel @ planes[:, :3].T + planes[:, 3]) >= -radius).all(axis=1)
@@ -36,6 +37,8 @@ def select(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, 
         view[sel] = layout.encode(local[sel], lod=layout.lod_of_far(level))
     record = frame * layout.count + view
     kind = np.where(near, POLYGON, np.where(record_page[record] < 0, CULLED, IMPOSTOR)).astype(np.int8)
+    if hidden is not None:
+        kind[visible & np.asarray(hidden, bool)] = OCCLUDED
     kind[~visible] = CULLED
     choice = np.where(near, frame, record).astype(np.int32)
     return kind, choice

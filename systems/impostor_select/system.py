@@ -19,9 +19,9 @@ import numpy as np
 
 from engine.render.crowd import CrowdTemplate, RenderSettings
 from engine.render.frame import View, Views
-from engine.render.instances import SELECTION_LOD, SELECTION_SAMPLE, InstanceLayout
+from engine.render.instances import SELECTION_LOD, SELECTION_ROW, SELECTION_SAMPLE, InstanceLayout
 from engine.system import Phase, System
-from systems.impostor_select.kernels import IMPOSTOR, classify, group
+from systems.impostor_select.kernels import CULLED, IMPOSTOR, OCCLUDED, classify, group
 
 
 class ImpostorSelect(System):
@@ -71,7 +71,9 @@ class ImpostorSelect(System):
                  camera.frustum_planes_rel(), centre_y, radius, activation, settings.lod_d2(layout.lod_levels),
                  db.keyframes, kind, choice, local, far, texel_ratio, ortho_ratio,
                  settings.texture_levels, out.lod[:n], settings.mesh_d2(len(template.meshes)),
-                 layout.elevation_ring_step() if settings.group_rule == "elevation" else 0.0)
+                 layout.elevation_ring_step() if settings.group_rule == "elevation" else 0.0,
+                 out.hidden[:n] if out.hidden.size >= n else out.hidden[:0])
+        out.frustum_culled = int(np.count_nonzero(kind == CULLED))  # before group() culls empty records
         layout.encode_far(local, far, kind == IMPOSTOR, samples)
         pages = len(db.albedo_pages)
         out.page_starts = np.zeros(pages + 1, np.int64)
@@ -80,6 +82,7 @@ class ImpostorSelect(System):
                               out.polygon_rows, out.page_starts, out.frame_starts, out.lod[:n])
         out.eye, out.n_impostors, out.n_polygons = eye, int(m_imp), int(m_poly)
         out.culled = int(n - m_imp - m_poly)
+        out.occluded = int(np.count_nonzero(kind == OCCLUDED))
 
 
 def texel_ratios(db, camera, height_px: int) -> tuple[float, float]:
@@ -106,12 +109,18 @@ class GatherInstances(System):
     needs = (InstanceLayout,)
     needs_mut = (Views,)
 
+    def setup(self, world) -> None:
+        self._rows = np.zeros(0, np.int32)
+
     def run(self, dt: float) -> None:
         agents, layout = self.world.agents, self.world.resource(InstanceLayout)
+        if self._rows.size < agents.count:
+            self._rows = np.arange(agents.capacity, dtype=np.int32)
         for view in self.world.resource(Views):
             draw = view.draw
             if draw.impostors.shape != (agents.capacity, layout.floats):
                 draw.impostors, draw.polygons = layout.empty(agents.capacity), layout.empty(agents.capacity)
-            picked = {SELECTION_SAMPLE: draw.choice[: agents.count], SELECTION_LOD: draw.lod[: agents.count]}
+            picked = {SELECTION_SAMPLE: draw.choice[: agents.count], SELECTION_LOD: draw.lod[: agents.count],
+                      SELECTION_ROW: self._rows[: agents.count]}
             layout.gather(agents, draw.impostor_rows[: draw.n_impostors], picked, draw.eye, draw.impostors)
             layout.gather(agents, draw.polygon_rows[: draw.n_polygons], picked, draw.eye, draw.polygons)
