@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 import shapely
-import trimesh
 
 from engine.city.heightmap import clearance, rasterise_footprints, render_heightmap
 from engine.city.model import City, load_city
@@ -16,6 +15,7 @@ from engine.city.occluders import MIN_OCCLUDER, build_occluder_tree
 from engine.city.procedural import make_city
 from engine.errors import InvalidValueError
 from engine.render.view import Camera
+from engine.world import World
 from game.camera_paths import CameraGuide, StreetWalk, path_point
 from systems.culling import CullingPlugin, CullingSettings, CullingStats
 from systems.culling import kernels
@@ -27,7 +27,6 @@ from systems.culling.system import Horizon
 from systems.impostor_select.kernels import OCCLUDED
 from systems.navigation import NavigationPlugin
 from systems.rendering import RenderPlugin, main_view
-from engine.world import World
 
 RADIUS, TOP = 1.9, 2.8  # the default walker's cylinder grown by one radius (reach 1), as the system uses it
 
@@ -131,6 +130,32 @@ def test_bad_tree_and_settings_input_is_refused():
 
 
 # -- the horizon against brute force ---------------------------------------------------------------------
+def test_occluder_claims_hold_for_every_ray_of_the_bin():
+    """The (slope, from distance) an occluder claims for an azimuth range, against many exact rays: the distance
+    bounds every ray's entry (roof above the eye) or exit (below), and the slope is within every ray's."""
+    rng = np.random.default_rng(7)
+    checked = 0
+    for _ in range(400):
+        x0, z0 = rng.uniform(-40, 40, 2)
+        x1, z1 = x0 + rng.uniform(0.5, 20), z0 + rng.uniform(0.5, 20)
+        if x0 <= 0 <= x1 and z0 <= 0 <= z1:
+            continue
+        lo, hi = kernels.rect_span(x0, z0, x1, z1)
+        a = rng.uniform(lo, hi)
+        b = min(hi, a + rng.uniform(1e-4, 0.3))
+        h, ey = rng.uniform(1, 30), rng.choice([1.7, 15.0, 40.0])
+        s, d = kernels.occluder_value(x0, z0, x1, z1, h, ey, a, b)
+        if s == -np.inf:
+            continue
+        for theta in np.linspace(a, b, 64):
+            enter, leave = kernels.entry_exit(x0, z0, x1, z1, theta)
+            where = enter if h >= ey else leave  # the point on the ray giving the highest slope over the prism
+            assert d >= where - 1e-9, (x0, z0, x1, z1, h, ey, a, b)
+            assert s <= (h - ey) / where + 1e-12
+        checked += 1
+    assert checked > 300
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_the_horizon_never_hides_an_agent_brute_force_sees_and_hides_most_it_cannot(seed):
     rng = np.random.default_rng(seed)

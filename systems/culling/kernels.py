@@ -12,11 +12,16 @@ bin covered by two occluders that each cover only part of it (two
 buildings touching) is fused through its left and right chains.
 
 The kd-tree is walked front to back (the child on the eye's side first),
-so every occluder in the horizon lies in front of the leaf being tested.
-A node whose box (its tiles dilated by the agents' reach, up to its
-highest agent or geometry) is below the horizon is skipped whole; in a
-visible leaf each agent's disc is tested alone, then the leaf's occluder
-is added. Blocks of 32 bins keep the minimum H and maximum D for quick
+so the occluders arrive nearest first and each bin's claims grow with
+distance; a bin keeps them as a few steps (slope, from distance), a
+Pareto front. A node whose box (its tiles dilated by the agents' reach,
+up to its geometry or the highest agent) is outside the frustum or below
+the horizon is skipped whole, a leaf reached is marked with the frame and
+adds its occluder. Then, in parallel, agents in unmarked leaves are
+hidden and the others' cylinders are tested against the finished
+horizon: a step counts for an agent only from its distance on, so an
+occluder behind the agent never hides it. Blocks of 32 bins keep the
+lowest last-step slope and farthest last-step distance for quick
 queries.
 """
 
@@ -121,8 +126,8 @@ def exit_bounds(x0, z0, x1, z1, a, b):
         lo, hi = (x0, x1) if axis == 0 else (z0, z1)
         for side in range(2):
             v = hi if side == 0 else lo
-            if (side == 0 and lo > 0.0) or (side == 1 and hi < 0.0):
-                continue  # a near line: rays enter there
+            if (side == 0 and hi < 0.0) or (side == 1 and lo > 0.0):
+                continue  # a near line (the rect wholly on its far side): rays enter there
             if v == 0.0:
                 continue  # the eye on that line: rays along it never reach it (the other axis bounds them)
             phi = (0.0 if v > 0.0 else math.pi) + (0.0 if axis == 0 else 0.5 * math.pi)
@@ -159,10 +164,9 @@ def occluder_value(x0, z0, x1, z1, h, ey, a, b):
 
 
 @nb.njit(cache=True)
-def reset_horizon(H, D, chains, block_h, block_d, width):
+def reset_horizon(H, D, steps, chains, block_h, block_d, width):
     """An empty horizon: no bin covered; chains hold no piece (left reach 0, right start ``width``)."""
-    H[:] = -np.inf
-    D[:] = np.inf
+    steps[:] = 0
     block_h[:] = -np.inf
     block_d[:] = np.inf
     for b in range(H.shape[0]):
@@ -170,20 +174,52 @@ def reset_horizon(H, D, chains, block_h, block_d, width):
         chains[b, 3], chains[b, 4], chains[b, 5] = width, np.inf, 0.0  # right: start, slope, from
 
 
+@nb.njit(cache=True)
+def _cover(H, D, steps, b, s, d):
+    """Bin b is hidden up to slope s from distance d on: kept in the bin's steps, a Pareto front sorted by
+    distance with rising slopes (an entry another one beats on both is dropped; when the front is full, its
+    second entry goes: the claim only shrinks)."""
+    n = steps[b]
+    for k in range(n):
+        if D[b, k] <= d and H[b, k] >= s:
+            return
+    m = 0
+    for k in range(n):
+        if not (D[b, k] >= d and H[b, k] <= s):
+            H[b, m], D[b, m] = H[b, k], D[b, k]
+            m += 1
+    if m == H.shape[1]:
+        if m == 1:
+            m = 0
+        else:
+            for k in range(1, m - 1):
+                H[b, k], D[b, k] = H[b, k + 1], D[b, k + 1]
+            m -= 1
+    pos = m
+    while pos > 0 and D[b, pos - 1] > d:
+        H[b, pos], D[b, pos] = H[b, pos - 1], D[b, pos - 1]
+        pos -= 1
+    H[b, pos], D[b, pos] = s, d
+    steps[b] = m + 1
+
+
 @nb.njit(cache=True, inline="always")
-def _cover(H, D, b, s, d):
-    if s > H[b]:
-        H[b] = s
-        D[b] = d
+def _bin_hides(H, D, steps, b, slope, near):
+    """Whether bin b hides slope ``slope`` at distance ``near``: its highest step valid there (slopes rise
+    with distance, so the last one whose distance is within ``near``)."""
+    for k in range(steps[b] - 1, -1, -1):
+        if D[b, k] <= near:
+            return H[b, k] > slope
+    return False
 
 
 @nb.njit(cache=True)
-def _piece(H, D, chains, b, u, v, s, d, width):
+def _piece(H, D, steps, chains, b, u, v, s, d, width):
     """Occluder piece covering offsets [u, v] of bin b with (s, d) (u = 0, v = width: anchored at that edge),
     fused with the bin's chains: a piece anchored at an edge replaces a shorter chain there (coverage first);
     one that only touches a chain extends it with the lower slope and the farther distance."""
     if u <= 0.0 and v >= width:
-        _cover(H, D, b, s, d)
+        _cover(H, D, steps, b, s, d)
         return
     if u <= chains[b, 0] and v > chains[b, 0]:
         if u <= 0.0:
@@ -200,24 +236,25 @@ def _piece(H, D, chains, b, u, v, s, d, width):
             chains[b, 4] = min(chains[b, 4], s)
             chains[b, 5] = max(chains[b, 5], d)
     if chains[b, 0] >= chains[b, 3]:  # the two chains meet: the bin is covered
-        _cover(H, D, b, min(chains[b, 1], chains[b, 4]), max(chains[b, 2], chains[b, 5]))
+        _cover(H, D, steps, b, min(chains[b, 1], chains[b, 4]), max(chains[b, 2], chains[b, 5]))
 
 
 @nb.njit(cache=True)
-def _refresh_blocks(H, D, block_h, block_d, k0, k1):
+def _refresh_blocks(H, D, steps, block_h, block_d, k0, k1):
+    """Per block of bins touched, the lowest last-step slope and the farthest last-step distance."""
     bins = H.shape[0]
     for blk in range((k0 % bins) // BLOCK, (k0 % bins) // BLOCK + (k1 - k0) // BLOCK + 2):
         blk %= block_h.shape[0]
-        lo = blk * BLOCK
         mh, md = np.inf, -np.inf
-        for b in range(lo, lo + BLOCK):
-            mh = min(mh, H[b])
-            md = max(md, D[b])
+        for b in range(blk * BLOCK, blk * BLOCK + BLOCK):
+            last = steps[b] - 1
+            mh = min(mh, H[b, last] if last >= 0 else -np.inf)
+            md = max(md, D[b, last] if last >= 0 else np.inf)
         block_h[blk], block_d[blk] = mh, md
 
 
 @nb.njit(cache=True)
-def add_occluder(H, D, chains, block_h, block_d, x0, z0, x1, z1, h, ey):
+def add_occluder(H, D, steps, chains, block_h, block_d, x0, z0, x1, z1, h, ey):
     """Add the prism of height ``h`` over the eye-relative rect (the eye outside it) to the horizon."""
     bins = H.shape[0]
     width = TWO_PI / bins
@@ -234,13 +271,14 @@ def add_occluder(H, D, chains, block_h, block_d, x0, z0, x1, z1, h, ey):
             continue
         u = 0.0 if lo_a <= lo else a - lo  # exact edge flags: lo + width - lo need not equal width
         v = width if hi_a >= lo + width else b - lo
-        _piece(H, D, chains, k % bins, u, v, s, d, width)
-    _refresh_blocks(H, D, block_h, block_d, k0, k1)
+        _piece(H, D, steps, chains, k % bins, u, v, s, d, width)
+    _refresh_blocks(H, D, steps, block_h, block_d, k0, k1)
 
 
 @nb.njit(cache=True)
-def span_hidden(H, D, block_h, block_d, lo_a, hi_a, slope, near):
-    """Whether every bin over azimuths [lo_a, hi_a] hides slope ``slope`` for points ``near`` m away or more."""
+def span_hidden(H, D, steps, block_h, block_d, lo_a, hi_a, slope, near):
+    """Whether every bin over azimuths [lo_a, hi_a] hides slope ``slope`` for points ``near`` m away or more
+    (a whole block at once where its last steps all do, else bin by bin)."""
     bins = H.shape[0]
     width = TWO_PI / bins
     k0 = int(math.floor((lo_a + math.pi) / width))
@@ -253,28 +291,30 @@ def span_hidden(H, D, block_h, block_d, lo_a, hi_a, slope, near):
         if b % BLOCK == 0 and k + BLOCK - 1 <= k1:
             blk = b // BLOCK
             if not (block_h[blk] > slope and block_d[blk] <= near):
-                return False
+                for q in range(b, b + BLOCK):
+                    if not _bin_hides(H, D, steps, q, slope, near):
+                        return False
             k += BLOCK
             continue
-        if not (H[b] > slope and D[b] <= near):
+        if not _bin_hides(H, D, steps, b, slope, near):
             return False
         k += 1
     return True
 
 
 @nb.njit(cache=True)
-def box_hidden(H, D, block_h, block_d, x0, z0, x1, z1, top, ey):
+def box_hidden(H, D, steps, block_h, block_d, x0, z0, x1, z1, top, ey):
     """Whether the eye-relative box (rect, up to ``top``) is hidden by the horizon."""
     near = rect_distance(x0, z0, x1, z1)
     if near <= 0.0:
         return False
     lo_a, hi_a = rect_span(x0, z0, x1, z1)
     slope = (top - ey) / near if top > ey else (top - ey) / _far_corner(x0, z0, x1, z1)
-    return span_hidden(H, D, block_h, block_d, lo_a, hi_a, slope, near)
+    return span_hidden(H, D, steps, block_h, block_d, lo_a, hi_a, slope, near)
 
 
 @nb.njit(cache=True)
-def disc_hidden(H, D, block_h, block_d, x, z, radius, top, ey):
+def disc_hidden(H, D, steps, block_h, block_d, x, z, radius, top, ey):
     """Whether the eye-relative upright cylinder (disc centre x, z, ``radius``, up to ``top``) is hidden."""
     dist = math.sqrt(x * x + z * z)
     if not (dist > radius * 1.000001):
@@ -283,7 +323,7 @@ def disc_hidden(H, D, block_h, block_d, x, z, radius, top, ey):
     centre = math.atan2(z, x)
     near = dist - radius
     slope = (top - ey) / near if top > ey else (top - ey) / (dist + radius)
-    return span_hidden(H, D, block_h, block_d, centre - half, centre + half, slope, near)
+    return span_hidden(H, D, steps, block_h, block_d, centre - half, centre + half, slope, near)
 
 
 @nb.njit(cache=True)
@@ -300,69 +340,66 @@ def box_outside(planes, x0, y0, z0, x1, y1, z1):
 
 
 @nb.njit(cache=True, parallel=True)
-def assign_leaves(position, centre_y, radius, eye, planes, tiles, x0, z0, tile, leaf_of, hidden):
+def assign_leaves(position, centre_y, radius, eye, planes, tiles, x0, z0, tile, leaf_of, hidden, present):
     """Per agent its leaf (-1: off the tiles, or its sphere outside the frustum's side and near planes) and
-    ``hidden`` 1 for those with a leaf (cleared when a test finds them visible)."""
+    ``hidden`` 1 for those with a leaf (cleared when a test finds them visible); ``present`` (nodes,) uint8,
+    zeroed before, gets 1 for every leaf holding one (threads may write the same 1 at once: harmless)."""
     nz, nx = tiles.shape
     inv = 1.0 / tile
+    p0, p1, p2, p3, p4 = planes[0], planes[1], planes[2], planes[3], planes[4]
     for r in nb.prange(position.shape[0]):
         px, pz = np.float64(position[r, 0]), np.float64(position[r, 2])
-        fx, fz = (px - x0) * inv, (pz - z0) * inv
+        x, y, z = px - eye[0], np.float64(position[r, 1]) + centre_y - eye[1], pz - eye[2]
+        # the side and near planes first (the far one is thousands of metres out): most agents fail here,
+        # before the tile table is read
+        d = min(p0[0] * x + p0[1] * y + p0[2] * z + p0[3], p1[0] * x + p1[1] * y + p1[2] * z + p1[3],
+                p2[0] * x + p2[1] * y + p2[2] * z + p2[3], p3[0] * x + p3[1] * y + p3[2] * z + p3[3],
+                p4[0] * x + p4[1] * y + p4[2] * z + p4[3])
         leaf = -1
-        if fx >= 0.0 and fz >= 0.0 and fx < nx and fz < nz:  # NaN fails every comparison
-            x, y, z = px - eye[0], np.float64(position[r, 1]) + centre_y - eye[1], pz - eye[2]
-            inside = True
-            for p in range(5):  # left, right, bottom, top, near (the far plane is thousands of metres out)
-                if planes[p, 0] * x + planes[p, 1] * y + planes[p, 2] * z + planes[p, 3] < -radius:
-                    inside = False
-            if inside:
+        if d >= -radius:
+            fx, fz = (px - x0) * inv, (pz - z0) * inv
+            if fx >= 0.0 and fz >= 0.0 and fx < nx and fz < nz:  # NaN fails every comparison
                 leaf = tiles[int(fz), int(fx)]
+                present[leaf] = 1
         leaf_of[r] = leaf
         hidden[r] = 1 if leaf >= 0 else 0
 
 
-@nb.njit(cache=True)
-def occlusion_cull(position, top_offset, radius, eye, planes, near_reach, excluded, box, child, height, owner,
-                   node_top, tiles, x0, z0, tile, H, D, chains, block_h, block_d, hidden, leaf_mark, frame, leaf_of,
-                   order, starts, agent_top):
-    """Mark ``hidden`` (n,) uint8 the agents no ray from ``eye`` can reach past the tree's occluders.
+@nb.njit(cache=True, parallel=True)
+def test_agents(position, top_offset, radius, eye, leaf_of, leaf_mark, frame, H, D, steps, block_h, block_d,
+                hidden):
+    """Per agent: off the tiles or outside the frustum, not flagged; in a leaf not reached this frame, hidden;
+    else its cylinder against the finished horizon (its steps say from which distance each slope holds, so
+    an occluder behind the agent never counts)."""
+    for r in nb.prange(position.shape[0]):
+        leaf = leaf_of[r]
+        if leaf < 0:
+            hidden[r] = 0
+        elif leaf_mark[leaf] != frame:
+            hidden[r] = 1
+        else:
+            hidden[r] = 1 if disc_hidden(H, D, steps, block_h, block_d, np.float64(position[r, 0]) - eye[0],
+                                         np.float64(position[r, 2]) - eye[2], radius,
+                                         np.float64(position[r, 1]) + top_offset, eye[1]) else 0
 
-    position : (n, 3) float32 feet; an agent is the upright cylinder of
-    ``radius`` around its feet up to ``top_offset`` above them. eye (3,)
-    float64; ``planes`` (6, 4) the view's frustum, eye-relative: nodes
-    wholly outside it are skipped (their agents are outside it too, and an
-    occluder there crosses no sight line inside it past the near plane).
-    Occluders nearer than ``near_reach`` in plan (the near plane
-    could cut them open) and those of footprints flagged in ``excluded``
-    (the eye is inside them) are left out. Agents off the tiles, or whose
-    sphere (``top_offset - radius`` over the feet) is outside the frustum,
-    are not flagged (the selection culls the latter). ``leaf_mark`` gets ``frame`` for every leaf found visible.
-    Scratch: leaf_of, order (n,) int64; starts (nodes + 1,) int64;
-    agent_top (nodes,) float64. Returns (leaves visited, occluders added).
-    """
-    n = position.shape[0]
+
+@nb.njit(cache=True)
+def propagate(child, present):
+    """A node holds agents if a child does (parents are stored before children)."""
+    for k in range(child.shape[0] - 1, -1, -1):
+        if child[k, 0] >= 0:
+            present[k] = present[child[k, 0]] | present[child[k, 1]]
+
+
+@nb.njit(cache=True)
+def walk_tree(top, radius, eye, planes, near_reach, excluded, box, child, height, owner, node_top, present, x0, z0,
+              tile, H, D, steps, chains, block_h, block_d, leaf_mark, frame):
+    """The front-to-back walk: mark the leaves reached with ``frame`` and add their occluders; a node with
+    neither agents (``present``) nor occluders beneath, or whose box (dilated by ``radius``, up to its
+    geometry or, holding agents, ``top``, the highest agent) is outside the frustum or below the horizon, is
+    skipped whole. Returns (leaves reached, occluders added)."""
     nodes = box.shape[0]
     ex, ey, ez = eye[0], eye[1], eye[2]
-    starts[:] = 0
-    agent_top[:] = -np.inf
-    assign_leaves(position, top_offset - radius, radius, eye, planes, tiles, x0, z0, tile, leaf_of, hidden)
-    for r in range(n):
-        leaf = leaf_of[r]
-        if leaf >= 0:
-            starts[leaf + 1] += 1
-            agent_top[leaf] = max(agent_top[leaf], np.float64(position[r, 1]) + top_offset)
-    for k in range(nodes):
-        starts[k + 1] += starts[k]
-    fill = starts[:-1].copy()
-    for r in range(n):
-        if leaf_of[r] >= 0:
-            order[fill[leaf_of[r]]] = r
-            fill[leaf_of[r]] += 1
-    for k in range(nodes - 1, 0, -1):  # children after parents: propagate the agents' tops upwards
-        if child[k, 0] >= 0:
-            agent_top[k] = max(agent_top[child[k, 0]], agent_top[child[k, 1]])
-    if nodes > 0 and child[0, 0] >= 0:
-        agent_top[0] = max(agent_top[child[0, 0]], agent_top[child[0, 1]])
     stack = np.empty(2 * nodes + 2, np.int64)
     stack[0] = 0
     sp = 1
@@ -370,24 +407,21 @@ def occlusion_cull(position, top_offset, radius, eye, planes, near_reach, exclud
     while sp > 0:
         sp -= 1
         node = stack[sp]
-        top = max(agent_top[node], np.float64(node_top[node]))
-        if top == -np.inf:
-            continue
-        if agent_top[node] == -np.inf and height[node] == 0.0 and child[node, 0] < 0:
-            continue  # a leaf with neither agents nor an occluder
+        if present[node] == 0 and node_top[node] <= 0.0:
+            continue  # nothing to find and nothing that occludes
+        node_high = max(top if present[node] else -np.inf, np.float64(node_top[node]))
         bx0 = x0 + box[node, 2] * tile - ex - radius
         bz0 = z0 + box[node, 0] * tile - ez - radius
         bx1 = x0 + box[node, 3] * tile - ex + radius
         bz1 = z0 + box[node, 1] * tile - ez + radius
-        if box_outside(planes, bx0, -ey, bz0, bx1, top - ey, bz1):
+        if box_outside(planes, bx0, -ey - 2.0 * radius, bz0, bx1, node_high - ey, bz1):  # spheres reach below 0
             continue
-        if box_hidden(H, D, block_h, block_d, bx0, bz0, bx1, bz1, top, ey):
+        if box_hidden(H, D, steps, block_h, block_d, bx0, bz0, bx1, bz1, node_high, ey):
             continue
         a, b = child[node, 0], child[node, 1]
         if a >= 0:
             # front to back: the child holding the eye's side of the split first
-            split_x = box[a, 3] != box[node, 3]
-            if split_x:
+            if box[a, 3] != box[node, 3]:
                 near_first = ex < x0 + box[a, 3] * tile
             else:
                 near_first = ez < z0 + box[a, 1] * tile
@@ -399,17 +433,44 @@ def occlusion_cull(position, top_offset, radius, eye, planes, near_reach, exclud
             continue
         visited += 1
         leaf_mark[node] = frame
-        for q in range(starts[node], starts[node + 1]):
-            r = order[q]
-            if not disc_hidden(H, D, block_h, block_d, np.float64(position[r, 0]) - ex,
-                               np.float64(position[r, 2]) - ez, radius,
-                               np.float64(position[r, 1]) + top_offset, ey):
-                hidden[r] = 0
         if height[node] > 0.0 and not ((owner[node, 0] >= 0 and excluded[owner[node, 0]])
                                        or (owner[node, 1] >= 0 and excluded[owner[node, 1]])):
-            rx0, rz0 = bx0 + radius, bz0 + radius
-            rx1, rz1 = bx1 - radius, bz1 - radius
+            rx0, rz0 = x0 + box[node, 2] * tile - ex, z0 + box[node, 0] * tile - ez
+            rx1, rz1 = x0 + box[node, 3] * tile - ex, z0 + box[node, 1] * tile - ez
             if rect_distance(rx0, rz0, rx1, rz1) > near_reach:
-                add_occluder(H, D, chains, block_h, block_d, rx0, rz0, rx1, rz1, np.float64(height[node]), ey)
+                add_occluder(H, D, steps, chains, block_h, block_d, rx0, rz0, rx1, rz1, np.float64(height[node]),
+                             ey)
                 added += 1
     return visited, added
+
+
+def occlusion_cull(position, top_offset, radius, eye, planes, near_reach, excluded, tree, horizon, hidden, leaf_mark,
+                   frame, leaf_of, present):
+    """Mark ``hidden`` (n,) uint8 the agents no ray from ``eye`` can reach past the tree's occluders.
+
+    position : (n, 3) float32 feet; an agent is the upright cylinder of
+    ``radius`` around its feet up to ``top_offset`` above them. eye (3,)
+    float64; ``planes`` (6, 4) the view's frustum, eye-relative: nodes
+    wholly outside it are skipped (their agents are outside it too, and an
+    occluder there crosses no sight line inside it past the near plane).
+    Occluders nearer than ``near_reach`` in plan (the near plane could cut
+    them open) and those of footprints flagged in ``excluded`` (the eye is
+    inside them) are left out. Agents off the tiles, or whose sphere
+    (``top_offset - radius`` over the feet) is outside the frustum, are not
+    flagged (the selection culls the latter). ``horizon`` is (H, D, steps,
+    chains, block_h, block_d); ``leaf_mark`` gets ``frame`` for every leaf
+    reached; scratch ``leaf_of`` (n,) int32, ``present`` (nodes,) uint8.
+    Returns (leaves reached, occluders added).
+    """
+    H, D, steps, chains, block_h, block_d = horizon
+    t = tree
+    reset_horizon(H, D, steps, chains, block_h, block_d, TWO_PI / H.shape[0])
+    present[:] = 0
+    assign_leaves(position, top_offset - radius, radius, eye, planes, t.tiles, t.x0, t.z0, t.tile, leaf_of, hidden,
+                  present)
+    propagate(t.child, present)
+    top = float(position[:, 1].max()) + top_offset if len(position) else -np.inf
+    result = walk_tree(top, radius, eye, planes, near_reach, excluded, t.box, t.child, t.height, t.owner, t.top,
+                       present, t.x0, t.z0, t.tile, H, D, steps, chains, block_h, block_d, leaf_mark, frame)
+    test_agents(position, top_offset, radius, eye, leaf_of, leaf_mark, frame, H, D, steps, block_h, block_d, hidden)
+    return result

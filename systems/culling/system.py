@@ -51,6 +51,7 @@ from systems.culling.hiz import HiZ
 from systems.impostor_select import ImpostorSelect
 
 METHODS = ("none", "2.5d", "hiz")
+STEPS = 8  # claims kept per horizon bin
 
 
 @dataclass
@@ -92,16 +93,15 @@ def near_reach(camera) -> float:
 
 
 class Horizon:
-    """Scratch of the 2.5D culler, sized once per tree and bin count and grown with the crowd."""
+    """Scratch of the 2.5D culler (the horizon's bins, the leaves' marks), sized once per tree and bin count and
+    grown with the crowd; ``steps``: the claims each bin keeps (kernels.py)."""
 
-    def __init__(self, tree: OccluderTree, bins: int) -> None:
+    def __init__(self, tree: OccluderTree, bins: int, steps: int = STEPS) -> None:
         self.tree, self.bins = tree, bins
-        self.H, self.D = np.zeros(bins), np.zeros(bins)
-        self.chains = np.zeros((bins, 6))
-        self.block_h, self.block_d = np.zeros(bins // kernels.BLOCK), np.zeros(bins // kernels.BLOCK)
+        self.arrays = (np.zeros((bins, steps)), np.zeros((bins, steps)), np.zeros(bins, np.int64),
+                       np.zeros((bins, 6)), np.zeros(bins // kernels.BLOCK), np.zeros(bins // kernels.BLOCK))
         self.leaf_mark = np.full(tree.nodes, -1, np.int64)
-        self.starts, self.agent_top = np.zeros(tree.nodes + 1, np.int64), np.zeros(tree.nodes)
-        self.leaf_of, self.order = np.zeros(0, np.int32), np.zeros(0, np.int32)
+        self.leaf_of, self.present = np.zeros(0, np.int32), np.zeros(tree.nodes, np.uint8)
         self.excluded = np.zeros(max(len(tree.footprints), 1), np.bool_)
         self.frame = 0
 
@@ -109,18 +109,14 @@ class Horizon:
              hidden: np.ndarray) -> tuple[int, int]:
         n = len(position)
         if self.leaf_of.size < n:
-            self.leaf_of, self.order = np.zeros(2 * n, np.int32), np.zeros(2 * n, np.int32)
+            self.leaf_of = np.zeros(2 * n, np.int32)
         self.excluded[:] = False
         self.excluded[excluded] = True
         self.frame += 1
-        kernels.reset_horizon(self.H, self.D, self.chains, self.block_h, self.block_d, 2 * math.pi / self.bins)
-        t = self.tree
         return kernels.occlusion_cull(position, float(top_offset), float(radius),
                                       np.asarray(camera.eye, np.float64), camera.frustum_planes_rel(),
-                                      near_reach(camera), self.excluded, t.box, t.child, t.height, t.owner, t.top, t.tiles,
-                                      t.x0, t.z0, t.tile, self.H, self.D, self.chains, self.block_h, self.block_d,
-                                      hidden, self.leaf_mark, self.frame, self.leaf_of[:n], self.order[:n],
-                                      self.starts, self.agent_top)
+                                      near_reach(camera), self.excluded, self.tree, self.arrays, hidden,
+                                      self.leaf_mark, self.frame, self.leaf_of[:n], self.present)
 
 
 class OcclusionCulling(System):
