@@ -102,7 +102,7 @@ def _polygon(ring: np.ndarray) -> shapely.Polygon:
 
 
 def tile_classes(city: City, heightmap: Heightmap | None, tile: float) -> tuple[np.ndarray, ...]:
-    """Per tile (nz, nx): solid height float32, owner int32, top float32 (see the module docstring)."""
+    """Per tile (nz, nx): solid height float32, owners (nz, nx, 2) int32, top float32 (see the module docstring)."""
     if not (math.isfinite(tile) and tile > 0):
         raise InvalidValueError(f"occluder tile must be > 0 m, got {tile}")
     x0, z0, x1, z1 = (float(b) for b in city.bounds)

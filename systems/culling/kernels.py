@@ -4,9 +4,10 @@ Geometry (plan x, z relative to the eye; heights y): a prism of height h
 crossed by a plan ray at distance d hides every point beyond it on that
 ray whose slope ``(y - ey) / dist`` is at most ``(h - ey) / d`` (h above
 the eye: d is where the ray enters the prism; h below: where it leaves,
-over the roof's far edge). The horizon keeps, per azimuth bin, the largest
-such slope that holds for every ray of the bin, and from which distance on
-it holds (``H``, ``D``): the union of the occluders' shadow volumes,
+over the roof's far edge). The horizon keeps, per azimuth bin, claims of
+such slopes that hold for every ray of the bin, each with the distance
+from which on it holds (``H``, ``D``: (bins, steps), ``steps``: how many
+a bin has): the union of the occluders' shadow volumes,
 discretised conservatively (the role of the thesis' shadow-volume BSP). A
 bin covered by two occluders that each cover only part of it (two
 buildings touching) is fused through its left and right chains.

@@ -125,7 +125,7 @@ class OcclusionCulling(System):
     phase = Phase.VISIBILITY
     before = (ImpostorSelect,)
     reads = ("position",)
-    needs = (CrowdTemplate, CullingSettings, OccluderTree)
+    needs = (CrowdTemplate, CullingSettings, OccluderTree, SceneGPU)
     needs_mut = (Views, CullingStats)
 
     def setup(self, world) -> None:
