@@ -1,7 +1,9 @@
 """Occlusion culling: frustum only, the 2.5D kd-tree and horizon, and Hi-Z, per view kind, speed beside error.
 
-For each crowd size (10,000 and 100,000 agents; 2,000 with --quick) in
-the demo's city for that size (or ``--city PATH``):
+For each crowd size (1,000, 10,000 and 100,000 agents; 2,000 with
+--quick) in the demo's city for that size (or ``--city PATH``; 1,000 and
+10,000 share the 240 m city, and in the sparse crowd few agents hide
+behind others, so its ``hidden_frac`` is nearly all the buildings'):
 
 1. Error, against the id-buffer truth (systems/culling/truth.py): two
    worlds with the same seed hold the same crowd (3 s walked); for each of
@@ -26,7 +28,7 @@ the demo's city for that size (or ``--city PATH``):
    city, polygons, impostors) with the agents drawn and how many of them
    as polygons.
 
-    python -m benchmarks.culling [--counts 10000 100000] [--cameras 6] [--city PATH] [--json PATH] [--quick]
+    python -m benchmarks.culling [--counts 1000 10000 100000] [--cameras 6] [--city PATH] [--json PATH] [--quick]
 """
 
 from __future__ import annotations
@@ -149,7 +151,7 @@ def speeds(report: Report, n: int, scene: dict, cameras: dict, size: tuple[int, 
 
 def main(argv: list[str] | None = None) -> int:
     parser = arguments("occlusion culling: frustum only, 2.5D and Hi-Z, per view kind, speed beside false culls")
-    parser.add_argument("--counts", type=int, nargs="+", default=[10_000, 100_000])
+    parser.add_argument("--counts", type=int, nargs="+", default=[1000, 10_000, 100_000])
     parser.add_argument("--cameras", type=int, default=6, help="seeded cameras per view kind")
     parser.add_argument("--city", default=None, help="any loadable city (default: the demo's procedural one)")
     args = parser.parse_args(argv)
