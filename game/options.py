@@ -18,6 +18,7 @@ from pathlib import Path
 
 from engine.errors import InvalidValueError
 from game.camera_paths import PATH_NAMES
+from systems.culling.system import METHODS as CULLING_METHODS
 
 
 @dataclass(frozen=True)
@@ -103,7 +104,7 @@ OPTIONS: tuple[Option, ...] = (
     Option("latitude", float, 48.85, "latitude for --sun-time, degrees"),
     Option("date", str, "06-21", "date for --sun-time, MM-DD"),
     Option("culling", str, "2.5d", "occlusion culling of the crowd: none (frustum only); 2.5d (the thesis' kd-tree "
-           "and occlusion horizon); hiz (the buildings' depth pyramid)", choices=("none", "2.5d", "hiz")),
+           "and occlusion horizon); hiz (the buildings' depth pyramid)", choices=CULLING_METHODS),
     Option("out", str, "out/demo", "headless output folder"),
 )
 
