@@ -24,7 +24,8 @@ behind others, so its ``hidden_frac`` is nearly all the buildings'):
    frame the culler's ms, VISIBILITY + DRAW ms (the selection, the gather
    and the passes: what culling changes) and whole-frame ms, and the
    speed-up of each over frustum only (median and range of the per-round
-   ratios), and the stages beside (selection and gather, fake shadows,
+   ratios; ``culled_frac`` and ``false_culls`` beside them are those of
+   the error worlds at the same cameras), and the stages beside (selection and gather, fake shadows,
    city, polygons, impostors) with the agents drawn and how many of them
    as polygons.
 
@@ -45,7 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.lighting import walk  # noqa: E402
 from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # noqa: E402
-from engine.city.heightmap import Heightmap  # noqa: E402
+from engine.city.heightmap import geometry_heightmap  # noqa: E402
 from engine.city.model import City, load_city  # noqa: E402
 from engine.city.procedural import make_city  # noqa: E402
 from engine.gl import headless_context  # noqa: E402
@@ -54,6 +55,7 @@ from game.scene import SceneOptions, build_scene  # noqa: E402
 from systems.culling import METHODS, CullingSettings  # noqa: E402
 from systems.culling.accuracy import CullingProbe  # noqa: E402
 from systems.culling.probes import KINDS, probe_cameras  # noqa: E402
+from systems.navigation import NavigationPlugin  # noqa: E402
 from systems.rendering import main_view  # noqa: E402
 
 WALK_STEPS = 90
@@ -165,11 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for n in counts:
         city, scene = city_for(n, args.city)
-        probe_world = CullingProbe._world(city, 0, 8, 8, 0, ids=False, settings=CullingSettings(), progress=False)
-        hm = probe_world.resource(Heightmap)
+        hm = geometry_heightmap(city, NavigationPlugin.cell)  # the navigation's own heightmap of this city
         cameras = {kind: probe_cameras(kind, per_kind, hm, city.bounds, seed=100 + k, width=size[0],
                                        height=size[1]) for k, kind in enumerate(KINDS)}
-        probe_world.close()
         by = errors(report, n, city, cameras, size)
         rows += speeds(report, n, scene, cameras, size, args.quick, by)
     print("\nfalse culls against the id buffer, and the share culled (of the agents in the frustum; hidden_frac: "

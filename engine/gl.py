@@ -26,6 +26,21 @@ def headless_context() -> moderngl.Context:
     raise EngineError("no headless OpenGL 3.3 context could be created: " + "; ".join(errors))
 
 
+def buffer_layout(program: moderngl.Program, attributes: list[tuple[str, str]], suffix: str = ""
+                  ) -> tuple[str, list[str]]:
+    """moderngl format and names of one interleaved buffer's ``attributes`` ((format, name), formats of 4-byte
+    lanes such as "3f" or "1i") for ``program``: those it does not use (a shader or a hook may never read
+    them, and the compiler drops them) become padding, so any program can share the buffer."""
+    parts, names = [], []
+    for fmt, name in attributes:
+        if name in program:
+            parts.append(fmt)
+            names.append(name)
+        else:
+            parts.append(f"{4 * int(fmt[:-1])}x")
+    return " ".join(parts) + suffix, names
+
+
 def read_rgba8(fbo: moderngl.Framebuffer, attachment: int = 0) -> np.ndarray:
     """Colour attachment as (h, w, 4) uint8, row 0 at the bottom (GL order)."""
     w, h = fbo.size

@@ -18,7 +18,7 @@ import numpy as np
 
 from components.motion import RADIUS, SPEED
 from components.navigation import ANIM_PHASE, GOAL, MOVED, STEP
-from engine.city.heightmap import Heightmap, nearest_walkable, rasterise_footprints, render_heightmap, walkable_mask
+from engine.city.heightmap import Heightmap, geometry_heightmap, nearest_walkable, walkable_mask
 from engine.city.model import City
 from engine.city.procedural import make_city
 from engine.errors import InvalidValueError
@@ -55,12 +55,7 @@ class NavigationPlugin:
         city = self.city if self.city is not None else make_city(seed=world.seed)
         self.city = city
         world.declare(SPEED, RADIUS, GOAL, STEP, MOVED, ANIM_PHASE)
-        source = self.heightmap
-        if source == "auto":
-            source = "cpu" if city.footprints and not city.loaded_mesh else "gpu"
-        if source not in ("cpu", "gpu"):
-            raise InvalidValueError(f"heightmap must be 'auto', 'cpu' or 'gpu', got {self.heightmap!r}")
-        hm = rasterise_footprints(city, self.cell) if source == "cpu" else render_heightmap(city, self.cell)
+        hm = geometry_heightmap(city, self.cell, self.heightmap)
         walkable = walkable_mask(hm, self.settings.max_step)
         goals_xz = self._pick_goals(world, hm, walkable)
         world.insert(city)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import shapely
 
-from engine.city.heightmap import clearance, rasterise_footprints, render_heightmap
+from engine.city.heightmap import clearance, geometry_heightmap, rasterise_footprints, render_heightmap
 from engine.city.model import City, load_city
 from engine.city.occluders import MIN_OCCLUDER, build_occluder_tree
 from engine.city.procedural import make_city
@@ -161,8 +161,8 @@ def test_the_horizon_never_hides_an_agent_brute_force_sees_and_hides_most_it_can
     rng = np.random.default_rng(seed)
     city = terraced_city()
     tree = build_occluder_tree(city)
-    open_cells = np.argwhere(rasterise_footprints(city).heights == 0)
     hm = rasterise_footprints(city)
+    open_cells = np.argwhere(hm.heights == 0)
     xs, zs = hm.centres()
     picks = open_cells[rng.integers(0, len(open_cells), 80)]
     position = np.stack([xs[picks[:, 1]], np.zeros(len(picks)), zs[picks[:, 0]]], axis=1)
@@ -387,7 +387,7 @@ def test_the_street_walk_stays_in_the_streets_of_every_kind_of_city(tmp_path):
              offsets=np.arange(0, 37, 4), heights=np.full(9, 12.0))
     cases = city_cases(tmp_path) + [("npz", load_city(npz))]
     for name, city in cases:
-        hm = render_heightmap(city, 0.5) if city.loaded_mesh else rasterise_footprints(city, 0.5)
+        hm = geometry_heightmap(city, 0.5)
         room = clearance(hm, 0.4)
         guide = CameraGuide(hm)
         walk = guide.street()

@@ -18,7 +18,7 @@ import trimesh
 
 from engine import InvalidValueError, ShaderError, World
 from engine.character.procedural import WalkerSpec, make_walker
-from engine.city.heightmap import rasterise_footprints, render_heightmap
+from engine.city.heightmap import geometry_heightmap
 from engine.city.model import City, load_city
 from engine.city.procedural import make_city
 from engine.image_metrics import psnr
@@ -405,8 +405,7 @@ def test_camera_paths_never_put_the_eye_inside_a_building(tmp_path):
     ring = np.array([(r * math.cos(a), r * math.sin(a)) for r in (0.0, 0.5, 1.0, 1.5)
                      for a in np.linspace(0, 2 * math.pi, 16, endpoint=False)])
     for name, city in city_cases(tmp_path):
-        heightmap = render_heightmap(city, 0.5) if city.mesh_data is not None and not city.footprints \
-            else rasterise_footprints(city, 0.5)
+        heightmap = geometry_heightmap(city, 0.5)
         guide = CameraGuide(heightmap)
         for path in PATHS:
             lowest = np.inf
@@ -460,3 +459,14 @@ def test_a_database_baked_from_another_template_is_refused(template):
     with pytest.raises(InvalidValueError, match="was not baked from"):
         world.add_plugin(RenderPlugin(width=W, height=H, model=other, db=db))
     world.close()
+
+
+def test_buffer_layout_pads_the_attributes_a_program_does_not_read():
+    from engine.gl import buffer_layout
+
+    class Program:
+        def __contains__(self, name):
+            return name in ("in_a", "in_c")
+
+    assert buffer_layout(Program(), [("3f", "in_a"), ("3f", "in_b"), ("1i", "in_c")], "/i") == \
+        ("3f 12x 1i/i", ["in_a", "in_c"])

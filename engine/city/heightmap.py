@@ -102,6 +102,17 @@ def rasterise_footprints(city: City, cell: float = 0.5) -> Heightmap:
     return hm
 
 
+def geometry_heightmap(city: City, cell: float = 0.5, source: str = "auto",
+                       ctx: moderngl.Context | None = None) -> Heightmap:
+    """The city's geometry heightmap: footprints rasterised on the CPU ("cpu"), or the mesh drawn top-down
+    ("gpu"); "auto" takes the CPU for footprint cities and the GPU for loaded meshes."""
+    if source == "auto":
+        source = "cpu" if city.footprints and not city.loaded_mesh else "gpu"
+    if source not in ("cpu", "gpu"):
+        raise InvalidValueError(f"heightmap must be 'auto', 'cpu' or 'gpu', got {source!r}")
+    return rasterise_footprints(city, cell) if source == "cpu" else render_heightmap(city, cell, ctx)
+
+
 def points_in_polygon(px: np.ndarray, pz: np.ndarray, ring: np.ndarray) -> np.ndarray:
     """Even-odd test of points (any shape) against a ring (k, 2)."""
     inside = np.zeros(px.shape, bool)

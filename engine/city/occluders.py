@@ -127,9 +127,7 @@ def tile_classes(city: City, heightmap: Heightmap | None, tile: float) -> tuple[
             cover = touch & shapely.covers(poly, boxes)
             window = top[i0:i1, j0:j1]
             window[touch] = np.maximum(window[touch], h)
-            low = np.float32(h)
-            if low > h:  # stored in float32: rounded down, so an occluder never stands above its prism
-                low = np.nextafter(low, np.float32(0))
+            low = _float32_down(h)
             taller = cover & (low > solid[i0:i1, j0:j1])
             solid[i0:i1, j0:j1][taller] = low
             owner[i0:i1, j0:j1, 0][taller] = f
@@ -144,10 +142,7 @@ def tile_classes(city: City, heightmap: Heightmap | None, tile: float) -> tuple[
             a, b = first[i, j]
             box = shapely.box(x0 + j * tile, z0 + i * tile, x0 + (j + 1) * tile, z0 + (i + 1) * tile)
             if shapely.union(polygons[a], polygons[b]).covers(box):
-                low = np.float32(min(city.heights[a], city.heights[b]))
-                if low > min(city.heights[a], city.heights[b]):
-                    low = np.nextafter(low, np.float32(0))
-                solid[i, j], owner[i, j] = low, (a, b)
+                solid[i, j], owner[i, j] = _float32_down(min(city.heights[a], city.heights[b])), (a, b)
     elif heightmap is not None:
         heights = np.where(np.isfinite(heightmap.heights), heightmap.heights, 0.0).astype(np.float32)
         eroded = _erode(heights)
@@ -163,6 +158,12 @@ def tile_classes(city: City, heightmap: Heightmap | None, tile: float) -> tuple[
     return solid, owner, top
 
 
+def _float32_down(h: float) -> np.float32:
+    """``h`` in float32, rounded down: an occluder never stands above its prism."""
+    low = np.float32(h)
+    return np.nextafter(low, np.float32(-np.inf)) if low > h else low
+
+
 def _erode(h: np.ndarray) -> np.ndarray:
     """3 x 3 minimum (cells off the map count as ground)."""
     padded = np.pad(h, 1, constant_values=0.0)
@@ -174,18 +175,24 @@ def _erode(h: np.ndarray) -> np.ndarray:
 
 
 def _tile_reduce(eroded, heights, per, nz, nx, j_off, i_off):
-    """Minimum of the eroded heights (solid) and maximum of the heights (top) over each tile's cells."""
-    solid = np.zeros((nz, nx), np.float32)
+    """Minimum of the eroded heights (solid; 0 for a tile not wholly on the map) and maximum of the heights
+    within one cell around the tile (top) over each tile's ``per`` x ``per`` cells."""
+    def blocks(values, pad_value, grow):
+        # the map placed on the tiles' grid (cells off the map: pad_value), then cut into tile blocks
+        grid = np.full((nz * per + 2 * grow, nx * per + 2 * grow), pad_value, np.float32)
+        src = values[max(i_off - grow, 0):, max(j_off - grow, 0):]
+        di, dj = max(grow - i_off, 0), max(grow - j_off, 0)
+        h, w = min(src.shape[0], grid.shape[0] - di), min(src.shape[1], grid.shape[1] - dj)
+        grid[di: di + h, dj: dj + w] = src[:h, :w]
+        return grid
+    solid = blocks(eroded, -np.inf, 0).reshape(nz, per, nx, per).min(axis=(1, 3))
+    padded = blocks(heights, 0.0, 1)
     top = np.zeros((nz, nx), np.float32)
-    for i in range(nz):
-        for j in range(nx):
-            a, b = i_off + i * per, j_off + j * per
-            block = eroded[max(a, 0): a + per, max(b, 0): b + per]
-            full = block.shape == (per, per) and a >= 0 and b >= 0
-            solid[i, j] = float(block.min()) if full else 0.0
-            hb = heights[max(a - 1, 0): a + per + 1, max(b - 1, 0): b + per + 1]
-            top[i, j] = float(hb.max()) if hb.size else 0.0
-    return solid, top
+    for di in range(3):  # the cells of a tile and the ring around it: a 3 x 3 max of the per-tile maxima shifted
+        for dj in range(3):
+            window = padded[di: di + nz * per, dj: dj + nx * per]
+            np.maximum(top, window.reshape(nz, per, nx, per).max(axis=(1, 3)), out=top)
+    return np.maximum(solid, 0.0).astype(np.float32), top
 
 
 def build_occluder_tree(city: City, heightmap: Heightmap | None = None, tile: float = TILE,

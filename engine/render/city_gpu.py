@@ -7,6 +7,7 @@ import moderngl
 import numpy as np
 
 from engine.city.model import City
+from engine.gl import buffer_layout
 from engine.render.crowd_gpu import set_view_uniforms
 from engine.render.lighting import ProgramLight
 from engine.render.shader_library import ShaderHooks, build_program
@@ -46,7 +47,8 @@ class CityGPU:
         if self.vao is not None:
             self.vao.release()
         self.program = build_program(self.ctx, "city", "city.vert", "city.frag", hooks=self.hooks)
-        self.vao = self.ctx.vertex_array(self.program, [(self.vbo, "3f 3f 3f", "in_vertex", "in_normal", "in_colour")])
+        fmt, names = buffer_layout(self.program, [("3f", "in_vertex"), ("3f", "in_normal"), ("3f", "in_colour")])
+        self.vao = self.ctx.vertex_array(self.program, [(self.vbo, fmt, *names)])
         if self.caster_vbo is not None:
             if self.caster_vao is not None:
                 self.caster_vao.release()

@@ -21,6 +21,7 @@ import moderngl
 import numpy as np
 
 from engine.camera import gl_bytes
+from engine.gl import buffer_layout
 from engine.character.model import CharacterModel
 from engine.impostor.database import ImpostorDatabase
 from engine.impostor.lod import LEVELS, build_levels
@@ -142,10 +143,12 @@ class CrowdGPU:
         fmt, names = self.instance_layout.vao_format(self.impostor_program)
         self.impostor_vao = self.ctx.vertex_array(self.impostor_program, [(self.instances, fmt, *names)])
         fmt, names = self.instance_layout.vao_format(self.polygon_program)
+        frame_fmt, frame_names = buffer_layout(self.polygon_program, [("3f", "mesh_position"), ("3f", "mesh_normal")])
+        shared_fmt, shared_names = buffer_layout(self.polygon_program, [("3f", "mesh_albedo"), ("1f", "mesh_region")])
         self.polygon_vaos = [  # one per (mesh level, keyframe), in the DrawList's group order
             self.ctx.vertex_array(self.polygon_program, [
-                (vbo, "3f 3f", "mesh_position", "mesh_normal"),
-                (shared, "3f 1f", "mesh_albedo", "mesh_region"),
+                (vbo, frame_fmt, *frame_names),
+                (shared, shared_fmt, *shared_names),
                 (self.instances, fmt, *names),
             ], index_buffer=index)
             for shared, index, frames in self.meshes for vbo in frames

@@ -33,6 +33,7 @@ import numba as nb
 import numpy as np
 
 from engine.errors import InvalidValueError
+from engine.gl import buffer_layout
 
 SELECTION_SAMPLE = "selection.sample"
 SELECTION_LOD = "selection.lod"
@@ -104,14 +105,7 @@ class InstanceLayout:
 
     def vao_format(self, program) -> tuple[str, list[str]]:
         """moderngl buffer format and attribute names for ``program`` (unused attributes as padding)."""
-        parts, names = [], []
-        for a in self.attributes:
-            if f"in_{a.name}" in program:
-                parts.append(f"{a.components}{a.kind}")
-                names.append(f"in_{a.name}")
-            else:
-                parts.append(f"{4 * a.components}x")
-        return " ".join(parts) + "/i", names
+        return buffer_layout(program, [(f"{a.components}{a.kind}", f"in_{a.name}") for a in self.attributes], "/i")
 
     def vertex_glsl(self) -> str:
         """Inputs, flat varyings and ``forward_instance()`` for a vertex shader."""

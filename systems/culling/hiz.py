@@ -42,14 +42,27 @@ def reduce_max(src, dst):
             dst[i, j] = m
 
 
-def pyramid(depth: np.ndarray) -> list[np.ndarray]:
-    """Levels of max depth, level 0 the (h, w) float32 depth itself, down to 1 x 1."""
-    levels = [np.ascontiguousarray(depth, np.float32)]
-    while levels[-1].shape != (1, 1):
-        h, w = levels[-1].shape
-        nxt = np.empty(((h + 1) // 2, (w + 1) // 2), np.float32)
-        reduce_max(levels[-1], nxt)
-        levels.append(nxt)
+def level_shapes(height: int, width: int) -> np.ndarray:
+    """(levels, 2) int64 rows and columns of each pyramid level, (height, width) down to 1 x 1."""
+    shapes = [(height, width)]
+    while shapes[-1] != (1, 1):
+        h, w = shapes[-1]
+        shapes.append(((h + 1) // 2, (w + 1) // 2))
+    return np.array(shapes, np.int64)
+
+
+def pyramid(depth: np.ndarray, flat: np.ndarray | None = None) -> list[np.ndarray]:
+    """Levels of max depth, level 0 the (h, w) float32 depth itself, down to 1 x 1, as views into ``flat``
+    (every level one after the other; made here when not given)."""
+    shapes = level_shapes(*depth.shape)
+    sizes = shapes[:, 0] * shapes[:, 1]
+    if flat is None or flat.size != sizes.sum():
+        flat = np.empty(int(sizes.sum()), np.float32)
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    levels = [flat[starts[k]: starts[k + 1]].reshape(shapes[k]) for k in range(len(shapes))]
+    levels[0][:] = depth
+    for a, b in zip(levels, levels[1:]):
+        reduce_max(a, b)
     return levels
 
 
@@ -117,6 +130,10 @@ class HiZ:
         self.scene, self.size = scene, (int(width), int(height))
         ctx = scene.ctx
         self.fbo = ctx.framebuffer(depth_attachment=ctx.depth_texture(self.size))
+        self.shapes = level_shapes(self.size[1], self.size[0])  # the pyramid's storage, made once per size
+        sizes = self.shapes[:, 0] * self.shapes[:, 1]
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        self.flat = np.empty(int(sizes.sum()), np.float32)
 
     def depth(self, camera) -> np.ndarray:
         """The buildings' window depth (h, w) float32 from ``camera``, row 0 at the bottom (1.0: nothing)."""
@@ -131,13 +148,11 @@ class HiZ:
         return read_depth(self.fbo)
 
     def cull(self, camera, position: np.ndarray, centre_y: float, radius: float, hidden: np.ndarray) -> None:
-        levels = pyramid(self.depth(camera))
-        flat = np.concatenate([lv.ravel() for lv in levels])
-        offsets = np.cumsum([0] + [lv.size for lv in levels[:-1]]).astype(np.int64)
-        shapes = np.array([lv.shape for lv in levels], np.int64)
+        pyramid(self.depth(camera), self.flat)
         rotation = camera.view_rel()[:3, :3].astype(np.float64)
         hiz_cull(position, camera.eye.astype(np.float64), rotation, camera.projection().astype(np.float64),
-                 self.size[0], self.size[1], float(centre_y), float(radius), flat, offsets, shapes, hidden)
+                 self.size[0], self.size[1], float(centre_y), float(radius), self.flat, self.offsets, self.shapes,
+                 hidden)
 
     def release(self) -> None:
         self.fbo.release()

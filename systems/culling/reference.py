@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from engine.city.heightmap import points_in_polygon
+
 
 def _crossings(p0: np.ndarray, p1: np.ndarray, ring: np.ndarray) -> np.ndarray:
     """Parameters t in (0, 1) where the plan segment p0 -> p1 crosses the ring's edges."""
@@ -26,16 +28,6 @@ def _crossings(p0: np.ndarray, p1: np.ndarray, ring: np.ndarray) -> np.ndarray:
     return t[ok]
 
 
-def _inside(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
-    inside = np.zeros(len(points), bool)
-    for (xa, za), (xb, zb) in zip(ring, np.roll(ring, -1, axis=0)):
-        crosses = (za > points[:, 1]) != (zb > points[:, 1])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x_at = xa + (points[:, 1] - za) * (xb - xa) / (zb - za)
-        inside ^= crosses & (points[:, 0] < x_at)
-    return inside
-
-
 def segment_blocked(eye: np.ndarray, point: np.ndarray, footprints, heights) -> bool:
     """Whether the segment from ``eye`` to ``point`` (3,) passes through any prism (footprint, 0..height)."""
     p0, p1 = eye[[0, 2]], point[[0, 2]]
@@ -46,7 +38,7 @@ def segment_blocked(eye: np.ndarray, point: np.ndarray, footprints, heights) -> 
             continue
         ts = np.concatenate([[0.0], np.sort(_crossings(p0, p1, ring)), [1.0]])
         mids = 0.5 * (ts[:-1] + ts[1:])
-        inside = _inside(p0 + mids[:, None] * (p1 - p0), ring)
+        inside = points_in_polygon(p0[0] + mids * (p1[0] - p0[0]), p0[1] + mids * (p1[1] - p0[1]), ring)
         for k in np.flatnonzero(inside):
             y0 = eye[1] + ts[k] * (point[1] - eye[1])
             y1 = eye[1] + ts[k + 1] * (point[1] - eye[1])

@@ -29,8 +29,8 @@ ID_COLOUR = """
     colour = vec4(float((i_agent_id + 1) & 255), float(((i_agent_id + 1) >> 8) & 255),
                   float(((i_agent_id + 1) >> 16) & 255), 255.0) / 255.0 + vec4(min(colour.rgb, vec3(0.0)), 0.0);
 """
-# the min(colour, 0) terms (0 for lit colours) keep the shading's inputs alive: a constant colour would let the
-# compiler drop them and break the programs' vertex arrays
+# the min(colour, 0) terms (0 for lit colours) keep the shading alive: a constant colour would let the compiler
+# drop the light's uniforms, which the lights set unconditionally (unused vertex inputs are padding now)
 CITY_BLACK = "    colour = vec4(min(colour.rgb, vec3(0.0)), 1.0);\n"
 
 
