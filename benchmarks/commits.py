@@ -12,7 +12,12 @@ step, to trace a difference to a stage.
 The timing code copes with the scene API before and after the render stage
 was opened up (commit 7fe2ef0).
 
-    python -m benchmarks.commits 75f7c77 HEAD [--agents 10000 100000] [--rounds 3] [--json PATH]
+``--scene`` sets scene options in both (those a commit lacks are ignored
+there, and listed in the JSON): with the features added since the old
+commit switched off, the comparison is like with like.
+
+    python -m benchmarks.commits 75f7c77 HEAD [--agents 10000 100000] [--rounds 3] [--scene KEY=VALUE ...]
+                                 [--json PATH]
 """
 
 from __future__ import annotations
@@ -38,8 +43,10 @@ sys.path.insert(0, ".")
 from engine.city.model import City
 from game.scene import SceneOptions, build_scene
 import game.camera_paths as paths
-n, frames = int(sys.argv[1]), int(sys.argv[2])
-world, _, _ = build_scene(SceneOptions(agents=n), progress=False)
+import dataclasses
+n, frames, asked = int(sys.argv[1]), int(sys.argv[2]), json.loads(sys.argv[3])
+fields = {f.name for f in dataclasses.fields(SceneOptions)}
+world, _, _ = build_scene(SceneOptions(agents=n, **{k: v for k, v in asked.items() if k in fields}), progress=False)
 try:
     from engine.city.heightmap import Heightmap
     from systems.rendering import main_view
@@ -71,16 +78,31 @@ summed = [float(sum(v[k] for v in systems.values() if len(v) == len(ms))) for k 
 systems["(step, all of it)"] = list(steps)
 systems["(systems, summed)"] = summed
 systems["(GPU finish after the step)"] = list(finishes)
-print(json.dumps({"median_ms": float(np.median(ms)),
+print(json.dumps({"median_ms": float(np.median(ms)), "ignored": sorted(set(asked) - fields),
                   "systems_ms": {name: float(np.median(v)) for name, v in systems.items()}}))
 '''
 
 
-def run(tree: Path, agents: int, frames: int) -> dict:
-    """One timing run in ``tree``: {"median_ms": frame, "systems_ms": {system: median ms}}."""
-    out = subprocess.run([sys.executable, "-c", DRIVER, str(agents), str(frames)], cwd=tree, capture_output=True,
-                         text=True, check=True)
+def run(tree: Path, agents: int, frames: int, scene: dict) -> dict:
+    """One timing run in ``tree``: {"median_ms": frame, "systems_ms": {system: median ms}, "ignored": [the
+    ``scene`` options that commit's SceneOptions does not have]}."""
+    out = subprocess.run([sys.executable, "-c", DRIVER, str(agents), str(frames), json.dumps(scene)], cwd=tree,
+                         capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def scene_options(pairs: list[str]) -> dict:
+    """``KEY=VALUE`` pairs as a dict, each value JSON (a bare word is a string)."""
+    options = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.isidentifier():
+            raise SystemExit(f"--scene takes KEY=VALUE pairs, got {pair!r}")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key] = value
+    return options
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,7 +112,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--agents", type=int, nargs="+", default=[10_000, 100_000])
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--frames", type=int, default=20)
+    parser.add_argument("--scene", nargs="+", default=[], metavar="KEY=VALUE",
+                        help="scene options for both commits (JSON values: shadows=\"none\" ambient_map=false); "
+                             "a commit whose SceneOptions lacks one ignores it, and the report says so")
     args = parser.parse_args(argv)
+    scene = scene_options(args.scene)
     if args.quick:
         args.agents, args.frames = [1000], 5
     report = Report("benchmarks.commits")
@@ -101,18 +127,20 @@ def main(argv: list[str] | None = None) -> int:
             subprocess.run(["git", "worktree", "add", "--detach", "-q", str(trees[label]), rev], cwd=ROOT, check=True)
         try:
             for n in args.agents:
-                samples = {"old": [], "new": []}
+                samples, ignored = {"old": [], "new": []}, {"old": [], "new": []}
                 systems = {"old": {}, "new": {}}
                 for _ in range(max(args.rounds, 3)):
                     for label in ("old", "new"):
-                        result = run(trees[label], n, args.frames)
+                        result = run(trees[label], n, args.frames, scene)
                         samples[label].append(result["median_ms"])
+                        ignored[label] = result.get("ignored", [])
                         for name, ms in result.get("systems_ms", {}).items():
                             systems[label].setdefault(name, []).append(ms)
                 old, new = Timing(tuple(samples["old"])), Timing(tuple(samples["new"]))
                 report.add(table="frames", agents=n, old=args.old, new=args.new, old_frame_ms=old.median,
                            old_low_ms=old.low, old_high_ms=old.high, new_frame_ms=new.median, new_low_ms=new.low,
-                           new_high_ms=new.high, new_over_old=ratio_text(new, old))
+                           new_high_ms=new.high, new_over_old=ratio_text(new, old), scene=scene,
+                           old_ignored=ignored["old"], new_ignored=ignored["new"])
                 for name in dict.fromkeys([*systems["old"], *systems["new"]]):
                     a, b = (float(np.median(systems[label][name])) if name in systems[label] else None
                             for label in ("old", "new"))

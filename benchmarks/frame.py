@@ -8,8 +8,10 @@ the same crowd, from the same camera, is drawn still (dt = 0) with every
 variant, the variants interleaved by the protocol (benchmarks/protocol.py):
 polygons only (activation distance infinite, the full mesh: the speed
 baseline), polygons only from the thesis' 4-level LOD chain (100/25/9/4% of
-the triangles beyond 20/40/80 m: the second baseline), impostors only,
-hybrids (also at 4x and 8x the 12 m sampling distance, as the thesis
+the triangles beyond 20/40/80 m: the second baseline), impostors only (the
+defaults: nearest sample, antialiased, every azimuth group), alpha-tested
+(antialias off), with the azimuth groups thinned by distance, with texture
+levels, hybrids (also at 4x and 8x the 12 m sampling distance, as the thesis
 measured), no per-pixel depth, blended; table 2 gives each one's median
 ms, speed-up over the polygon-only frame, and image error (PSNR and SSIM
 over the pixels where either shows an agent) against the truth: the
@@ -40,7 +42,7 @@ from engine.city.model import City  # noqa: E402
 from engine.gl import headless_context  # noqa: E402
 from engine.image_metrics import psnr, ssim  # noqa: E402
 from engine.impostor.lod import build_levels  # noqa: E402
-from engine.render.crowd import CrowdTemplate, RenderSettings  # noqa: E402
+from engine.render.crowd import DISTANCE_GROUPS, CrowdTemplate, RenderSettings  # noqa: E402
 from engine.render.frame import RenderTarget, View, Views  # noqa: E402
 from game.camera_paths import CameraGuide, place  # noqa: E402
 from game.scene import SceneOptions, build_scene  # noqa: E402
@@ -51,6 +53,8 @@ VARIANTS = (("polygons only", {"activation": 1e9, "impostors": False}),
             ("polygons only, LOD chain 100/25/9/4%", {"activation": 1e9, "impostors": False,
                                                       "mesh_distances": (20.0, 40.0, 80.0)}),
             ("impostors only", {"activation": 0.0}),
+            ("impostors, alpha-tested (no antialias)", {"activation": 0.0, "antialias": False}),
+            ("impostors, azimuth groups by distance", {"activation": 0.0, "lod_distances": DISTANCE_GROUPS}),
             ("impostors, 3 texture levels", {"activation": 0.0, "texture_levels": 3}),
             ("hybrid, polygons within 12 m", {"activation": 12.0}),
             ("hybrid, polygons within 30 m", {"activation": 30.0}),
@@ -149,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
 SUPERSAMPLE = 4
 
 
-BOUNDS = (("bound: impostors at 4x4 samples per pixel", {"activation": 0.0}),
+BOUNDS = (("bound: impostors at 4x4 samples per pixel", {"activation": 0.0, "antialias": False}),
           ("bound: blended at 4x4 samples per pixel", {"activation": 0.0, "blend": True}))
 
 

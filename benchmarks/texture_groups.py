@@ -1,7 +1,7 @@
-"""Texture groups by distance (ours) against the thesis' groups by elevation level: atlas bytes touched and error.
+"""Texture groups: every azimuth at every distance (the default), groups by distance, the thesis' by elevation.
 
 For 10,000 agents in the default city, from a street view and a high
-view, both rules select samples for the same frame; the texture working
+view, each rule selects samples for the same frame; the texture working
 set is the atlas bytes of the distinct sample rectangles the drawn
 impostors read (albedo + normal, RGBA8), beside the image error against
 polygons at 4 x 4 samples per pixel (the frame benchmark's truth) and the
@@ -22,11 +22,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks.frame import still, truth  # noqa: E402
 from benchmarks.protocol import Report, arguments, interleaved  # noqa: E402
 from engine.image_metrics import psnr, ssim  # noqa: E402
-from engine.render.crowd import CrowdTemplate, RenderSettings  # noqa: E402
+from engine.render.crowd import DISTANCE_GROUPS, CrowdTemplate  # noqa: E402
 from game.scene import SceneOptions, build_scene  # noqa: E402
 from systems.rendering import main_view  # noqa: E402
 
-RULES = ("distance", "elevation")
+RULES = {"all groups (default)": {"group_rule": "distance", "lod_distances": ()},
+         "by distance, 120/60/30 m": {"group_rule": "distance", "lod_distances": DISTANCE_GROUPS},
+         "by elevation (thesis)": {"group_rule": "elevation", "lod_distances": ()}}
 
 
 def working_set_mb(world) -> float:
@@ -49,7 +51,6 @@ def main(argv: list[str] | None = None) -> int:
     agent = world.agents["position"][world.agents.count // 2].astype(np.float64)
     views = {"street, 6 m above an agent": (agent + [0.0, 6.0, 0.0], agent + [8.0, 0.0, 8.0]),
              "high, 150 m above the centre": (np.array([0.0, 150.0, -120.0]), np.zeros(3))}
-    settings = world.resource(RenderSettings)
     for label, (eye, target) in views.items():
         camera.eye, camera.target = eye, target
         reference, empty_ss = truth(world)
@@ -58,8 +59,7 @@ def main(argv: list[str] | None = None) -> int:
 
         def run(rule):
             def go():
-                settings.group_rule = rule
-                images[rule], ms = still(world, activation=0.0)
+                images[rule], ms = still(world, activation=0.0, **RULES[rule])
                 sets[rule] = working_set_mb(world)
                 return ms
             return go
@@ -70,7 +70,6 @@ def main(argv: list[str] | None = None) -> int:
             report.add(camera=label, rule=rule, working_set_mb=sets[rule], frame_ms=timings[rule].median,
                        spread_ms=timings[rule].spread, psnr_db=psnr(images[rule], reference, mask),
                        ssim=ssim(images[rule], reference, mask))
-    settings.group_rule = "distance"
     world.close()
     report.print()
     report.write(args.json)

@@ -26,6 +26,7 @@ KEYS: tuple[Key, ...] = (
     Key("P", "polygons", "toggle near polygons"),
     Key("B", "blend", "toggle blended mode (neighbouring samples mixed by angle)"),
     Key("Z", "depth", "toggle per-pixel impostor depth"),
+    Key("X", "antialias", "toggle anti-aliased impostor edges (each pixel's coverage from 8 taps)"),
     Key("L", "lamps", "toggle the point lights (lamps and lanterns)"),
     Key("N", "per_pixel", "toggle per-pixel lighting from the baked normals (off: one intensity per agent)"),
     Key("M", "ambient_map", "toggle the ambient map (sky-view factor)"),

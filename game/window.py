@@ -120,6 +120,7 @@ def run_window(options: SceneOptions, dt: float = 1 / 30, screenshots: Path = Pa
 
     actions = {"help": lambda: print(help_text()), "camera": switch_camera, "impostors": toggle("impostors"),
                "polygons": toggle("polygons"), "blend": toggle("blend"), "depth": toggle("per_pixel_depth"),
+               "antialias": toggle("antialias"),
                "lamps": toggle("lamps", lighting), "per_pixel": toggle("per_pixel", lighting),
                "ambient_map": toggle("ambient_map", lighting), "shadows": toggle("enabled", shadows),
                "sun_earlier": lambda: move_sun(-15), "sun_later": lambda: move_sun(15),

@@ -103,4 +103,5 @@ class ImpostorPass(RenderPass):
             d = view.draw
             self.world.resource(SceneGPU).crowd.draw_impostors(d.impostors[: d.n_impostors], view.camera,
                                                                self.light_for(view), settings.per_pixel_depth,
-                                                               settings.blend, settings.texture_levels)
+                                                               settings.blend, settings.texture_levels,
+                                                               antialias=settings.antialias)

@@ -87,3 +87,32 @@ def test_a_far_agent_samples_a_level_above_zero_and_a_near_one_level_zero():
     assert near == round(max(0.0, math.log2(bake_px * 10.0 / focal))) and far >= 2 > near
     assert far == min(3, round(math.log2(bake_px * 70.0 / focal))), "the nearest power of two of texels per pixel"
     world.close()
+
+
+def test_the_shader_draws_a_far_agent_from_its_level_and_a_near_one_from_level_zero():
+    """The level pages share one texture array with level 0; painting every level above 0 pure red shows which
+    texels each agent's pixels come from (only the albedo's colour changes: region ids and coverage stay)."""
+    model = make_walker(WalkerSpec(detail=8, keyframes=2))
+    db = bake(model, LatLongLayout(8, 3), BakeParams(image_size=64, distance=10.0), progress=False)
+    for level in build_levels(db):  # cached on the database: the renderer loads these very pages
+        for page in level.albedo_pages:
+            page[page[..., 3] > 0, :3] = (255, 0, 0)
+    world = World(seed=0, capacity=2)
+    world.add_plugin(RenderPlugin(width=320, height=240, model=model, db=db, palettes=1,
+                                  settings=RenderSettings(activation=0.0, texture_levels=3, antialias=False)))
+    camera = main_view(world).camera
+    camera.eye, camera.target = np.array([0.0, 1.0, 10.0]), np.array([0.0, 1.0, -60.0])
+    world.spawn(2, position=[[-1.0, 0.0, 0.0], [8.0, 0.0, -60.0]])  # the far one clear of the near one
+    world.step(0.0)
+    image = main_view(world).target.read().astype(np.int64)
+    draw = main_view(world).draw
+    assert draw.lod[0] == 0 and draw.lod[1] >= 2
+    shown = np.abs(image - image[0, 0]).sum(axis=2) > 6  # not sky
+    red = (image[..., 0] > 8) & (image[..., 1] < 0.3 * image[..., 0]) & (image[..., 2] < 0.3 * image[..., 0])
+    clip = camera.view_proj_rel() @ np.r_[np.array([8.0, 0.9, -60.0]) - camera.eye, 1.0]
+    x, y = (clip[0] / clip[3] * 0.5 + 0.5) * 320, (1 - (clip[1] / clip[3] * 0.5 + 0.5)) * 240
+    far = np.zeros_like(shown)
+    far[max(int(y) - 8, 0): int(y) + 8, max(int(x) - 6, 0): int(x) + 6] = True
+    assert (shown & far).sum() >= 3 and (red & shown & far).sum() == (shown & far).sum(), "far: level pages"
+    assert (shown & ~far).sum() > 200 and (red & ~far).sum() == 0, "near: level 0"
+    world.close()

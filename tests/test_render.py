@@ -15,6 +15,7 @@ from engine.impostor.baker import BakeParams, bake
 from engine.impostor.layouts import LatLongLayout
 from engine.render.lighting import Sunlight
 from engine.render.view import Camera
+from engine.image_metrics import psnr, ssim
 from engine.render.crowd import RenderSettings
 from engine.render.frame import SKY
 from engine.render.instances import InstanceLayout
@@ -138,10 +139,35 @@ def test_nearest_mode_shows_the_sample_that_encode_picks(template):
         instance.view(np.int32)[0, lanes["palette"]] = int(world.agents["palette"][0])
         target.framebuffer.use()
         target.framebuffer.clear(*SKY, 1.0, depth=1.0)
-        gpu.draw_impostors(instance, camera, world.resource(Sunlight), True)
+        gpu.draw_impostors(instance, camera, world.resource(Sunlight), True,
+                           antialias=world.resource(RenderSettings).antialias)
         direct = target.read().astype(np.int64)
         assert np.array_equal(direct, image) == same
     world.close()
+
+
+def test_antialiased_impostors_approach_the_supersampled_image(template):
+    """An agent 25 pixels tall: its antialiased frame is within a few dB of the same impostor drawn at 4 x 4
+    samples per pixel and filtered, and far closer to it than the alpha-tested frame."""
+    model, db = template
+    images = {}
+    for label, scale, antialias in (("truth", 4, False), ("hard", 1, False), ("soft", 1, True)):
+        world = World(seed=0, capacity=1)
+        world.add_plugin(RenderPlugin(width=W * scale, height=H * scale, model=model, db=db, palettes=1,
+                                      settings=RenderSettings(activation=0.0, antialias=antialias)))
+        camera = main_view(world).camera
+        camera.eye, camera.target = np.array([4.5, 2.5, 11.0]), np.array([0.0, 0.9, 0.0])
+        world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.4)
+        world.step(0.0)
+        image = main_view(world).target.read().astype(np.float64) / 255
+        images[label] = image.reshape(H, scale, W, scale, 3).mean(axis=(1, 3))
+        world.close()
+    sky = images["hard"][0, 0]
+    mask = (np.abs(images["truth"] - sky).sum(axis=2) > 1e-3) | (np.abs(images["hard"] - sky).sum(axis=2) > 1e-3)
+    assert 60 < mask.sum() < 600
+    hard, soft = (psnr(images[k], images["truth"], mask) for k in ("hard", "soft"))
+    assert soft > hard + 6.0 and soft > 22.0, (hard, soft)
+    assert ssim(images["soft"], images["truth"], mask) > ssim(images["hard"], images["truth"], mask) + 0.1
 
 
 def test_polygons_switch_to_impostors_at_the_activation_distance(template):
@@ -238,6 +264,7 @@ def test_blended_mode_equals_nearest_on_a_sample_and_blends_between_samples(temp
         for blend in (False, True):
             world, _ = scene(template, eye=eye, target=centre, activation=0.0)
             world.resource(RenderSettings).blend = blend
+            world.resource(RenderSettings).antialias = False  # blended mode's edges are hard: compare like with like
             world.spawn(1, position=[[0.0, 0.0, 0.0]], heading=0.0)
             images[label, blend] = frame(world)
             assert np.isfinite(images[label, blend]).all()

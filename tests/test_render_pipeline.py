@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from scipy.ndimage import binary_erosion
 
 from engine import InvalidValueError, ShaderError, World
 from engine.character.procedural import WalkerSpec, make_walker
@@ -75,10 +76,10 @@ def agent_pixels(image):
 
 # -- outside plugins: attribute, hook, pass --------------------------------------------------------------
 def test_tint_plugin_tints_agents_and_draws_rings_under_them(template):
-    plain = scene(template)
+    plain = scene(template, antialias=False)  # hard edges: no agent pixel mixes in the sky's colour
     plain.spawn(1, position=[[0.0, 0.0, 0.0]])
     before = frame(plain)
-    tinted = scene(template, plugins=[TintPlugin()])
+    tinted = scene(template, plugins=[TintPlugin()], antialias=False)
     tinted.spawn(1, position=[[0.0, 0.0, 0.0]], tint=[[1.0, 0.0, 0.0]])
     after = frame(tinted)
     assert "RingPass" in [s.label() for s in tinted.active_systems]
@@ -98,7 +99,7 @@ def test_tint_plugin_tints_agents_and_draws_rings_under_them(template):
 
 
 def test_two_outside_plugins_compose_in_one_world(template):
-    world = scene(template, plugins=[TintPlugin(), GlowPlugin()], n=2)
+    world = scene(template, plugins=[TintPlugin(), GlowPlugin()], n=2, antialias=False)  # hard edges, as above
     world.spawn(2, position=[[-1.5, 0.0, 0.0], [1.5, 0.0, 0.0]], tint=[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
                 glow=[0.0, 1.0])
     image = frame(world)
@@ -317,7 +318,8 @@ def test_blending_works_for_the_octahedral_layout():
     images = {}
     for label, direction in (("on", on), ("between", between / np.linalg.norm(between))):
         for blend in (False, True):
-            world = scene((model, db), eye=centre + 12.0 * direction, target=centre, blend=blend, size=(320, 240))
+            world = scene((model, db), eye=centre + 12.0 * direction, target=centre, blend=blend, size=(320, 240),
+                          antialias=False)  # blended mode's edges are hard: compare like with like
             world.spawn(1, position=[[0.0, 0.0, 0.0]])
             images[label, blend] = frame(world)
             world.close()
@@ -375,7 +377,8 @@ def test_polygons_and_impostors_agree_at_the_activation_distance_off_sample():
         for label in ("nearest", "blended"):
             image, mask = result[label]
             both = mask & ref_mask  # the agent's pixels in both renders (silhouette shifts are geometry, not light)
-            base, mean = reference[both].mean(axis=0), image[both].mean(axis=0)
+            inside = binary_erosion(both) if label == "nearest" else both  # antialiased edges mix in the sky
+            base, mean = reference[inside].mean(axis=0), image[inside].mean(axis=0)
             error = float(np.abs(mean - base).max() / base.mean())
             report.append((azimuth, elevation, label, error, psnr(image / 255, reference / 255, mask | ref_mask)))
             assert both.sum() > 0.8 * ref_mask.sum()
@@ -445,7 +448,7 @@ def test_the_thesis_group_rule_follows_the_elevation_ring():
     no_culling = np.zeros((6, 4))  # every plane test passes: 0 >= -radius
     out = [np.zeros(n, np.int8), np.zeros(n, np.int32), np.zeros((n, 3), np.float32), np.zeros(n, np.int8)]
     kernels.classify(position, np.zeros(n, np.float32), np.zeros(n, np.float32), eye, np.zeros(3),
-                     no_culling, 0.9, 1.0, 0.0, RenderSettings().lod_d2(layout.lod_levels), 2, out[0], out[1], out[2], out[3],
+                     no_culling, 0.9, 1.0, 0.0, RenderSettings(group_rule="elevation").lod_d2(layout.lod_levels), 2, out[0], out[1], out[2], out[3],
                      0.0, 0.0, 0, np.zeros(n, np.int32), np.zeros(0), layout.elevation_ring_step(),
                      np.zeros(0, np.uint8))
     assert out[3].tolist() == [3, 2, 1, 1, 0, 0], "ring 0: group 0 only; 1: 0-1; 2-3: 0-2; higher: all"

@@ -32,21 +32,29 @@ class CrowdTemplate:
         return float(self.db.centre[1]), float(self.db.radius) + float(np.abs(self.db.centre[[0, 2]]).max())
 
 
+DISTANCE_GROUPS = (120.0, 60.0, 30.0)  # m: lod_distances that thin the azimuths of far agents (32/16/8/4 views)
+# to cut their texture working set, at 1.6 dB from the orbit (benchmarks.texture_groups); not the default
+
+
 @dataclass
 class RenderSettings:
     """activation : m, nearer agents are polygons; lod_distances : m, beyond each one fewer azimuth group is
-    used (one per group after the first); per_pixel_depth : move impostor depth by the baked depth; blend :
-    blended mode (the layout's neighbouring samples, weighted by angle) instead of the nearest sample;
-    texture_levels : how many pre-filtered half-resolution levels far impostors may use (engine/impostor/lod.py)."""
+    used (one per group after the first; empty, the default: every group at every distance, see
+    DISTANCE_GROUPS); per_pixel_depth : move impostor depth by the baked depth; blend : blended mode (the
+    layout's neighbouring samples, weighted by angle) instead of the nearest sample; antialias : impostor
+    pixels take the nearest sample's coverage of the whole pixel (8 taps, blended over the frame) instead of
+    one alpha-tested point; texture_levels : how many pre-filtered half-resolution levels far impostors may
+    use (engine/impostor/lod.py)."""
 
     activation: float = 12.0
-    lod_distances: tuple[float, ...] = (120.0, 60.0, 30.0)
+    lod_distances: tuple[float, ...] = ()
     per_pixel_depth: bool = True
     blend: bool = False
     impostors: bool = True
     polygons: bool = True
     group_rule: str = "distance"  # azimuth texture groups by "distance" (lod_distances) or by "elevation" (thesis)
     mesh_distances: tuple[float, ...] = (20.0, 40.0, 80.0)  # m: polygons beyond each use the next mesh of the chain
+    antialias: bool = True  # +5.9 dB / +0.19 SSIM from the orbit for about +11% of the frame (README, Measured)
     texture_levels: int = 0  # pre-filtered half-resolution levels far impostors may use (0: full resolution only;
     # off by default: on llvmpipe they cost 10-20% of a frame and lowered the frame PSNR by 0.4 dB, docs/report)
 
@@ -66,6 +74,9 @@ class RenderSettings:
         return d ** 2
 
     def lod_d2(self, levels: int) -> np.ndarray:
-        """Squared distances (increasing) beyond which one more azimuth group is dropped, for a layout of ``levels``."""
+        """Squared distances (increasing) beyond which one more azimuth group is dropped, for a layout of ``levels``;
+        for the elevation rule only the length counts: a high view may drop every group but the first."""
+        if self.group_rule == "elevation":
+            return np.full(max(levels - 1, 0), np.inf)
         thresholds = np.sort(np.asarray(self.lod_distances, np.float64))
         return thresholds[len(thresholds) - min(levels - 1, len(thresholds)):] ** 2

@@ -92,14 +92,12 @@ class CrowdGPU:
         self.ctx, self.db = ctx, db
         self.instance_layout = instance_layout or InstanceLayout()
         self.hooks = hooks or ShaderHooks()
-        table = sample_table(db)
-        albedo, size = texture_array(ctx, db.albedo_pages)
-        self.pages = [albedo, texture_array(ctx, db.normal_pages)[0]]
-        table[:, 4] = rescaled_uv(table[:, 4], db.page, db.albedo_pages, size)
-        self.table = table
-        self.levels = []  # (albedo, normal) texture arrays of levels 1.., built at the first draw that uses them
-        self.samples = ctx.texture((len(SAMPLE_TEXELS), db.count), 4, table.tobytes(), dtype="f4")
+        self.table = sample_table(db)
+        self.samples = ctx.texture((len(SAMPLE_TEXELS), db.count), 4, dtype="f4")
         self.samples.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.pages: list[moderngl.TextureArray] = []  # albedo, normal: every loaded level's pages as layers
+        self.levels: list = []  # the LodLevels loaded beside level 0 (ensure_levels)
+        self.load_pages([])
         palettes = np.asarray(palettes, np.float32)
         rgba = np.concatenate([palettes, np.ones((*palettes.shape[:2], 1), np.float32)], axis=2)
         self.palettes = ctx.texture((palettes.shape[1], palettes.shape[0]), 4,
@@ -156,22 +154,38 @@ class CrowdGPU:
         self._vaos = [self.impostor_vao, *self.polygon_vaos]
         self._built_for = key
 
-    def ensure_levels(self) -> None:
-        """Build the pre-filtered texture levels (engine/impostor/lod.py) and their sample-table texels, once."""
-        if self.levels:
-            return
-        for k, level in enumerate(build_levels(self.db), start=1):
-            albedo, size = texture_array(self.ctx, level.albedo_pages)
-            self.levels.append((albedo, texture_array(self.ctx, level.normal_pages)[0]))
-            self.table[:, 6 + 2 * k] = rescaled_uv(level.uv, level.page, level.albedo_pages, size)
-            self.table[:, 7 + 2 * k, 0] = np.maximum(level.page, 0)
+    def load_pages(self, levels: list) -> None:
+        """Level 0's pages and those of ``levels`` (LodLevels 1..) as the layers of one albedo and one normal
+        texture array, and the sample table's rectangles and pages pointing into them: the shader reads any
+        level with one fetch, no branch per level (a branch costs every level's fetch on a SIMD rasteriser)."""
+        db = self.db
+        albedo = [*db.albedo_pages, *(p for level in levels for p in level.albedo_pages)]
+        normal = [*db.normal_pages, *(p for level in levels for p in level.normal_pages)]
+        for tex in self.pages:
+            tex.release()
+        albedo_array, size = texture_array(self.ctx, albedo)
+        self.pages = [albedo_array, texture_array(self.ctx, normal)[0]]
+        self.table[:, 4] = rescaled_uv(db.uv, db.page, albedo, size)
+        first = len(db.albedo_pages)
+        for k, level in enumerate(levels, start=1):
+            page = np.where(level.page >= 0, level.page.astype(np.int64) + first, -1)
+            self.table[:, 6 + 2 * k] = rescaled_uv(level.uv, page, albedo, size)
+            self.table[:, 7 + 2 * k, 0] = np.maximum(page, 0)
+            first += len(level.albedo_pages)
         self.samples.write(self.table.tobytes())
+        self.levels = list(levels)
+
+    def ensure_levels(self) -> None:
+        """Load the pre-filtered texture levels (engine/impostor/lod.py) beside level 0, once."""
+        if not self.levels:
+            self.load_pages(build_levels(self.db))
 
     def _upload(self, instances: np.ndarray) -> None:
         self.instances.write(np.ascontiguousarray(instances, np.float32).tobytes())
 
     def draw_impostors(self, instances: np.ndarray, camera: Camera, light: ProgramLight, per_pixel_depth: bool,
-                       blend: bool = False, levels: int = 0, depth_only: bool = False) -> None:
+                       blend: bool = False, levels: int = 0, depth_only: bool = False,
+                       antialias: bool = False) -> None:
         """Draw impostor instance rows (m, lanes) float32 in one instanced call (``levels``: texture levels used;
         ``depth_only``: shadow casters, the silhouette at its depth, no shading)."""
         self._ensure(len(instances))
@@ -184,18 +198,22 @@ class CrowdGPU:
         set_view_uniforms(program, camera)
         set_uniforms(program, {"per_pixel_depth": bool(per_pixel_depth), "template_radius": float(self.db.radius),
                                "blend": bool(blend), "views": int(self.db.layout.count),
-                               "depth_only": bool(depth_only),
+                               "depth_only": bool(depth_only), "antialias": bool(antialias),
                                "centre_y": float(self.db.centre[1]), **self.db.layout.shader_uniforms()})
         light.apply(program)
         textures = [("albedo_pages", self.pages[0]), ("normal_pages", self.pages[1]), ("samples", self.samples),
                     ("palettes", self.palettes)]
-        for k, (albedo, normal) in enumerate(self.levels, start=1):
-            textures += [(f"albedo_lod{k}", albedo), (f"normal_lod{k}", normal)]
         for unit, (name, tex) in enumerate(textures):
             if name in program:
                 tex.use(unit)
                 program[name].value = unit
+        soft = antialias and not depth_only
+        if soft:
+            self.ctx.enable(moderngl.BLEND)
+            self.ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
         self.impostor_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=len(instances))
+        if soft:
+            self.ctx.disable(moderngl.BLEND)
 
     def draw_polygons(self, instances: np.ndarray, frame_starts: np.ndarray, camera: Camera,
                       light: ProgramLight) -> None:
@@ -217,7 +235,7 @@ class CrowdGPU:
     def release(self) -> None:
         """Free textures, buffers and VAOs (programs are shared through the library's cache)."""
         buffers = [b for shared, index, frames in self.meshes for b in (shared, index, *frames)]
-        for obj in (*self.pages, *(t for level in self.levels for t in level), self.samples, self.palettes,
+        for obj in (*self.pages, self.samples, self.palettes,
                     self.instances, *buffers, *self._vaos):
             obj.release()
         self._vaos = []

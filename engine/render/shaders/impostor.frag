@@ -2,15 +2,14 @@
 // Impostors: alpha test, region colour from the agent's palette (one pass for every region), the shared
 // light on the baked normal, optional per-pixel depth from the baked depth; blended mode mixes the layout's
 // neighbouring samples after palette and light, so colour variety survives the blend.
-uniform sampler2DArray albedo_pages;   // level 0 (full resolution)
+uniform sampler2DArray albedo_pages;   // every texture level's pages (crowd_gpu.CrowdGPU.load_pages)
 uniform sampler2DArray normal_pages;
-uniform sampler2DArray albedo_lod1, albedo_lod2, albedo_lod3;  // pre-filtered levels (engine/impostor/lod.py)
-uniform sampler2DArray normal_lod1, normal_lod2, normal_lod3;
 uniform sampler2D palettes;   // (regions, palettes) RGBA8
 uniform mat4 view_proj;
 uniform bool per_pixel_depth;
 uniform bool depth_only;   // shadow casters: no palette, no light
 uniform bool blend;
+uniform bool antialias;    // the pixel's coverage from 8 taps, blended over the frame (covered_colour)
 uniform float template_radius;
 uniform bool orthographic;
 uniform vec3 view_forward;
@@ -27,48 +26,88 @@ out vec4 colour;
 #include "common.glsl"
 #include "impostor_common.glsl"
 #hook declarations
-vec4 albedo_at(vec3 p) {
-    if (i_lod == 1) return texture(albedo_lod1, p);
-    if (i_lod == 2) return texture(albedo_lod2, p);
-    if (i_lod == 3) return texture(albedo_lod3, p);
-    return texture(albedo_pages, p);
-}
-vec4 normal_at(vec3 p) {
-    if (i_lod == 1) return texture(normal_lod1, p);
-    if (i_lod == 2) return texture(normal_lod2, p);
-    if (i_lod == 3) return texture(normal_lod3, p);
-    return texture(normal_pages, p);
-}
 vec3 surface_at(float towards_eye) {
     // the camera-relative point this fragment shows: the quad point moved along the plane normal by the baked depth
     return v_position + v_plane_normal * towards_eye;
 }
-vec4 sample_colour(int record, vec2 uv, out float towards_eye) {
-    // lit colour of one record at uv (alpha 0 where the record shows nothing), from the instance's level
+struct Surface {
+    vec3 base;          // albedo times the region's palette colour
+    vec3 normal;        // baked normal, unit-ish, in the template's frame (mirrored where the record is)
+    float towards_eye;  // baked depth: m along the plane normal from the quad
+};
+float surface_of(int record, vec2 uv, out Surface s) {
+    // what one record shows at uv, from the instance's level: 1 and its surface, or 0 where it shows nothing
     float page = page_of(record, i_lod);
-    vec4 albedo = albedo_at(vec3(uv, page));
-    towards_eye = 0.0;
-    if (albedo.a == 0.0) return vec4(0.0);
-    vec4 baked = normal_at(vec3(uv, page));
+    vec4 albedo = texture(albedo_pages, vec3(uv, page));
+    s = Surface(vec3(0.0), vec3(0.0, 1.0, 0.0), 0.0);
+    if (albedo.a == 0.0) return 0.0;
+    vec4 baked = texture(normal_pages, vec3(uv, page));
     vec4 extra = texelFetch(samples, ivec2(6, record), 0);  // mirrored, plane depth
-    towards_eye = (baked.w * 2.0 - 1.0) * template_radius - extra.y;
-    if (depth_only) return vec4(0.0, 0.0, 0.0, 1.0);  // a shadow caster: the silhouette and its depth
+    s.towards_eye = (baked.w * 2.0 - 1.0) * template_radius - extra.y;
+    if (depth_only) return 1.0;  // a shadow caster: the silhouette and its depth
     int region = int(albedo.a * 255.0 + 0.5) - 1;
-    vec3 base = albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
-    vec3 n = baked.xyz * 2.0 - 1.0;
-    if (extra.x > 0.5) n.x = -n.x;
+    s.base = albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
+    s.normal = baked.xyz * 2.0 - 1.0;
+    if (extra.x > 0.5) s.normal.x = -s.normal.x;
+    return 1.0;
+}
+vec4 lit_colour(Surface s) {
+    // the surface under the agent's light, seen from the eye
+    if (depth_only) return vec4(0.0, 0.0, 0.0, 1.0);
     vec3 to_eye = orthographic ? -view_forward : normalize(-v_position);
-    vec3 normal = turn_by(n, v_turn);
+    vec3 normal = turn_by(s.normal, v_turn);
     Light l = agent_light();
-    l.sun_visible = agent_sun_visible(surface_at(towards_eye), normal);  // at the baked depth, not on the quad
-    vec3 lit = shade_with(base, normal, to_eye, l);
+    l.sun_visible = agent_sun_visible(surface_at(s.towards_eye), normal);  // at the baked depth, not on the quad
+    vec3 lit = shade_with(s.base, normal, to_eye, l);
 #hook modulate_colour
     return vec4(lit, 1.0);
+}
+vec4 sample_colour(int record, vec2 uv, out float towards_eye) {
+    // lit colour of one record at uv (alpha 0 where the record shows nothing)
+    Surface s;
+    float shown = surface_of(record, uv, s);
+    towards_eye = s.towards_eye;
+    return shown == 0.0 ? vec4(0.0) : lit_colour(s);
 }
 vec2 uv_on(int record) {
     // where the eye ray through this fragment meets the record's quad, as uv (outside the quad: -1)
     return quad_uv(record, i_lod, i_position, v_turn, orthographic ? v_position : vec3(0.0),
                    orthographic ? view_forward : v_position);  // camera-relative: a perspective eye is at 0
+}
+// where in the pixel antialias samples the nearest sample's image: 8 points of an 8-queens pattern (pixels)
+const vec2 TAPS[8] = vec2[](vec2(0.0625, -0.1875), vec2(-0.0625, 0.1875), vec2(0.3125, 0.0625), vec2(-0.1875, -0.3125),
+                            vec2(-0.3125, 0.3125), vec2(-0.4375, -0.0625), vec2(0.1875, 0.4375), vec2(0.4375, -0.4375));
+vec4 covered_colour(out float towards_eye) {
+    // the nearest sample seen through the whole pixel, not at its centre: the taps (clamped to the sample's
+    // rectangle, so no neighbour in the atlas is read) give the covered fraction, the alpha the frame blends
+    // with, and the mean surface of the covered taps (base colour, normal, depth), shaded once
+    vec2 uv = v_uvz.xy / v_uvz.z;
+    vec2 dx = dFdx(uv), dy = dFdy(uv);
+    vec4 rect = rect_of(i_sample, i_lod);
+    vec2 half_texel = 0.5 / vec2(textureSize(albedo_pages, 0).xy);
+    vec2 lo = min(rect.xy, rect.zw) + half_texel, hi = max(rect.xy, rect.zw) - half_texel;
+    float page = page_of(i_sample, i_lod);
+    vec3 base = vec3(0.0), normal = vec3(0.0);
+    float depth = 0.0, covered = 0.0;
+    for (int k = 0; k < 8; ++k) {  // no early exit: on a SIMD rasteriser a branch costs both sides anyway
+        vec3 p = vec3(clamp(uv + TAPS[k].x * dx + TAPS[k].y * dy, lo, hi), page);
+        vec4 albedo = texture(albedo_pages, p);
+        vec4 baked = texture(normal_pages, p);
+        float shown = albedo.a > 0.0 ? 1.0 : 0.0;
+        int region = max(int(albedo.a * 255.0 + 0.5) - 1, 0);
+        covered += shown;
+        base += shown * albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
+        normal += shown * (baked.xyz * 2.0 - 1.0);
+        depth += shown * baked.w;
+    }
+    towards_eye = 0.0;
+    if (covered == 0.0) return vec4(0.0);
+    vec4 extra = texelFetch(samples, ivec2(6, i_sample), 0);  // mirrored, plane depth
+    Surface s = Surface(base / covered, normal, (depth / covered * 2.0 - 1.0) * template_radius - extra.y);
+    if (extra.x > 0.5) s.normal.x = -s.normal.x;
+    if (dot(s.normal, s.normal) < 1e-8) s.normal = vec3(0.0, 0.0, 1.0);  // opposite normals cancelled: face the quad
+    towards_eye = s.towards_eye;
+    return vec4(lit_colour(s).rgb, covered / 8.0);
 }
 void main() {
     float towards_eye;
@@ -90,6 +129,9 @@ void main() {
         if (result.a < 0.5) discard;
         towards_eye = depth_sum / result.a;
         result = vec4(result.rgb / result.a, 1.0);
+    } else if (antialias && !depth_only) {
+        result = covered_colour(towards_eye);
+        if (result.a == 0.0) discard;
     } else {
         result = sample_colour(i_sample, v_uvz.xy / v_uvz.z, towards_eye);
         if (result.a == 0.0) discard;

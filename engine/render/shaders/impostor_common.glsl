@@ -3,10 +3,11 @@
 // then per texture level k >= 1: 6 + 2k its uv rect, 7 + 2k (its page, -, -, -).
 uniform sampler2D samples;
 vec4 rect_of(int record, int level) {
-    return level == 0 ? texelFetch(samples, ivec2(4, record), 0) : texelFetch(samples, ivec2(6 + 2 * level, record), 0);
+    return texelFetch(samples, ivec2(level == 0 ? 4 : 6 + 2 * level, record), 0);  // one fetch: no branch
 }
 float page_of(int record, int level) {
-    return level == 0 ? texelFetch(samples, ivec2(5, record), 0).w : texelFetch(samples, ivec2(7 + 2 * level, record), 0).x;
+    vec4 texel = texelFetch(samples, ivec2(level == 0 ? 5 : 7 + 2 * level, record), 0);
+    return level == 0 ? texel.w : texel.x;
 }
 vec2 quad_uv(int record, int level, vec3 feet, vec2 heading_cs, vec3 origin, vec3 ray) {
     // where the ray origin + t ray meets the quad of ``record`` standing at ``feet`` turned by the heading whose
