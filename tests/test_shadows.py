@@ -445,3 +445,32 @@ def test_the_plugin_adds_only_what_its_mode_needs(template):
         world.step(1 / 30)
         world.step(0.0)
         world.close()
+
+
+@pytest.mark.parametrize("mode", ["thesis", "hybrid"])
+def test_programs_with_their_switches_fixed_draw_what_the_uniform_switches_draw(template, mode, monkeypatch):
+    """Every draw builds its program with the light's and its own switches as constants (shader_library); the
+    same frame drawn with every switch left a uniform (the program that takes any value) is the same image."""
+    from engine.render import shader_library
+
+    c = City([rect(-2, -10, 2, 10)], [15.0], [-30, -30, 30, 30])
+    sun = direction_from_angles(90.0, 40.0)
+    images = []
+    for fixed in (True, False):
+        if not fixed:
+            real = shader_library.build_program
+            monkeypatch.setattr(shader_library, "build_program",
+                                lambda *args, **kw: real(*args[:7], **{k: v for k, v in kw.items() if k != "switches"}))
+        world = shadow_world(template, c, mode, sun, size=(160, 120))
+        world.finalize()
+        world.spawn(4, position=[[-4.0, 0.0, 0.0], [6.0, 0.0, 0.0], [3.0, 0.0, 20.0], [-5.0, 0.0, 40.0]],
+                    heading=[np.pi / 2, 1.0, 2.0, 3.0], palette=[0, 1, 2, 3])
+        view = main_view(world)
+        view.camera = Camera(eye=np.array([1.0, 1.5, -8.0]), target=np.array([1.0, 0.9, 0.0]), width=160, height=120)
+        world.step(0.0)
+        images.append(view.target.read().astype(np.int64))
+        assert main_view(world).draw.n_polygons > 0 and main_view(world).draw.n_impostors > 0
+        world.close()
+    assert np.abs(images[0] - images[1]).max() <= 1
+    assert shader_library.fix_switches("uniform bool a;  // x\n  uniform bool b;\nuniform bool c;", {"a": True, "b": False}) \
+        == "const bool a = true;  // x\n  const bool b = false;\nuniform bool c;"

@@ -10,7 +10,7 @@ from engine.city.model import City
 from engine.gl import buffer_layout
 from engine.render.crowd_gpu import set_view_uniforms
 from engine.render.lighting import ProgramLight
-from engine.render.shader_library import ShaderHooks, build_program
+from engine.render.shader_library import ProgramVariants, ShaderHooks, build_program
 from engine.render.view import Camera
 
 GROUND, STEP, WALL_TOP = (0.52, 0.52, 0.50), (0.62, 0.58, 0.52), (0.78, 0.74, 0.68)
@@ -38,17 +38,16 @@ class CityGPU:
         casters = data.reshape(-1, 3, 9)[top > CASTS_ABOVE]  # the ground shadows nothing: not drawn into shadow maps
         self.caster_vbo = ctx.buffer(casters.astype(np.float32).tobytes()) if len(casters) else None
         self._built_for = None
-        self.vao = self.caster_vao = None
+        self.variants: ProgramVariants | None = None
+        self.caster_vao = None
 
     def _ensure(self) -> None:
         key = tuple(self.hooks.hooks)
         if key == self._built_for:
             return
-        if self.vao is not None:
-            self.vao.release()
-        self.program = build_program(self.ctx, "city", "city.vert", "city.frag", hooks=self.hooks)
-        fmt, names = buffer_layout(self.program, [("3f", "in_vertex"), ("3f", "in_normal"), ("3f", "in_colour")])
-        self.vao = self.ctx.vertex_array(self.program, [(self.vbo, fmt, *names)])
+        if self.variants is not None:
+            self.variants.clear()
+        self.variants = ProgramVariants(self.ctx, "city", "city.vert", "city.frag", self._arrays, hooks=self.hooks)
         if self.caster_vbo is not None:
             if self.caster_vao is not None:
                 self.caster_vao.release()
@@ -56,12 +55,17 @@ class CityGPU:
             self.caster_vao = self.ctx.vertex_array(self.depth_program, [(self.caster_vbo, "3f 24x", "in_vertex")])
         self._built_for = key
 
+    def _arrays(self, program: moderngl.Program) -> list[moderngl.VertexArray]:
+        fmt, names = buffer_layout(program, [("3f", "in_vertex"), ("3f", "in_normal"), ("3f", "in_colour")])
+        return [self.ctx.vertex_array(program, [(self.vbo, fmt, *names)])]
+
     def draw(self, camera: Camera, light: ProgramLight) -> None:
         self._ensure()
-        set_view_uniforms(self.program, camera)
-        self.program["eye_offset"].value = tuple(float(c) for c in -camera.eye)
-        light.apply(self.program)
-        self.vao.render(moderngl.TRIANGLES)
+        program, (vao,) = self.variants.get(light.switches())
+        set_view_uniforms(program, camera)
+        program["eye_offset"].value = tuple(float(c) for c in -camera.eye)
+        light.apply(program)
+        vao.render(moderngl.TRIANGLES)
 
     def draw_depth(self, camera: Camera) -> None:
         """Depth only, without the ground: the city as a shadow caster."""
@@ -73,6 +77,8 @@ class CityGPU:
         self.caster_vao.render(moderngl.TRIANGLES)
 
     def release(self) -> None:
-        for obj in (self.vao, self.caster_vao, self.vbo, self.caster_vbo):
+        if self.variants is not None:
+            self.variants.clear()
+        for obj in (self.caster_vao, self.vbo, self.caster_vbo):
             if obj is not None:
                 obj.release()

@@ -27,7 +27,7 @@ from engine.impostor.database import ImpostorDatabase
 from engine.impostor.lod import LEVELS, build_levels
 from engine.render.instances import InstanceLayout
 from engine.render.lighting import ProgramLight
-from engine.render.shader_library import ShaderHooks, build_program
+from engine.render.shader_library import ProgramVariants, ShaderHooks
 from engine.render.view import Camera
 
 SAMPLE_TEXELS = ("corner0", "corner1", "corner2", "corner3", "uv_rect", "normal_page", "mirrored_depth",
@@ -113,7 +113,7 @@ class CrowdGPU:
         self.capacity = max(int(capacity), 1)
         self.instances = ctx.buffer(reserve=self.capacity * self.instance_layout.floats * 4, dynamic=True)
         self._built_for = None
-        self._vaos: list[moderngl.VertexArray] = []
+        self._programs: list[ProgramVariants] = []
 
     # -- programs and VAOs, built at the first draw ----------------------
     def _generated(self) -> dict[str, str]:
@@ -122,37 +122,37 @@ class CrowdGPU:
                 "layout_blend": self.db.layout.blend_glsl()}
 
     def _ensure(self, rows: int) -> None:
-        """Programs, instance buffer and VAOs for the current instance layout and hooks, and ``rows`` rows."""
+        """Instance buffer and program variants for the current instance layout and hooks, and ``rows`` rows."""
         key = (tuple(self.instance_layout.attributes), tuple(self.hooks.hooks))
         grow = rows > self.capacity
         if key == self._built_for and not grow:
             return
-        for vao in self._vaos:
-            vao.release()
+        for variants in self._programs:
+            variants.clear()
         if grow:
             self.capacity = max(rows, 2 * self.capacity)
         self.instances.release()  # a new size, or a new row width from the layout
         self.instances = self.ctx.buffer(reserve=self.capacity * self.instance_layout.floats * 4, dynamic=True)
         generated = self._generated()
-        self.impostor_program = build_program(self.ctx, "impostor", "impostor.vert", "impostor.frag", generated,
-                                              self.hooks)
-        self.polygon_program = build_program(self.ctx, "polygon", "polygon.vert", "polygon.frag", generated,
-                                             self.hooks)
-        fmt, names = self.instance_layout.vao_format(self.impostor_program)
-        self.impostor_vao = self.ctx.vertex_array(self.impostor_program, [(self.instances, fmt, *names)])
-        fmt, names = self.instance_layout.vao_format(self.polygon_program)
-        frame_fmt, frame_names = buffer_layout(self.polygon_program, [("3f", "mesh_position"), ("3f", "mesh_normal")])
-        shared_fmt, shared_names = buffer_layout(self.polygon_program, [("3f", "mesh_albedo"), ("1f", "mesh_region")])
-        self.polygon_vaos = [  # one per (mesh level, keyframe), in the DrawList's group order
-            self.ctx.vertex_array(self.polygon_program, [
-                (vbo, frame_fmt, *frame_names),
-                (shared, shared_fmt, *shared_names),
-                (self.instances, fmt, *names),
-            ], index_buffer=index)
-            for shared, index, frames in self.meshes for vbo in frames
-        ]
-        self._vaos = [self.impostor_vao, *self.polygon_vaos]
+        self.impostors = ProgramVariants(self.ctx, "impostor", "impostor.vert", "impostor.frag",
+                                         self._impostor_arrays, generated, self.hooks)
+        self.polygons = ProgramVariants(self.ctx, "polygon", "polygon.vert", "polygon.frag", self._polygon_arrays,
+                                        generated, self.hooks)
+        self._programs = [self.impostors, self.polygons]
         self._built_for = key
+
+    def _impostor_arrays(self, program: moderngl.Program) -> list[moderngl.VertexArray]:
+        fmt, names = self.instance_layout.vao_format(program)
+        return [self.ctx.vertex_array(program, [(self.instances, fmt, *names)])]
+
+    def _polygon_arrays(self, program: moderngl.Program) -> list[moderngl.VertexArray]:
+        """One per (mesh level, keyframe), in the DrawList's group order."""
+        fmt, names = self.instance_layout.vao_format(program)
+        frame_fmt, frame_names = buffer_layout(program, [("3f", "mesh_position"), ("3f", "mesh_normal")])
+        shared_fmt, shared_names = buffer_layout(program, [("3f", "mesh_albedo"), ("1f", "mesh_region")])
+        return [self.ctx.vertex_array(program, [(vbo, frame_fmt, *frame_names), (shared, shared_fmt, *shared_names),
+                                                (self.instances, fmt, *names)], index_buffer=index)
+                for shared, index, frames in self.meshes for vbo in frames]
 
     def load_pages(self, levels: list) -> None:
         """Level 0's pages and those of ``levels`` (LodLevels 1..) as the layers of one albedo and one normal
@@ -194,11 +194,11 @@ class CrowdGPU:
         if levels > 0:
             self.ensure_levels()
         self._upload(instances)
-        program = self.impostor_program
+        program, (vao,) = self.impostors.get({
+            **light.switches(), "per_pixel_depth": bool(per_pixel_depth), "blend": bool(blend),
+            "depth_only": bool(depth_only), "antialias": bool(antialias), "orthographic": bool(camera.orthographic)})
         set_view_uniforms(program, camera)
-        set_uniforms(program, {"per_pixel_depth": bool(per_pixel_depth), "template_radius": float(self.db.radius),
-                               "blend": bool(blend), "views": int(self.db.layout.count),
-                               "depth_only": bool(depth_only), "antialias": bool(antialias),
+        set_uniforms(program, {"template_radius": float(self.db.radius), "views": int(self.db.layout.count),
                                "centre_y": float(self.db.centre[1]), **self.db.layout.shader_uniforms()})
         light.apply(program)
         textures = [("albedo_pages", self.pages[0]), ("normal_pages", self.pages[1]), ("samples", self.samples),
@@ -211,7 +211,7 @@ class CrowdGPU:
         if soft:
             self.ctx.enable(moderngl.BLEND)
             self.ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-        self.impostor_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=len(instances))
+        vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=len(instances))
         if soft:
             self.ctx.disable(moderngl.BLEND)
 
@@ -221,7 +221,7 @@ class CrowdGPU:
         self._ensure(len(instances))
         if len(instances) == 0:
             return
-        program = self.polygon_program
+        program, vaos = self.polygons.get({**light.switches(), "orthographic": bool(camera.orthographic)})
         set_view_uniforms(program, camera)
         light.apply(program)
         self.palettes.use(3)
@@ -230,12 +230,13 @@ class CrowdGPU:
             lo, hi = int(frame_starts[frame]), int(frame_starts[frame + 1])
             if hi > lo:
                 self._upload(instances[lo:hi])
-                self.polygon_vaos[frame].render(moderngl.TRIANGLES, instances=hi - lo)
+                vaos[frame].render(moderngl.TRIANGLES, instances=hi - lo)
 
     def release(self) -> None:
         """Free textures, buffers and VAOs (programs are shared through the library's cache)."""
         buffers = [b for shared, index, frames in self.meshes for b in (shared, index, *frames)]
-        for obj in (*self.pages, self.samples, self.palettes,
-                    self.instances, *buffers, *self._vaos):
+        for variants in self._programs:
+            variants.clear()
+        self._programs = []
+        for obj in (*self.pages, self.samples, self.palettes, self.instances, *buffers):
             obj.release()
-        self._vaos = []

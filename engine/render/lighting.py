@@ -31,7 +31,11 @@ HORIZON_FADE = 0.05  # sine of the elevation over which the direct sunlight fade
 
 
 class ProgramLight(Protocol):
-    """What a draw lights its programs with: a Sunlight, or the lighting plugin's SceneLight."""
+    """What a draw lights its programs with: a Sunlight, or the lighting plugin's SceneLight (or the shadow
+    plugin's ShadowLight around either). ``switches`` are the values of the model's SWITCHES it sets: a draw
+    builds its program with them fixed (shader_library.ProgramVariants); ``apply`` sets every uniform."""
+
+    def switches(self) -> dict[str, bool]: ...
 
     def apply(self, program) -> None: ...
 
@@ -62,6 +66,10 @@ class Sunlight:
         """The direct sunlight (3,): ``colour`` faded out at and below the horizon (see the module docstring)."""
         return self.colour * float(np.clip(0.5 + self.direction[1] / (2 * HORIZON_FADE), 0.0, 1.0))
 
+    def switches(self) -> dict[str, bool]:
+        """The sun alone: every other part of the model off."""
+        return dict.fromkeys(SWITCHES, False)
+
     def apply(self, program) -> None:
         """Set the sun's uniforms of ``lighting.glsl`` in ``program`` and switch the rest of the model off.
 
@@ -69,15 +77,12 @@ class Sunlight:
         uniforms, so the sky map and lamp switches a lighting plugin's
         SceneLight set on (after this call) must be set off here.
         """
-        program["sun_direction"].value = tuple(float(c) for c in self.direction)
-        program["sun_colour"].value = tuple(float(c) for c in self.direct)
-        program["ambient_colour"].value = tuple(float(c) for c in self.ambient)
-        for name in SWITCHES:
-            if name in program:
-                program[name].value = False
-        for name, unit in UNITS.items():
-            if name in program:
-                program[name].value = unit
+        values = {"sun_direction": tuple(float(c) for c in self.direction),
+                  "sun_colour": tuple(float(c) for c in self.direct),
+                  "ambient_colour": tuple(float(c) for c in self.ambient), **self.switches(), **UNITS}
+        for name, value in values.items():
+            if name in program:  # a program that shades nothing (a shadow caster) has none of them
+                program[name].value = value
 
     def shade(self, albedo: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """Reference of the GLSL ``shade``: albedo (..., 3), normals (..., 3) (normalised here) -> (..., 3)."""

@@ -126,15 +126,20 @@ class SceneLight:
     settings: LightingSettings
     eye: np.ndarray
 
+    def switches(self) -> dict[str, bool]:
+        s, gpu = self.settings, self.gpu
+        return {**self.sun.switches(), "sky_on": bool(s.ambient_map and gpu.sky is not None),
+                "lamps_on": bool(s.lamps and gpu.grid is not None), "per_pixel_lamps": bool(s.per_pixel),
+                "lamp_specular": bool(s.specular), "lamps_per_fragment": bool(s.polygon_lamps_per_fragment),
+                "city_lit": bool(s.city)}
+
     def apply(self, program) -> None:
         self.sun.apply(program)
         s, gpu = self.settings, self.gpu
-        sky_on = bool(s.ambient_map and gpu.sky is not None)
-        lamps_on = bool(s.lamps and gpu.grid is not None)
-        set_uniforms(program, {"sky_on": sky_on, "lamps_on": lamps_on, "per_pixel_lamps": bool(s.per_pixel),
-                               "lamp_specular": bool(s.specular), "lamp_shininess": float(s.shininess),
-                               "lamp_specular_strength": float(s.specular_strength),
-                               "lamps_per_fragment": bool(s.polygon_lamps_per_fragment), "city_lit": bool(s.city)})
+        switches = self.switches()
+        sky_on, lamps_on = switches["sky_on"], switches["lamps_on"]
+        set_uniforms(program, {**switches, "lamp_shininess": float(s.shininess),
+                               "lamp_specular_strength": float(s.specular_strength)})
         if sky_on:
             m = gpu.ambient
             nz, nx = m.shape

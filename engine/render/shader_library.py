@@ -13,6 +13,16 @@ may contain three directives, each alone on its line:
 Each output line remembers the file and line it came from, so a compile
 error reads ``impostor.frag:42: error: ...`` (hook code is named after its
 owner). Compiled programs are cached per context by their final sources.
+
+Switches: a ``uniform bool NAME;`` that selects a feature (shadow maps,
+lamps, blended mode) can be fixed when the program is built
+(``switches={"NAME": False}``): its declaration becomes ``const bool NAME =
+false;`` and the compiler drops the code it turns off. That matters on a
+SIMD rasteriser such as llvmpipe, which runs both sides of every branch,
+taken or not, so a switched-off feature costs as much as a switched-on
+one (the default day frame took 2.5x as long with its switches as
+uniforms: README, Measured). :class:`ProgramVariants` keeps one program per
+set of switch values, with its vertex arrays.
 """
 
 from __future__ import annotations
@@ -28,6 +38,7 @@ from engine.errors import InvalidValueError, ShaderError
 
 STAGES = ("vertex", "fragment")
 _DIRECTIVE = re.compile(r'^\s*#(include|generated|hook)\s+"?([\w.]+)"?\s*$')
+_SWITCH = re.compile(r"^(\s*)uniform\s+bool\s+(\w+)\s*;", re.M)
 _ERROR_LINE = re.compile(r"\b0[:(](\d+)\)?(\(\d+\))?")
 
 
@@ -109,6 +120,18 @@ def assemble(program: str, stage: str, name: str, generated: dict[str, str] | No
     return "\n".join(lines) + "\n", origin
 
 
+def fix_switches(source: str, switches: dict[str, bool]) -> str:
+    """``source`` with each ``uniform bool NAME;`` of ``switches`` declared ``const bool NAME = value;`` instead
+    (the rest of its line, and so every line number, kept)."""
+    def replace(match: re.Match) -> str:
+        indent, name = match.groups()
+        if name not in switches:
+            return match.group(0)
+        return f"{indent}const bool {name} = {'true' if switches[name] else 'false'};"
+
+    return _SWITCH.sub(replace, source)
+
+
 def _locate(log: str, origin: list[tuple[str, int]]) -> str:
     def replace(match: re.Match) -> str:
         line = int(match.group(1))
@@ -125,17 +148,21 @@ _cache: dict[tuple[int, str, str], moderngl.Program] = {}
 
 def build_program(ctx: moderngl.Context, program: str, vertex: str, fragment: str,
                   generated: dict[str, str] | None = None, hooks: ShaderHooks | None = None,
-                  folders: tuple[Path, ...] = ()) -> moderngl.Program:
+                  folders: tuple[Path, ...] = (), switches: dict[str, bool] | None = None) -> moderngl.Program:
     """Compile the program ``program`` from the files ``vertex`` and ``fragment``; cached per context.
 
     ``folders`` are searched for the files before the engine's own (a
-    plugin keeps its shaders beside its module).
+    plugin keeps its shaders beside its module). ``switches`` fixes those
+    boolean uniforms at these values (see the module docstring); names the
+    program does not declare are ignored.
 
     Raises :class:`~engine.errors.ShaderError` whose message names the file
     and line of every error.
     """
     sources = {stage: assemble(program, stage, file, generated, hooks, tuple(folders))
                for stage, file in (("vertex", vertex), ("fragment", fragment))}
+    if switches:
+        sources = {stage: (fix_switches(text, switches), origin) for stage, (text, origin) in sources.items()}
     key = (id(ctx), sources["vertex"][0], sources["fragment"][0])
     cached = _cache.get(key)
     if cached is not None and cached.ctx is ctx:
@@ -152,3 +179,35 @@ def build_program(ctx: moderngl.Context, program: str, vertex: str, fragment: st
         raise ShaderError(f"program {program!r} ({vertex} + {fragment}) failed to build:\n{text}") from None
     _cache[key] = compiled
     return compiled
+
+
+class ProgramVariants:
+    """One program's variants by switch values, each compiled once with its vertex arrays.
+
+    ``vertex_arrays(program)`` builds the vertex arrays of a new variant
+    (the first is the one :meth:`get` callers usually render). :meth:`clear`
+    releases them (when the buffers they read are replaced); the compiled
+    programs stay in the library's cache.
+    """
+
+    def __init__(self, ctx: moderngl.Context, program: str, vertex: str, fragment: str,
+                 vertex_arrays, generated: dict[str, str] | None = None, hooks: ShaderHooks | None = None,
+                 folders: tuple[Path, ...] = ()) -> None:
+        self.ctx, self.name, self.vertex, self.fragment = ctx, program, vertex, fragment
+        self.vertex_arrays, self.generated, self.hooks, self.folders = vertex_arrays, generated, hooks, folders
+        self._variants: dict[tuple, tuple[moderngl.Program, list[moderngl.VertexArray]]] = {}
+
+    def get(self, switches: dict[str, bool]) -> tuple[moderngl.Program, list[moderngl.VertexArray]]:
+        key = tuple(sorted((name, bool(value)) for name, value in switches.items()))
+        found = self._variants.get(key)
+        if found is None:
+            program = build_program(self.ctx, self.name, self.vertex, self.fragment, self.generated, self.hooks,
+                                    self.folders, dict(key))
+            found = self._variants[key] = (program, list(self.vertex_arrays(program)))
+        return found
+
+    def clear(self) -> None:
+        for _, arrays in self._variants.values():
+            for vao in arrays:
+                vao.release()
+        self._variants = {}

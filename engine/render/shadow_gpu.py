@@ -266,21 +266,27 @@ class ShadowLight:
     base: ProgramLight
     camera: Camera
 
+    def switches(self) -> dict[str, bool]:
+        gpu = self.gpu
+        on = bool(gpu.settings.enabled)
+        return {**self.base.switches(),
+                "shadow_heights_on": on and bool(gpu.settings.height_map) and gpu.height_map is not None
+                and gpu.heights is not None,
+                "shadow_map_on": on and any(c.camera is not None for c in gpu.cascades)}
+
     def apply(self, program) -> None:
         self.base.apply(program)
         gpu, eye = self.gpu, self.camera.eye
-        if not gpu.settings.enabled:
-            return
+        switches = self.switches()
         m = gpu.height_map
-        if gpu.settings.height_map and m is not None and gpu.heights is not None:
+        if switches["shadow_heights_on"]:
             nz, nx = m.shape
             set_uniforms(program, {"shadow_heights_on": True, "shadow_cell": float(m.cell),
                                    "eye_height": float(eye[1]),
                                    "shadow_rect": (float(m.x0 - eye[0]), float(m.z0 - eye[2]),
                                                    1.0 / (nx * m.cell), 1.0 / (nz * m.cell))})
             self._bind(program, "shadow_heights", gpu.heights)
-        live = [c for c in gpu.cascades if c.camera is not None]
-        if not gpu.cascades or not live:
+        if not switches["shadow_map_on"]:
             return
         matrices = np.zeros((MAX_CASCADES, 4, 4), np.float32)
         split = np.full(MAX_CASCADES, -1.0, np.float32)  # inf for the last: float32 keeps it

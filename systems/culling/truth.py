@@ -30,7 +30,7 @@ ID_COLOUR = """
                   float(((i_agent_id + 1) >> 16) & 255), 255.0) / 255.0 + vec4(min(colour.rgb, vec3(0.0)), 0.0);
 """
 # the min(colour, 0) terms (0 for lit colours) keep the shading alive: a constant colour would let the compiler
-# drop the light's uniforms, which the lights set unconditionally (unused vertex inputs are padding now)
+# drop uniforms the draws set unconditionally (the palettes; unused vertex inputs are padding now)
 CITY_BLACK = "    colour = vec4(min(colour.rgb, vec3(0.0)), 1.0);\n"
 
 
