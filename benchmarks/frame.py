@@ -9,9 +9,9 @@ variant, the variants interleaved by the protocol (benchmarks/protocol.py):
 polygons only (activation distance infinite, the full mesh: the speed
 baseline), polygons only from the thesis' 4-level LOD chain (100/25/9/4% of
 the triangles beyond 20/40/80 m: the second baseline), impostors only (the
-defaults: nearest sample, antialiased, every azimuth group), alpha-tested
-(antialias off), with the azimuth groups thinned by distance, with texture
-levels, hybrids (also at 4x and 8x the 12 m sampling distance, as the thesis
+defaults: nearest sample, antialiased, every azimuth group, one texture
+level), alpha-tested (antialias off), with the azimuth groups thinned by
+distance, with level 0 only and with 3 texture levels, hybrids (also at 4x and 8x the 12 m sampling distance, as the thesis
 measured), no per-pixel depth, blended; table 2 gives each one's median
 ms, speed-up over the polygon-only frame, and image error (PSNR and SSIM
 over the pixels where either shows an agent) against the truth: the
@@ -55,6 +55,7 @@ VARIANTS = (("polygons only", {"activation": 1e9, "impostors": False}),
             ("impostors only", {"activation": 0.0}),
             ("impostors, alpha-tested (no antialias)", {"activation": 0.0, "antialias": False}),
             ("impostors, azimuth groups by distance", {"activation": 0.0, "lod_distances": DISTANCE_GROUPS}),
+            ("impostors, level 0 only", {"activation": 0.0, "texture_levels": 0}),
             ("impostors, 3 texture levels", {"activation": 0.0, "texture_levels": 3}),
             ("hybrid, polygons within 12 m", {"activation": 12.0}),
             ("hybrid, polygons within 30 m", {"activation": 30.0}),

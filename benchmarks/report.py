@@ -133,13 +133,16 @@ def plots(results: dict[str, dict], out: Path) -> list[str]:
         axes[0].legend()
         fig.suptitle("Navigation speed against collision quality")
         made.append(save(fig, out / "navigation.png", plt))
-    levels = {r["variant"]: r for r in results["frame"]["rows"] if r.get("table") == "variants"
-              and r["camera"] == "orbit" and r["variant"] in ("impostors only", "impostors, 3 texture levels")}
     memory = [r for r in results["frame"]["rows"] if r.get("table") == "atlas"]
-    if len(levels) == 2 and memory:
+    choices = (("level 0 only", "impostors, level 0 only", "level0_mb"),
+               ("levels 0-1 (default)", "impostors only", ("level0_mb", "level1_mb")),
+               ("levels 0-3", "impostors, 3 texture levels", "all_levels_mb"))
+    levels = {r["variant"]: r for r in results["frame"]["rows"] if r.get("table") == "variants"
+              and r["camera"] == "orbit" and r["variant"] in [key for _, key, _ in choices]}
+    if len(levels) == len(choices) and memory:
         fig, ax = plt.subplots(figsize=(5, 3.5))
-        for label, key, mb in (("full resolution only", "impostors only", memory[0]["level0_mb"]),
-                               ("with 3 texture levels", "impostors, 3 texture levels", memory[0]["all_levels_mb"])):
+        for label, key, columns in choices:
+            mb = sum(memory[0][c] for c in ((columns,) if isinstance(columns, str) else columns))
             ax.scatter([mb], [levels[key]["psnr_db"]], label=label)
         ax.set(xlabel="atlas MB (albedo + normal pages)", ylabel="orbit PSNR, dB", title="Memory against error")
         ax.legend(fontsize=7)

@@ -11,35 +11,40 @@ from engine import World
 from engine.character.procedural import WalkerSpec, make_walker
 from engine.impostor.baker import BakeParams, bake
 from engine.impostor.layouts import LatLongLayout
-from engine.impostor.lod import build_levels, halve
+from engine.impostor.lod import build_levels, halve, level_texels
+from engine.render.light_code import octahedral_uv, unit_from_octahedral
 from engine.render.crowd import RenderSettings
 from systems.rendering import RenderPlugin, main_view
 
 
 def halve_reference(albedo: np.ndarray, normal: np.ndarray):
-    """Plain loops: each 2 x 2 block takes its majority region (empty wins a tie only against nothing)."""
+    """Plain loops over the levels' format: each 2 x 2 block takes the region covering the most area among its
+    covered texels (ties to the first in scan order), that region's coverage-weighted colour, normal and depth,
+    and the block's covered fraction (texels past an odd edge empty)."""
     h, w = albedo.shape[:2]
     out_a = np.zeros(((h + 1) // 2, (w + 1) // 2, 4), np.uint8)
     out_n = np.zeros_like(out_a)
     for i in range(out_a.shape[0]):
         for j in range(out_a.shape[1]):
-            block_a = albedo[2 * i: 2 * i + 2, 2 * j: 2 * j + 2].reshape(-1, 4)
-            block_n = normal[2 * i: 2 * i + 2, 2 * j: 2 * j + 2].reshape(-1, 4)
-            ids = block_a[:, 3].astype(int)
-            regions = [r for r in ids if r != 0]
-            if not regions:
+            block = [(y, x) for y in (2 * i, 2 * i + 1) for x in (2 * j, 2 * j + 1)
+                     if y < h and x < w and albedo[y, x, 3] != 0]
+            if not block:
                 continue
-            counts = {r: regions.count(r) for r in regions}
-            best = max(counts, key=lambda r: (counts[r], -list(ids).index(r)))
-            if (ids == 0).sum() > counts[best]:
-                continue
-            pick = ids == best
-            out_a[i, j, :3] = np.minimum(255, block_a[pick, :3].astype(float).mean(axis=0) + 0.5).astype(np.uint8)
+            cover = {t: normal[t][2] / 255.0 for t in block}
+            area = {}
+            for t in block:
+                area[albedo[t][3]] = area.get(albedo[t][3], 0.0) + cover[t]
+            best = max(area, key=lambda r: (area[r], -[albedo[t][3] for t in block].index(r)))
+            pick = [t for t in block if albedo[t][3] == best]
+            c = np.array([max(cover[t], 1e-6) for t in pick])
+            colour = (c[:, None] * np.array([albedo[t][:3] for t in pick], float)).sum(axis=0) / c.sum()
+            out_a[i, j, :3] = np.minimum(255, colour + 0.5).astype(np.uint8)
             out_a[i, j, 3] = best
-            v = (block_n[pick, :3] / 127.5 - 1.0).sum(axis=0)
-            v = v / np.linalg.norm(v) if np.linalg.norm(v) > 0 else v
-            out_n[i, j, :3] = np.clip((v + 1.0) * 127.5 + 0.5, 0, 255).astype(np.uint8)
-            out_n[i, j, 3] = min(255, int(block_n[pick, 3].astype(float).mean() + 0.5))
+            units = unit_from_octahedral(*np.array([normal[t][:2] / 127.5 - 1.0 for t in pick]).T)
+            u, v = octahedral_uv(*(c[:, None] * units).sum(axis=0))
+            out_n[i, j, :2] = np.clip((0.5 * np.array([u, v]) + 0.5) * 255 + 0.5, 0, 255).astype(np.uint8)
+            out_n[i, j, 2] = min(255, int(sum(cover.values()) / 4 * 255 + 0.5))
+            out_n[i, j, 3] = min(255, int((c * [normal[t][3] for t in pick]).sum() / c.sum() + 0.5))
     return out_a, out_n
 
 
@@ -49,6 +54,7 @@ def test_halving_matches_the_reference_and_never_averages_region_ids(shape):
     albedo = rng.integers(0, 256, (*shape, 4), dtype=np.uint8)
     albedo[..., 3] = rng.choice([0, 3, 7, 9], shape)
     normal = rng.integers(0, 256, (*shape, 4), dtype=np.uint8)
+    normal[albedo[..., 3] == 0] = 0  # the levels' format: nothing where nothing is covered
     a, n = halve(albedo, normal)
     ra, rn = halve_reference(albedo, normal)
     assert np.array_equal(a[..., 3], ra[..., 3]), "region ids"
@@ -56,17 +62,48 @@ def test_halving_matches_the_reference_and_never_averages_region_ids(shape):
     assert set(np.unique(a[..., 3])) <= {0, 3, 7, 9}, "only ids that were there"
 
 
+def test_level_zero_becomes_full_coverage_and_coverage_survives_halving():
+    """From level 0 (covered or not) each level keeps the covered fraction of the level-0 texels beneath it."""
+    rng = np.random.default_rng(5)
+    albedo = np.zeros((16, 12, 4), np.uint8)
+    albedo[..., 3] = rng.choice([0, 2, 5], (16, 12))
+    normal = rng.integers(0, 256, (16, 12, 4), dtype=np.uint8)
+    a, n = level_texels(albedo, normal)
+    assert np.array_equal(n[..., 2], np.where(albedo[..., 3] > 0, 255, 0)) and np.array_equal(a, albedo)
+    units = normal[..., :3] / 127.5 - 1.0
+    decoded = unit_from_octahedral(n[..., 0] / 127.5 - 1.0, n[..., 1] / 127.5 - 1.0)
+    covered = albedo[..., 3] > 0
+    cosine = (decoded * units).sum(axis=-1) / np.linalg.norm(units, axis=-1)
+    assert cosine[covered].min() > 0.999, "octahedral normals within 2.6 degrees"
+    for _ in range(3):
+        fraction = (n[..., 2] / 255.0)
+        a, n = halve(a, n)
+        expected = np.pad(fraction, ((0, fraction.shape[0] % 2), (0, fraction.shape[1] % 2)))
+        expected = expected.reshape(n.shape[0], 2, n.shape[1], 2).mean(axis=(1, 3))
+        assert np.abs(n[..., 2] / 255.0 - expected).max() <= 1 / 255 + 1e-9
+    assert abs(n[..., 2].sum() / 255.0 * 64 - covered.sum()) < 0.02 * covered.sum() + 2, "area kept"
+
+
 def test_levels_shrink_keep_every_sample_and_mirror_like_level_zero():
     model = make_walker(WalkerSpec(detail=8, keyframes=2))
     db = bake(model, LatLongLayout(8, 3), BakeParams(image_size=48, distance=10.0, mirror=True), progress=False)
     levels = build_levels(db)
     sizes = [db.tight_bytes] + [level.nbytes for level in levels]
-    assert all(b < 0.5 * a for a, b in zip(sizes, sizes[1:])), sizes
+    assert levels[0].nbytes < 0.6 * db.tight_bytes, "a quarter of every record's pixels, mirrored ones included"
+    assert all(b < 0.5 * a for a, b in zip(sizes[1:], sizes[2:])), sizes
+    record = int(np.flatnonzero(db.mirrored & (db.page >= 0))[0])
+    x, y, w, h = db.rect[record]
+    page = db.page[record]
+    flipped = level_texels(db.albedo_pages[page][y:y + h, x:x + w][:, ::-1],
+                           db.normal_pages[page][y:y + h, x:x + w][:, ::-1])
     for level in levels:
         assert np.array_equal(level.page >= 0, db.page >= 0)
-        for record in np.flatnonzero(db.mirrored):
-            src = db.source[record]
-            assert np.allclose(level.uv[record], level.uv[src][[2, 1, 0, 3]]), "U flipped as at level 0"
+        flipped = halve(*flipped)
+        u0, v0, u1, v1 = level.uv[record]
+        ph, pw = level.albedo_pages[level.page[record]].shape[:2]
+        assert u0 < u1, "its own pixels, not its partner's flipped"
+        got = level.albedo_pages[level.page[record]][round(v0 * ph):round(v1 * ph), round(u0 * pw):round(u1 * pw)]
+        assert np.array_equal(got, flipped[0]), "the partner's crop flipped, then halved"
     assert build_levels(db)[0] is levels[0], "cached on the database"
 
 

@@ -137,10 +137,12 @@ def test_nearest_mode_shows_the_sample_that_encode_picks(template):
         instance[0, lanes["heading"]] = heading
         instance.view(np.int32)[0, lanes["sample"]] = record
         instance.view(np.int32)[0, lanes["palette"]] = int(world.agents["palette"][0])
+        instance.view(np.int32)[0, lanes["lod"]] = int(draw.lod[0])  # the texture level the selection picked
         target.framebuffer.use()
         target.framebuffer.clear(*SKY, 1.0, depth=1.0)
-        gpu.draw_impostors(instance, camera, world.resource(Sunlight), True,
-                           antialias=world.resource(RenderSettings).antialias)
+        settings = world.resource(RenderSettings)
+        gpu.draw_impostors(instance, camera, world.resource(Sunlight), True, levels=settings.texture_levels,
+                           antialias=settings.antialias)
         direct = target.read().astype(np.int64)
         assert np.array_equal(direct, image) == same
     world.close()

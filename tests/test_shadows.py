@@ -315,7 +315,8 @@ def test_a_fake_shadow_matches_the_silhouette_of_its_agent_seen_from_the_sun(tem
     ground_only = view.target.read().astype(np.int32)
     settings.impostors = True  # the agent's sample seen from the sun: the view picks the record the shadow shows
     settings.per_pixel_depth = False  # (its baked depth would sink the feet into the ground)
-    settings.antialias = False  # the fake shadow is alpha-tested: compare it with the alpha-tested agent
+    settings.antialias = False  # the fake shadow is alpha-tested at level 0: compare it with such an agent
+    settings.texture_levels = 0
     world.step(0.0)
     with_agent = view.target.read().astype(np.int32)
     world.resource(ShadowSettings).fake_strength = 1.0

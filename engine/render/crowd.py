@@ -54,9 +54,9 @@ class RenderSettings:
     polygons: bool = True
     group_rule: str = "distance"  # azimuth texture groups by "distance" (lod_distances) or by "elevation" (thesis)
     mesh_distances: tuple[float, ...] = (20.0, 40.0, 80.0)  # m: polygons beyond each use the next mesh of the chain
-    antialias: bool = True  # +5.9 dB / +0.19 SSIM from the orbit for about +11% of the frame (README, Measured)
-    texture_levels: int = 0  # pre-filtered half-resolution levels far impostors may use (0: full resolution only;
-    # off by default: on llvmpipe they cost 10-20% of a frame and lowered the frame PSNR by 0.4 dB, docs/report)
+    antialias: bool = True  # the orbit's frame error halved for a fifth more frame (README, Measured)
+    texture_levels: int = 1  # pre-filtered half-resolution levels far impostors may use (0: full resolution only);
+    # one: the antialiased orbit frame as accurate as at level 0 and faster; more: faster still, less accurate
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.activation) and self.activation >= 0):

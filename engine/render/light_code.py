@@ -51,14 +51,22 @@ def encode_rgb9e5(r, g, b):
 
 
 @nb.njit(cache=True, inline="always")
-def encode_octahedral(x, y, z):
-    """Two 16-bit signed normalised octahedral coordinates of a unit vector, as int32 bits (u low, v high)."""
+def octahedral_uv(x, y, z):
+    """Octahedral coordinates (u, v) in [-1, 1] of a direction (+Y the pole; zero or NaN: +Y), as GLSL's
+    ``octahedral_unit`` decodes them."""
     s = abs(x) + abs(y) + abs(z)
     if not s > 0.0:
         x, y, z, s = 0.0, 1.0, 0.0, 1.0
     u, v = x / s, z / s
     if y < 0.0:  # fold the lower half over the diagonals
         u, v = (1.0 - abs(v)) * (1.0 if u >= 0.0 else -1.0), (1.0 - abs(u)) * (1.0 if v >= 0.0 else -1.0)
+    return u, v
+
+
+@nb.njit(cache=True, inline="always")
+def encode_octahedral(x, y, z):
+    """Two 16-bit signed normalised octahedral coordinates of a unit vector, as int32 bits (u low, v high)."""
+    u, v = octahedral_uv(x, y, z)
     qu = int(math.floor(min(max(u, -1.0), 1.0) * 32767.0 + 0.5)) & 0xFFFF
     qv = int(math.floor(min(max(v, -1.0), 1.0) * 32767.0 + 0.5)) & 0xFFFF
     bits = qu | (qv << 16)
@@ -76,11 +84,16 @@ def decode(code: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     w = words[..., 2]
     u = ((w & 0xFFFF) ^ 0x8000) - 0x8000
     v = (((w >> 16) & 0xFFFF) ^ 0x8000) - 0x8000
-    u, v = np.maximum(u / 32767.0, -1.0), np.maximum(v / 32767.0, -1.0)
+    direction = unit_from_octahedral(np.maximum(u / 32767.0, -1.0), np.maximum(v / 32767.0, -1.0))
+    return rgb(words[..., 0]), rgb(words[..., 1]), direction
+
+
+def unit_from_octahedral(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Reference of GLSL ``octahedral_unit``: octahedral coordinates (...) in [-1, 1] -> unit directions (..., 3)."""
+    u, v = np.asarray(u, np.float64), np.asarray(v, np.float64)
     y = 1.0 - np.abs(u) - np.abs(v)
     fold = y < 0
     u, v = (np.where(fold, (1.0 - np.abs(v)) * np.where(u >= 0, 1.0, -1.0), u),
             np.where(fold, (1.0 - np.abs(u)) * np.where(v >= 0, 1.0, -1.0), v))
     direction = np.stack([u, y, v], axis=-1)
-    direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
-    return rgb(words[..., 0]), rgb(words[..., 1]), direction
+    return direction / np.linalg.norm(direction, axis=-1, keepdims=True)

@@ -35,19 +35,29 @@ struct Surface {
     vec3 normal;        // baked normal, unit-ish, in the template's frame (mirrored where the record is)
     float towards_eye;  // baked depth: m along the plane normal from the quad
 };
+float coverage_of(vec4 albedo, vec4 baked) {
+    // how much of a texel is covered: level 0 all or nothing, the levels above keep the fraction (impostor/lod.py)
+    return albedo.a == 0.0 ? 0.0 : (i_lod == 0 ? 1.0 : baked.z);
+}
+vec3 normal_of(vec4 baked) {
+    // a texel's normal: level 0 stores xyz, the levels above octahedral coordinates
+    return i_lod == 0 ? baked.xyz * 2.0 - 1.0 : octahedral_unit(baked.xy * 2.0 - 1.0);
+}
 float surface_of(int record, vec2 uv, out Surface s) {
     // what one record shows at uv, from the instance's level: 1 and its surface, or 0 where it shows nothing
+    // (alpha-tested: a texel of a level above 0 shows when it is at least half covered)
     float page = page_of(record, i_lod);
     vec4 albedo = texture(albedo_pages, vec3(uv, page));
     s = Surface(vec3(0.0), vec3(0.0, 1.0, 0.0), 0.0);
     if (albedo.a == 0.0) return 0.0;
     vec4 baked = texture(normal_pages, vec3(uv, page));
+    if (coverage_of(albedo, baked) < 0.5) return 0.0;
     vec4 extra = texelFetch(samples, ivec2(6, record), 0);  // mirrored, plane depth
     s.towards_eye = (baked.w * 2.0 - 1.0) * template_radius - extra.y;
     if (depth_only) return 1.0;  // a shadow caster: the silhouette and its depth
     int region = int(albedo.a * 255.0 + 0.5) - 1;
     s.base = albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
-    s.normal = baked.xyz * 2.0 - 1.0;
+    s.normal = normal_of(baked);
     if (extra.x > 0.5) s.normal.x = -s.normal.x;
     return 1.0;
 }
@@ -93,11 +103,11 @@ vec4 covered_colour(out float towards_eye) {
         vec3 p = vec3(clamp(uv + TAPS[k].x * dx + TAPS[k].y * dy, lo, hi), page);
         vec4 albedo = texture(albedo_pages, p);
         vec4 baked = texture(normal_pages, p);
-        float shown = albedo.a > 0.0 ? 1.0 : 0.0;
+        float shown = coverage_of(albedo, baked);
         int region = max(int(albedo.a * 255.0 + 0.5) - 1, 0);
         covered += shown;
         base += shown * albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
-        normal += shown * (baked.xyz * 2.0 - 1.0);
+        normal += shown * normal_of(baked);
         depth += shown * baked.w;
     }
     towards_eye = 0.0;
