@@ -3,7 +3,8 @@
 For 10,000 agents in the default city, from a street view and a high
 view, each rule selects samples for the same frame; the texture working
 set is the atlas bytes of the distinct sample rectangles the drawn
-impostors read (albedo + normal, RGBA8), beside the image error against
+impostors read, each at the texture level it is drawn from (albedo +
+normal, RGBA8), beside the image error against
 polygons at 4 x 4 samples per pixel (the frame benchmark's truth) and the
 frame time of each rule (interleaved, 3 rounds).
 
@@ -22,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks.frame import still, truth  # noqa: E402
 from benchmarks.protocol import Report, arguments, interleaved  # noqa: E402
 from engine.image_metrics import psnr, ssim  # noqa: E402
+from engine.impostor.lod import build_levels  # noqa: E402
 from engine.render.crowd import DISTANCE_GROUPS, CrowdTemplate  # noqa: E402
 from game.scene import SceneOptions, build_scene  # noqa: E402
 from systems.rendering import main_view  # noqa: E402
@@ -32,11 +34,24 @@ RULES = {"all groups (default)": {"group_rule": "distance", "lod_distances": ()}
 
 
 def working_set_mb(world) -> float:
-    """Atlas MB of the distinct sample rectangles the main view's impostors read."""
+    """Atlas MB (albedo + normal, RGBA8) of the distinct (sample, texture level) rectangles the main view's
+    impostors read: level 0's from the database (a mirrored record reads its partner's), the levels' from
+    their own pages (engine/impostor/lod.py)."""
     draw, db = main_view(world).draw, world.resource(CrowdTemplate).db
-    records = np.unique(draw.choice[draw.impostor_rows[: draw.n_impostors]])
-    sources = np.unique(db.source[records])
-    return float((db.rect[sources, 2].astype(np.int64) * db.rect[sources, 3]).sum() * 8 / 1e6)
+    rows = draw.impostor_rows[: draw.n_impostors]
+    records, levels = draw.choice[rows], draw.lod[rows]
+    texels = 0.0
+    for level in np.unique(levels):
+        picked = np.unique(records[levels == level])
+        if level == 0:
+            sources = np.unique(db.source[picked])
+            texels += float((db.rect[sources, 2].astype(np.int64) * db.rect[sources, 3]).sum())
+            continue
+        lod = build_levels(db)[int(level) - 1]
+        shapes = np.array([page.shape[:2] for page in lod.albedo_pages], np.float64)[lod.page[picked]]
+        uv = lod.uv[picked].astype(np.float64)
+        texels += float((np.abs(uv[:, 2] - uv[:, 0]) * shapes[:, 1] * np.abs(uv[:, 3] - uv[:, 1]) * shapes[:, 0]).sum())
+    return texels * 8 / 1e6
 
 
 def main(argv: list[str] | None = None) -> int:

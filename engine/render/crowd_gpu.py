@@ -157,7 +157,8 @@ class CrowdGPU:
     def load_pages(self, levels: list) -> None:
         """Level 0's pages and those of ``levels`` (LodLevels 1..) as the layers of one albedo and one normal
         texture array, and the sample table's rectangles and pages pointing into them: the shader reads any
-        level with one fetch, no branch per level (a branch costs every level's fetch on a SIMD rasteriser)."""
+        level with one fetch, no branch per level (a branch costs every level's fetch on a SIMD rasteriser).
+        Layers are padded to the largest page, so the GPU holds more than the levels' own bytes."""
         db = self.db
         albedo = [*db.albedo_pages, *(p for level in levels for p in level.albedo_pages)]
         normal = [*db.normal_pages, *(p for level in levels for p in level.normal_pages)]
