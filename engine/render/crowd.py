@@ -54,7 +54,7 @@ class RenderSettings:
     polygons: bool = True
     group_rule: str = "distance"  # azimuth texture groups by "distance" (lod_distances) or by "elevation" (thesis)
     mesh_distances: tuple[float, ...] = (20.0, 40.0, 80.0)  # m: polygons beyond each use the next mesh of the chain
-    antialias: bool = True  # the orbit's frame error halved for a fifth more frame (README, Measured)
+    antialias: bool = True  # +5.1 dB / +0.12 SSIM from the orbit for 1.16x the frame (README, Measured)
     texture_levels: int = 1  # pre-filtered half-resolution levels far impostors may use (0: full resolution only);
     # one: the antialiased orbit frame as accurate as at level 0 and faster; more: faster still, less accurate
 
