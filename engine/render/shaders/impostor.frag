@@ -1,7 +1,8 @@
 #version 330
-// Impostors: alpha test, region colour from the agent's palette (one pass for every region), the shared
-// light on the baked normal, optional per-pixel depth from the baked depth; blended mode mixes the layout's
-// neighbouring samples after palette and light, so colour variety survives the blend.
+// Impostors: each pixel's coverage of the nearest sample, blended (antialias; else an alpha test), region colour
+// from the agent's palette (one pass for every region), the shared light on the baked normal, optional per-pixel
+// depth from the baked depth, from the texture level the selection picked; blended mode mixes the layout's
+// neighbouring samples after palette and light, so colour variety survives the blend (alpha-tested).
 uniform sampler2DArray albedo_pages;   // every texture level's pages (crowd_gpu.CrowdGPU.load_pages)
 uniform sampler2DArray normal_pages;
 uniform sampler2D palettes;   // (regions, palettes) RGBA8
