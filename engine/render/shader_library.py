@@ -20,7 +20,7 @@ lamps, blended mode) can be fixed when the program is built
 false;`` and the compiler drops the code it turns off. That matters on a
 SIMD rasteriser such as llvmpipe, which runs both sides of every branch,
 taken or not, so a switched-off feature costs as much as a switched-on
-one (the default day frame took 2.5x as long with its switches as
+one (the default day frame took 2.4x as long with its switches as
 uniforms: README, Measured). :class:`ProgramVariants` keeps one program per
 set of switch values, with its vertex arrays.
 """
