@@ -30,14 +30,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import math
-
 import numba as nb
 import numpy as np
 
 from engine.impostor.database import ImpostorDatabase
 from engine.impostor.packing import pack_shelves
-from engine.render.light_code import octahedral_uv
+from engine.render.light_code import octahedral_uv, unit_from_octahedral_uv
 
 LEVELS = 3  # levels above 0: texel ratios up to 8 are filtered, beyond that level 3 is used
 
@@ -84,11 +82,10 @@ def downsample(albedo, normal, out_albedo, out_normal):
     """Halve one crop in the levels' format: (h, w, 4) uint8 pair -> ((h + 1) // 2, (w + 1) // 2, 4) (module doc;
     texels past an odd edge count as empty)."""
     h, w = albedo.shape[0], albedo.shape[1]
+    ids, ys, xs = np.zeros(4, np.int64), np.zeros(4, np.int64), np.zeros(4, np.int64)  # scratch, once a crop
+    cover, sums = np.zeros(4), np.zeros(7)
     for i in range(out_albedo.shape[0]):
         for j in range(out_albedo.shape[1]):
-            ids = np.zeros(4, np.int64)
-            cover = np.zeros(4)
-            ys, xs = np.zeros(4, np.int64), np.zeros(4, np.int64)
             count, total = 0, 0.0
             for di in range(2):
                 for dj in range(2):
@@ -109,7 +106,7 @@ def downsample(albedo, normal, out_albedo, out_normal):
                         area += cover[b]
                 if area > best_cover:
                     best, best_cover = ids[a], area
-            sums = np.zeros(7)
+            sums[:] = 0.0
             weight = 0.0
             for a in range(count):
                 if ids[a] != best:
@@ -118,9 +115,10 @@ def downsample(albedo, normal, out_albedo, out_normal):
                 weight += c
                 for k in range(3):
                     sums[k] += c * albedo[y, x, k]
-                n = unit_from_uv(normal[y, x, 0] / 127.5 - 1.0, normal[y, x, 1] / 127.5 - 1.0)
-                for k in range(3):
-                    sums[3 + k] += c * n[k]
+                nx, ny, nz = unit_from_octahedral_uv(normal[y, x, 0] / 127.5 - 1.0, normal[y, x, 1] / 127.5 - 1.0)
+                sums[3] += c * nx
+                sums[4] += c * ny
+                sums[5] += c * nz
                 sums[6] += c * normal[y, x, 3]
             for k in range(3):
                 out_albedo[i, j, k] = np.uint8(min(255.0, sums[k] / weight + 0.5))
@@ -130,16 +128,6 @@ def downsample(albedo, normal, out_albedo, out_normal):
             out_normal[i, j, 1] = _unorm8(0.5 * v + 0.5)
             out_normal[i, j, 2] = _unorm8(total / 4.0)
             out_normal[i, j, 3] = np.uint8(min(255.0, sums[6] / weight + 0.5))
-
-
-@nb.njit(cache=True, inline="always")
-def unit_from_uv(u, v):
-    """The unit direction of octahedral coordinates (numba twin of ``light_code.unit_from_octahedral``)."""
-    y = 1.0 - abs(u) - abs(v)
-    if y < 0.0:
-        u, v = (1.0 - abs(v)) * (1.0 if u >= 0.0 else -1.0), (1.0 - abs(u)) * (1.0 if v >= 0.0 else -1.0)
-    length = math.sqrt(u * u + y * y + v * v)
-    return np.array([u / length, y / length, v / length])
 
 
 def level_texels(albedo: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -64,6 +64,16 @@ def octahedral_uv(x, y, z):
 
 
 @nb.njit(cache=True, inline="always")
+def unit_from_octahedral_uv(u, v):
+    """The unit direction (x, y, z) of octahedral coordinates: the scalar twin of :func:`unit_from_octahedral`."""
+    y = 1.0 - abs(u) - abs(v)
+    if y < 0.0:
+        u, v = (1.0 - abs(v)) * (1.0 if u >= 0.0 else -1.0), (1.0 - abs(u)) * (1.0 if v >= 0.0 else -1.0)
+    length = math.sqrt(u * u + y * y + v * v)
+    return u / length, y / length, v / length
+
+
+@nb.njit(cache=True, inline="always")
 def encode_octahedral(x, y, z):
     """Two 16-bit signed normalised octahedral coordinates of a unit vector, as int32 bits (u low, v high)."""
     u, v = octahedral_uv(x, y, z)
