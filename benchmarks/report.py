@@ -12,8 +12,9 @@ image error against views per keyframe for both layouts, frame time against
 image error for the rendering variants, navigation time against overlaps
 and stuck agents, atlas memory against error for the texture levels,
 popping over an orbit, the lighting features' costs beside the error of
-the per-agent light, and the shadow modes' costs beside the shadow height
-map's build time against its resolution.
+the per-agent light, the shadow modes' costs beside the shadow height
+map's build time against its resolution, and the atlas formats' memory
+against error beside the frame time of crowds of several templates.
 """
 
 from __future__ import annotations
@@ -30,13 +31,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks import (culling, engine_overhead, frame, impostor_bake, lighting, navigation,  # noqa: E402
-                        popping, shadows, step_undo, texture_groups)
+                        popping, shadows, step_undo, templates, texture_groups)
 from benchmarks.protocol import arguments, commit, machine  # noqa: E402
 from engine.atomic import atomic_write  # noqa: E402
 
 BENCHMARKS = (("engine_overhead", engine_overhead), ("impostor_bake", impostor_bake), ("frame", frame),
               ("popping", popping), ("texture_groups", texture_groups), ("navigation", navigation),
-              ("step_undo", step_undo), ("lighting", lighting), ("shadows", shadows), ("culling", culling))
+              ("step_undo", step_undo), ("lighting", lighting), ("shadows", shadows), ("culling", culling),
+              ("templates", templates))
 
 
 def run_all(out: Path, quick: bool, only: list[str] | None = None) -> dict[str, dict]:
@@ -196,6 +198,27 @@ def plots(results: dict[str, dict], out: Path) -> list[str]:
         axes[0].set(ylabel="% of the agents in the frustum culled (0 false culls)", title="Occlusion culled")
         axes[1].set(ylabel="VISIBILITY + DRAW speed-up over frustum only", title="What culling saves")
         made.append(save(fig, out / "culling.png", plt))
+    mix = results["templates"]["rows"] if "templates" in results else []
+    formats = [r for r in mix if r.get("table") == "formats" and r["view"] == "orbit"]
+    frames = [r for r in mix if r.get("table") == "frames"]
+    if formats and frames:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for r in formats:
+            psnr = r["psnr_db"] if r["psnr_db"] is not None else 60.0  # RGBA8 is the truth: drawn at the top
+            axes[0].scatter([r["atlas_mb_per_template"]], [psnr], label=r["format"])
+        axes[0].set(xlabel="GPU atlas MB per template", ylabel="orbit PSNR against RGBA8 frames, dB (RGBA8: 60)",
+                    title="Atlas formats: memory against error")
+        axes[0].legend(fontsize=7)
+        for n in sorted({r["agents"] for r in frames}):
+            mine = [r for r in frames if r["agents"] == n]
+            axes[1].errorbar([r["templates"] for r in mine], [r["frame_ratio_vs_one"] for r in mine],
+                             yerr=[[r["frame_ratio_vs_one"] - r["ratio_low"] for r in mine],
+                                   [r["ratio_high"] - r["frame_ratio_vs_one"] for r in mine]], fmt="o-",
+                             label=f"{n // 1000}k agents" if n >= 1000 else f"{n} agents")
+        axes[1].axhline(1.3, color="grey", lw=0.6, ls="--")
+        axes[1].set(xlabel="templates in the crowd", ylabel="frame time / one template", title="Varied crowds")
+        axes[1].legend(fontsize=7)
+        made.append(save(fig, out / "templates.png", plt))
     if (out / "popping.png").exists():
         made.append("popping.png")
     return made

@@ -7,3 +7,4 @@ import numpy as np
 from components.column import Column
 
 PALETTE = Column("palette", np.int32, (), 0, "row of the crowd's palette table: one colour per region")
+TEMPLATE = Column("template", np.int32, (), 0, "row of the crowd's templates (engine/render/templates.py): the body")

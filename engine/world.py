@@ -94,10 +94,18 @@ class World:
 
     # -- lifecycle ------------------------------------------------------
     def close(self) -> None:
-        """Delete this world's esper context; the world cannot step after this."""
+        """Delete this world's esper context and release what its resources hold (every resource with a
+        ``release()``: GL textures, buffers and programs, which a shared GL context would otherwise keep until
+        it ends); the world cannot step after this."""
         if self._closed:
             return
         self._closed = True
+        released: set[int] = set()
+        for resource in list(self._resources.values()):
+            release = getattr(resource, "release", None)
+            if callable(release) and id(resource) not in released:
+                released.add(id(resource))
+                release()
         if esper.current_world == self.name:
             esper.switch_world("default")
         if self.name in esper.list_worlds():

@@ -16,6 +16,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from engine.character.procedural import CROWD, VARIANTS
 from engine.errors import InvalidValueError
 from game.camera_paths import PATH_NAMES
 from systems.culling.system import METHODS as CULLING_METHODS
@@ -38,7 +39,7 @@ class Option:
         """The default as the help and the README show it (None: nothing worth showing)."""
         if self.default is None or self.default is False or self.default == []:
             return None
-        return str(self.default)
+        return ", ".join(self.default) if isinstance(self.default, list) else str(self.default)
 
     @property
     def flag(self) -> str:
@@ -73,8 +74,10 @@ OPTIONS: tuple[Option, ...] = (
     Option("agents", int, 10_000, "number of agents", minimum=0),
     Option("frames", int, 120, "headless: frames to render", minimum=0),
     Option("seed", int, 0, "random seed", minimum=0),
-    Option("character", str, "default", "keyframe folder, character .npz, baked database, or "
-           "default[:tall|stocky|slim]; options after a colon: PATH:up=z,yaw=-90,height=1.75"),
+    Option("character", list, ["crowd"], "keyframe folder, character .npz, baked database, default[:VARIANT] "
+           f"({', '.join(v for v in VARIANTS if v != 'default')}) or crowd ({len(CROWD)} bodies mixed); options after a colon: "
+           "PATH:up=z,yaw=-90,height=1.75,weight=0.3 (repeatable: several templates in one crowd, in proportion to "
+           "their weights)"),
     Option("character_up", str, None, "up axis of loaded characters (default y, or their character.toml)",
            choices=("x", "y", "z")),
     Option("character_yaw", float, None, "turn loaded characters about up by this many degrees to face +Z"),

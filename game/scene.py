@@ -2,7 +2,8 @@
 
 :func:`build_scene` makes the world the city demo, the GL tests and the
 frame benchmark share: NavigationPlugin (procedural city or ``city``),
-RenderPlugin (procedural walker or ``character``, impostors from the bake
+RenderPlugin (procedural walker or ``character``: one spec or several, each
+template with its weight and its own stride; impostors from the bake
 cache), LightingPlugin (the ambient map; at night also the street lamps and
 lanterns of game/night.py), ShadowPlugin (the sun's shadows, in the mode
 asked for), agents spawned and painted, user plugins added.
@@ -21,8 +22,9 @@ import numpy as np
 
 from engine import InvalidValueError, World, load_plugin
 from engine.character.decimate import THESIS_FRACTIONS
+from engine.character.gait import measured_cycle_length
 from engine.character.spec import CharacterOptions
-from engine.character.template import load_template
+from engine.character.template import load_templates
 from engine.city.model import load_city
 from engine.city.procedural import make_city
 from engine.impostor.baker import bake_for_activation
@@ -50,7 +52,7 @@ class SceneOptions:
     seed: int = 0
     width: int = 1024
     height: int = 768
-    character: str = "default"
+    character: str | list[str] = "default"  # one spec or several (engine/character/template.py load_templates)
     character_options: CharacterOptions = field(default_factory=CharacterOptions)  # for every character
     city: Path | None = None
     city_up: str = "y"
@@ -118,6 +120,13 @@ def check_memory(agents: int) -> None:
               file=sys.stderr)
 
 
+def template_gait(sources, fallback: Gait) -> Gait:
+    """Each template's own stride: its model's cycle length, else the one its keyframes' ground foot shows
+    (engine/character/gait.py), else the fallback's."""
+    lengths = tuple(s.model.cycle_length or measured_cycle_length(s.model) or fallback.cycle_length for s in sources)
+    return Gait(lengths[0], lengths if len(lengths) > 1 else ())
+
+
 def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
                 framebuffer: moderngl.Framebuffer | None = None, progress: bool = True):
     """(world, navigation plugin, render plugin), finalised and ready to step."""
@@ -141,9 +150,10 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
         world.insert(NIGHT_SUN)
     elif sun is not None:
         world.insert(Sunlight(direction=sun))
-    model, db = load_template(options.character, options.character_options)
-    render = RenderPlugin(width=options.width, height=options.height, model=model, db=db,
-                          bake=bake_for_activation(options.activation or 12.0, model.bounding_sphere()[1],
+    sources = load_templates(options.character, options.character_options)
+    radius = max(s.model.bounding_sphere()[1] for s in sources)  # one image size for every template of the crowd
+    render = RenderPlugin(width=options.width, height=options.height, templates=sources,
+                          bake=bake_for_activation(options.activation or 12.0, radius,
                                                    keyframes=options.keyframes, mirror=options.mirror),
                           settings=RenderSettings(activation=options.activation,
                                                   per_pixel_depth=options.per_pixel_depth),
@@ -156,8 +166,7 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
         world.add_plugin(LightingPlugin(lights=lights, ambient_map=options.ambient_map, lamps=lamps))
     world.add_plugin(ShadowPlugin(ShadowSettings(mode=options.shadows)))
     world.add_plugin(CullingPlugin(CullingSettings(method=options.culling)))
-    if model.cycle_length > 0:
-        world.insert(Gait(model.cycle_length))
+    world.insert(template_gait(sources, world.resource(Gait)))
     for spec in options.plugins:
         world.add_plugin(load_plugin(spec))
     navigation.spawn(world, options.agents)

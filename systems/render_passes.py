@@ -100,8 +100,8 @@ class ImpostorPass(RenderPass):
     def draw(self, view: View) -> None:
         settings = self.world.resource(RenderSettings)
         if settings.impostors:
-            d = view.draw
-            self.world.resource(SceneGPU).crowd.draw_impostors(d.impostors[: d.n_impostors], view.camera,
-                                                               self.light_for(view), settings.per_pixel_depth,
-                                                               settings.blend, settings.texture_levels,
-                                                               antialias=settings.antialias)
+            d, crowd = view.draw, self.world.resource(SceneGPU).crowd
+            crowd.set_format(settings.atlas_format)  # a format changed at run time: the pages reload once
+            crowd.draw_impostors(d.impostors[: d.n_impostors], view.camera, self.light_for(view),
+                                 settings.per_pixel_depth, settings.blend, settings.texture_levels,
+                                 antialias=settings.antialias)

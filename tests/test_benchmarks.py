@@ -64,7 +64,9 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
                             "most_lights_in_a_tile"},
                "shadows": {"overhead_frac", "build_ms", "texel_m", "coverage_error", "misclassified_frac",
                            "shadow_line_cm", "ground_iou", "crowd_shadow_iou"},
-               "culling": {"false_culls", "speedup", "culled_frac", "hidden_frac", "culling_ms", "frame_speedup"}}
+               "culling": {"false_culls", "speedup", "culled_frac", "hidden_frac", "culling_ms", "frame_speedup"},
+               "templates": {"frame_ratio_vs_one", "memory_frac_of_rgba8", "psnr_db", "ratio_vs_page",
+                             "slide_mean_m_s", "straight_mean_m_s"}}
     for name, wanted in columns.items():
         document = json.loads((out / f"{name}.json").read_text())
         assert document["command"].startswith(f"python -m benchmarks.{name} --json")

@@ -13,7 +13,7 @@ from game.city_demo import parse_args
 def test_defaults_work_with_no_arguments():
     args = parse_args([])
     assert (args.agents, args.frames, args.width, args.height, args.path) == (10_000, 120, 1024, 768, "orbit")
-    assert args.character == "default" and args.plugin == [] and args.city is None
+    assert args.character == ["crowd"] and args.plugin == [] and args.city is None
 
 
 def test_config_sets_options_and_the_command_line_wins(tmp_path):

@@ -125,21 +125,27 @@ def test_inter_collision_matches_reference():
         assert (grid.cells == -1).all(), "registering clears every held cell"
 
 
-def test_walk_matches_reference_and_refuses_a_rounded_step_into_a_wall():
+@pytest.mark.parametrize("per_template", [False, True])
+def test_walk_matches_reference_and_refuses_a_rounded_step_into_a_wall(per_template):
     hm = random_heightmap(seed=7)
     position, _, _ = agents_on(hm, 300, seed=7)
     position[:, 1] = np.nan_to_num(position[:, 1], posinf=0)
     step = RNG.normal(scale=0.3, size=(300, 3)).astype(np.float32)
     step[:, 1] = 0
     phase = RNG.uniform(0, 1, 300).astype(np.float32)
+    inv = np.array([1 / 1.3, 1 / 1.6, 0.0]) if per_template else np.array([1 / 1.3])
+    template = RNG.integers(-1, 4, 300).astype(np.int32) if per_template else np.zeros(0, np.int32)  # -1, 3: first
     got_pos, got_step, moved, got_phase = position.copy(), step.copy(), np.zeros(300, np.float32), phase.copy()
-    walk_kernels.walk(got_pos, got_step, moved, got_phase, hm.heights, hm.x0, hm.z0, 1 / hm.cell, 1 / 1.3, 0.5)
-    want_pos, want_moved, want_phase, want_step = walk_reference.walk(position, step, phase, hm, 1 / 1.3, 0.5)
+    walk_kernels.walk(got_pos, got_step, moved, got_phase, hm.heights, hm.x0, hm.z0, 1 / hm.cell, inv, template, 0.5)
+    want_pos, want_moved, want_phase, want_step = walk_reference.walk(position, step, phase, hm, inv, 0.5,
+                                                                      template if per_template else None)
     np.testing.assert_array_equal(got_step, want_step)
     np.testing.assert_allclose(got_pos, want_pos, atol=1e-6)
     np.testing.assert_allclose(moved, want_moved, rtol=1e-6)
     np.testing.assert_allclose(got_phase, want_phase, atol=1e-6)
     assert ((got_phase >= 0) & (got_phase < 1)).all()
+    if per_template:
+        assert (got_phase[template == 2] == phase[template == 2]).all(), "a template without a walk cycle stands still"
     assert (got_step[:, 0] == 0).any(), "some random steps hit walls and were refused"
 
 

@@ -311,4 +311,7 @@ def test_the_demo_can_ask_for_a_mirrored_bake(tmp_path, monkeypatch):
     cached = list((tmp_path / "cache").glob("*.impostors.npz"))
     from engine.impostor.database import ImpostorDatabase
 
-    assert len(cached) == 1 and ImpostorDatabase.load(cached[0]).mirrored.any()
+    from engine.character.procedural import CROWD
+
+    assert len(cached) == len(CROWD), "the default crowd bakes each of its bodies"
+    assert all(ImpostorDatabase.load(path).mirrored.any() for path in cached)

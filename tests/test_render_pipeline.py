@@ -272,32 +272,41 @@ def test_selection_kernels_match_the_numpy_reference(layout, ortho):
               Camera(eye=eye, target=eye + [0.0, -30.0, 90.0]))
     planes = camera.frustum_planes_rel()
     towards = -camera.direction() if ortho else np.zeros(3)
-    keyframes, record_page = 4, np.zeros(4 * layout.count, np.int32)
+    keyframes, templates = 4, 3
+    record_page = np.zeros(templates * keyframes * layout.count, np.int32)  # templates as blocks of keyframes
     record_page[rng.choice(len(record_page), 5, replace=False)] = -1  # empty records are culled
+    template = rng.integers(0, templates, n).astype(np.int32)
+    template[7], template[8] = 5, -2  # outside the set: template 0, never a record out of range
     lod = RenderSettings().lod_d2(layout.lod_levels)
     kind, choice = np.zeros(n, np.int8), np.zeros(n, np.int32)
     local, far, view = np.zeros((n, 3), np.float32), np.zeros(n, np.int8), np.zeros(n, np.int32)
     level = np.zeros(n, np.int32)
     hidden = (rng.random(n) < 0.2).astype(np.uint8)  # the culler's flags: occluded where inside the frustum
     kernels.classify(position, heading, phase, eye, towards, planes, 0.9, 1.0, 45.0, lod, keyframes, kind, choice,
-                     local, far, 0.01, 3.0, 3, level, np.array([100.0, 900.0]), 0.0, hidden)
+                     local, far, np.full(templates, 0.01), np.full(templates, 3.0), 3, level, np.array([100.0, 900.0]),
+                     0.0, hidden, template, templates)
     layout.encode_far(local, far, kind == kernels.IMPOSTOR, view)
     starts = np.zeros(2, np.int64), np.zeros(keyframes + 1, np.int64)
     imp_rows, poly_rows = np.zeros(n, np.int32), np.zeros(n, np.int32)
     record_page_pages = np.where(record_page < 0, -1, 0).astype(np.int32)
-    starts = np.zeros(2, np.int64), np.zeros(3 * keyframes + 1, np.int64)
-    m_imp, m_poly = kernels.group(kind, choice, view, layout.count, record_page_pages, 1, keyframes, imp_rows,
+    merged = templates * keyframes
+    starts = np.zeros(2, np.int64), np.zeros(3 * merged + 1, np.int64)
+    m_imp, m_poly = kernels.group(kind, choice, view, layout.count, record_page_pages, 1, merged, imp_rows,
                                   poly_rows, *starts, level)
     ref_kind, ref_choice = reference_select(position, heading, phase, eye, towards, planes, 0.9, 1.0, 45.0, lod,
-                                            layout, keyframes, record_page_pages, hidden)
+                                            layout, keyframes, record_page_pages, hidden, template, templates)
     assert np.array_equal(kind, ref_kind)
     assert (kind == kernels.OCCLUDED).sum() > 0
     shown = (kind != kernels.CULLED) & (kind != kernels.OCCLUDED)
     assert np.array_equal(choice[shown], ref_choice[shown])
     assert m_imp == (kind == kernels.IMPOSTOR).sum() and m_poly == (kind == kernels.POLYGON).sum() > 0
     assert set(imp_rows[:m_imp]) == set(np.flatnonzero(kind == kernels.IMPOSTOR))
-    keys = level[poly_rows[:m_poly]] * keyframes + choice[poly_rows[:m_poly]]
-    assert (np.diff(keys) >= 0).all(), "polygons grouped by (mesh level, keyframe)"
+    keys = level[poly_rows[:m_poly]] * merged + choice[poly_rows[:m_poly]]
+    assert (np.diff(keys) >= 0).all(), "polygons grouped by (mesh level, template, keyframe)"
+    clipped = np.where((template >= 0) & (template < templates), template, 0)
+    imp = kind == kernels.IMPOSTOR
+    assert np.array_equal(choice[imp] // (keyframes * layout.count), clipped[imp]), "each agent its template's block"
+    assert set(clipped[imp]) == {0, 1, 2}
     poly = kind == kernels.POLYGON
     d2p = ((position[poly].astype(np.float64) + [0.0, 0.9, 0.0] - eye) ** 2).sum(axis=1)
     assert np.array_equal(level[poly], (d2p[:, None] > np.array([100.0, 900.0])).sum(axis=1)), "mesh by distance"
@@ -449,8 +458,8 @@ def test_the_thesis_group_rule_follows_the_elevation_ring():
     out = [np.zeros(n, np.int8), np.zeros(n, np.int32), np.zeros((n, 3), np.float32), np.zeros(n, np.int8)]
     kernels.classify(position, np.zeros(n, np.float32), np.zeros(n, np.float32), eye, np.zeros(3),
                      no_culling, 0.9, 1.0, 0.0, RenderSettings(group_rule="elevation").lod_d2(layout.lod_levels), 2, out[0], out[1], out[2], out[3],
-                     0.0, 0.0, 0, np.zeros(n, np.int32), np.zeros(0), layout.elevation_ring_step(),
-                     np.zeros(0, np.uint8))
+                     np.zeros(1), np.zeros(1), 0, np.zeros(n, np.int32), np.zeros(0), layout.elevation_ring_step(),
+                     np.zeros(0, np.uint8), np.zeros(0, np.int32), 1)
     assert out[3].tolist() == [3, 2, 1, 1, 0, 0], "ring 0: group 0 only; 1: 0-1; 2-3: 0-2; higher: all"
     assert OctahedralLayout(8).elevation_ring_step() == 0.0, "a layout without rings has no such rule"
 

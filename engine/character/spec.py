@@ -14,9 +14,12 @@ first found wins:
 
 ``height`` is the height of the tallest keyframe (a crouched first frame
 does not shrink the model); ``scale`` multiplies instead (0.01 for cm);
-``cycle_length`` is the metres walked per animation cycle.
+``cycle_length`` is the metres walked per animation cycle; ``weight`` is
+the character's share of a crowd of several (``hero/:weight=0.3``; default
+1, shares are relative).
 
-``default`` and ``default:VARIANT`` name the procedural walker; a path to a
+``default`` and ``default:VARIANT`` name the procedural walker, ``crowd``
+its mixed set of bodies (procedural.CROWD, equal shares); a path to a
 baked impostor database (``.npz`` from ``python -m engine.bake``) gives that
 database and the source model stored in it.
 """
@@ -43,11 +46,12 @@ class CharacterOptions:
     height: float | None = None
     scale: float | None = None
     cycle_length: float | None = None
+    weight: float | None = None  # its share of a crowd of several templates (not a shape option)
 
     def __post_init__(self) -> None:
         if self.up is not None and self.up not in UP_AXES:
             raise InvalidValueError(f"character up axis must be one of {list(UP_AXES)}, got {self.up!r}")
-        for name in ("yaw", "height", "scale", "cycle_length"):
+        for name in ("yaw", "height", "scale", "cycle_length", "weight"):
             value = getattr(self, name)
             if value is None:
                 continue
@@ -55,8 +59,8 @@ class CharacterOptions:
                 raise InvalidValueError(f"character {name} must be a finite number, got {value!r}")
             if name in ("height", "scale") and value <= 0:
                 raise InvalidValueError(f"character {name} must be > 0, got {value!r}")
-            if name == "cycle_length" and value < 0:
-                raise InvalidValueError(f"character cycle_length must be >= 0, got {value!r}")
+            if name in ("cycle_length", "weight") and value < 0:
+                raise InvalidValueError(f"character {name} must be >= 0, got {value!r}")
             object.__setattr__(self, name, float(value))
 
     def over(self, lower: CharacterOptions) -> CharacterOptions:

@@ -8,7 +8,7 @@ large framebuffer; tiles are read back a batch at a time. Per sample, the
 visible pixels are re-projected to 3-D with the depth buffer, a plane is
 fitted (see :mod:`engine.impostor.plane`), the crop rectangle of the
 visible pixels is cast onto it to give the quad, and the crop is packed
-into atlas pages with a 1-pixel gutter. Packing order: texture group,
+into atlas pages with a 1-pixel gutter, slots aligned to 4-pixel blocks. Packing order: texture group,
 keyframe, elevation ring, then decreasing height, so a far agent's
 group-0 samples share few pages.
 """
@@ -29,10 +29,10 @@ from engine.errors import InvalidValueError
 from engine.gl import headless_context, read_depth, read_rgba8
 from engine.impostor.database import ImpostorDatabase
 from engine.impostor.layouts import LatLongLayout, ViewLayout
-from engine.impostor.packing import pack_shelves
+from engine.impostor.packing import BLOCK, pack_shelves
 from engine.impostor.plane import PLANES, cast_onto_plane, fit_plane
 
-BAKER_VERSION = 2  # 2: the origin plane passes through the template's centre
+BAKER_VERSION = 3  # 2: the origin plane passes through the template's centre; 3: slots aligned to 4 pixels
 TILE_TARGET = 2048  # framebuffer edge for one batch of tiles, pixels
 
 
@@ -64,8 +64,11 @@ class BakeParams:
             raise InvalidValueError(f"distance must be a positive number of metres, got {self.distance!r}")
         if self.plane not in PLANES:
             raise InvalidValueError(f"plane must be one of {PLANES}, got {self.plane!r}")
-        if not isinstance(self.page_size, int) or not self.image_size + 2 <= self.page_size <= 16384:
-            raise InvalidValueError(f"page_size must be an integer in {self.image_size + 2}..16384")
+        smallest = -(-(self.image_size + 2) // BLOCK) * BLOCK  # one slot: the image, its gutter, block-aligned
+        if (not isinstance(self.page_size, int) or not smallest <= self.page_size <= 16384
+                or self.page_size % BLOCK):
+            raise InvalidValueError(f"page_size must be a multiple of {BLOCK} in {smallest}..16384, "
+                                    f"got {self.page_size!r}")
         if self.keyframes is not None and (not isinstance(self.keyframes, int) or self.keyframes < 1):
             raise InvalidValueError(f"keyframes must be a positive integer or None, got {self.keyframes!r}")
 
@@ -236,7 +239,7 @@ def _assemble(model, layout, params, kept, source, mirrored, crops, centre, radi
     with_pixels = np.array(sorted(crops), dtype=np.int64)
     sizes = np.array([[crops[r][0].shape[1], crops[r][0].shape[0]] for r in with_pixels], dtype=np.int64).reshape(-1, 2)
     order = _packing_order(layout, with_pixels, sizes[:, 1]) if len(with_pixels) else np.zeros(0, np.int64)
-    packing = pack_shelves(sizes[order], params.page_size, gutter=1)
+    packing = pack_shelves(sizes[order], params.page_size, gutter=1, align=BLOCK)
     albedo_pages = [np.zeros((h, packing.width, 4), np.uint8) for h in packing.heights]
     normal_pages = [np.zeros((h, packing.width, 4), np.uint8) for h in packing.heights]
     page = np.full(n, -1, np.int16)

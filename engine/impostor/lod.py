@@ -3,7 +3,7 @@
 Far agents are a few pixels tall: sampling their full-resolution images
 with nearest filtering aliases and touches more texture than it shows.
 Level k holds every stored sample's crop halved k times, each crop
-filtered on its own and packed into its own pages with a 1-pixel gutter,
+filtered on its own and packed into its own pages with a 1-pixel gutter (slots aligned to 4-pixel blocks),
 so no level ever mixes two samples. A mirrored record (``--mirror``) gets
 its own level pixels, its partner's crop flipped and then halved: halving
 first and flipping after would shift odd widths by a texel.
@@ -34,7 +34,7 @@ import numba as nb
 import numpy as np
 
 from engine.impostor.database import ImpostorDatabase
-from engine.impostor.packing import pack_shelves
+from engine.impostor.packing import BLOCK, pack_shelves
 from engine.render.light_code import octahedral_uv, unit_from_octahedral_uv
 
 LEVELS = 3  # levels above 0: texel ratios up to 8 are filtered, beyond that level 3 is used
@@ -165,7 +165,7 @@ def build_levels(db: ImpostorDatabase, levels: int = LEVELS) -> list[LodLevel]:
         crops = [halve(a, n) for a, n in crops]
         sizes = np.array([[a.shape[1], a.shape[0]] for a, _ in crops], np.int64).reshape(-1, 2)
         order = np.argsort(-sizes[:, 1], kind="stable")
-        packing = pack_shelves(sizes[order], page_size, gutter=1)
+        packing = pack_shelves(sizes[order], page_size, gutter=1, align=BLOCK)
         albedo_pages = [np.zeros((hh, packing.width, 4), np.uint8) for hh in packing.heights]
         normal_pages = [np.zeros((hh, packing.width, 4), np.uint8) for hh in packing.heights]
         page = np.full(db.count, -1, np.int16)

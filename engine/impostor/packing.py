@@ -7,7 +7,9 @@ decreasing height inside each run of similar samples) so that each
 texture group fills consecutive pages and shelves waste little.
 
 Every rectangle is surrounded by ``gutter`` empty pixels inside its slot, so
-filtering never bleeds one sample into another.
+filtering never bleeds one sample into another. With ``align`` 4 every slot
+starts and ends on a multiple of 4 pixels, so no 4 x 4 block of a
+compressed page (engine/render/atlas_formats.py) holds two samples.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from engine.errors import InvalidValueError
+
+BLOCK = 4  # pixels: slots start and end on compression blocks (engine/render/atlas_formats.py)
 
 
 @dataclass
@@ -30,17 +34,19 @@ class Packing:
     heights: list[int]  # height of each page, pixels (the last one trimmed)
 
 
-def pack_shelves(sizes: np.ndarray, page_size: int = 4096, gutter: int = 1) -> Packing:
-    """Place rectangles ``sizes`` (n, 2) = (width, height) in the given order.
+def pack_shelves(sizes: np.ndarray, page_size: int = 4096, gutter: int = 1, align: int = 1) -> Packing:
+    """Place rectangles ``sizes`` (n, 2) = (width, height) in the given order, each slot (rectangle and gutter)
+    rounded up to a multiple of ``align`` pixels.
 
     The page width is the smallest power of two (>= 64) that holds the
     total area in one page, capped at ``page_size``; pages are at most
     ``page_size`` high and the last is trimmed to the rows it uses.
     """
     sizes = np.asarray(sizes, dtype=np.int64).reshape(-1, 2)
-    if page_size < 1 or gutter < 0:
-        raise InvalidValueError(f"page_size must be >= 1 and gutter >= 0, got {page_size}, {gutter}")
-    slots = sizes + 2 * gutter
+    if page_size < 1 or gutter < 0 or align < 1 or page_size % align:
+        raise InvalidValueError(f"page_size must be >= 1 and a multiple of align >= 1, gutter >= 0; got "
+                                f"{page_size}, {align}, {gutter}")
+    slots = -(-(sizes + 2 * gutter) // align) * align
     if (sizes < 1).any():
         raise InvalidValueError("every rectangle must be at least 1 x 1 pixel")
     if (slots > page_size).any():

@@ -1,39 +1,65 @@
-"""The crowd's rendering resources: its template and the render settings."""
+"""The crowd's rendering resources: its templates and the render settings."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from engine.character.model import CharacterModel
 from engine.errors import InvalidValueError
 from engine.impostor.database import ImpostorDatabase
+from engine.render.atlas_formats import atlas_format
+from engine.render.templates import TemplateMember, check_compatible, enclosing_sphere, merge_databases
 
 
 @dataclass
 class CrowdTemplate:
-    """The crowd's template: polygon model, its impostor database, the palette table (P, regions, 3), and the
-    polygon LOD chain (``meshes[0]`` is the model; further ones are decimated copies, engine/character/decimate.py)."""
+    """The crowd's templates (one or more, engine/render/templates.py) and the palette table (P, regions, 3).
 
-    model: CharacterModel
-    db: ImpostorDatabase
+    ``db`` is every member's database merged (templates as blocks of ``keyframes`` keyframes); ``sphere`` the
+    bounding sphere around all of them; an agent's ``template`` column picks its member."""
+
+    members: tuple[TemplateMember, ...]
     palettes: np.ndarray
-    lods: tuple[CharacterModel, ...] = ()
+    db: ImpostorDatabase = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.members = tuple(self.members)
+        check_compatible(self.members)
+        self.db = merge_databases([m.db for m in self.members])
 
     @property
-    def meshes(self) -> tuple[CharacterModel, ...]:
-        return (self.model, *self.lods)
+    def keyframes(self) -> int:
+        """Keyframes of each template (the merged database holds ``len(members)`` times as many)."""
+        return self.members[0].db.keyframes
+
+    @property
+    def mesh_levels(self) -> int:
+        """Meshes in each template's polygon LOD chain."""
+        return len(self.members[0].meshes)
+
+    @property
+    def weights(self) -> np.ndarray:
+        return np.array([m.weight for m in self.members], np.float64)
+
+    @property
+    def spheres(self) -> np.ndarray:
+        """(T, 2) float32 per template: its bounding sphere's centre height above the feet and radius, m."""
+        return np.array([[m.db.centre[1], m.db.radius] for m in self.members], np.float32)
 
     @property
     def sphere(self) -> tuple[float, float]:
-        """Bounding sphere (height of the centre above the feet, radius), m."""
-        return float(self.db.centre[1]), float(self.db.radius) + float(np.abs(self.db.centre[[0, 2]]).max())
+        """Bounding sphere of every template (height of the centre above the feet, radius), m."""
+        return enclosing_sphere(np.array([m.db.centre for m in self.members]),
+                                np.array([m.db.radius for m in self.members]))
 
 
 DISTANCE_GROUPS = (120.0, 60.0, 30.0)  # m: lod_distances that thin the azimuths of far agents (32/16/8/4 views)
 # to cut their texture working set, at 1.6 dB from the orbit (benchmarks.texture_groups); not the default
+
+
+INSTANCE_ORDERS = ("page", "state", "agent")
 
 
 @dataclass
@@ -57,10 +83,16 @@ class RenderSettings:
     antialias: bool = True  # +5.1 dB / +0.12 SSIM from the orbit for 1.16x the frame (README, Measured)
     texture_levels: int = 1  # pre-filtered half-resolution levels far impostors may use (0: full resolution only);
     # one: the antialiased orbit frame as accurate as at level 0 and faster; more: faster still, less accurate
+    atlas_format: str = "rgba8"  # how the pages are stored on the GPU: rgba8, bc2, bc3, bc7 (atlas_formats.py)
+    instance_order: str = "page"  # impostor draw order: "page" (by atlas page), "state" (template, keyframe, view,
+    # level: the thesis' sort) or "agent" (unsorted); benchmarks.templates times them
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.activation) and self.activation >= 0):
             raise InvalidValueError(f"activation distance must be finite and >= 0, got {self.activation}")
+        atlas_format(self.atlas_format)  # a clear error for an unknown one
+        if self.instance_order not in INSTANCE_ORDERS:
+            raise InvalidValueError(f"instance_order must be one of {list(INSTANCE_ORDERS)}, got {self.instance_order!r}")
         if self.group_rule not in ("distance", "elevation"):
             raise InvalidValueError(f"group_rule must be 'distance' or 'elevation', got {self.group_rule!r}")
         if not (isinstance(self.texture_levels, int) and 0 <= self.texture_levels <= 3):

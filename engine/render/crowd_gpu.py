@@ -22,9 +22,10 @@ import numpy as np
 
 from engine.camera import gl_bytes
 from engine.gl import buffer_layout
-from engine.character.model import CharacterModel
 from engine.impostor.database import ImpostorDatabase
 from engine.impostor.lod import LEVELS, build_levels
+from engine.render.atlas_formats import AtlasArrays, atlas_format, upload_pages
+from engine.render.crowd import CrowdTemplate
 from engine.render.instances import InstanceLayout
 from engine.render.lighting import ProgramLight
 from engine.render.shader_library import ProgramVariants, ShaderHooks
@@ -32,17 +33,6 @@ from engine.render.view import Camera
 
 SAMPLE_TEXELS = ("corner0", "corner1", "corner2", "corner3", "uv_rect", "normal_page", "mirrored_depth",
                  "corner_depths") + tuple(f"{k}_lod{level}" for level in range(1, LEVELS + 1) for k in ("uv_rect", "page"))
-
-
-def texture_array(ctx: moderngl.Context, images: list[np.ndarray]) -> tuple[moderngl.TextureArray, tuple[int, int]]:
-    """One texture array holding ``images`` (h, w, 4) uint8 as layers, nearest filtered; and its (w, h)."""
-    width, height = max(p.shape[1] for p in images), max(p.shape[0] for p in images)
-    stack = np.zeros((len(images), height, width, 4), np.uint8)
-    for i, image in enumerate(images):
-        stack[i, : image.shape[0], : image.shape[1]] = image
-    tex = ctx.texture_array((width, height, len(images)), 4, stack.tobytes())
-    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)  # region ids must not be interpolated
-    return tex, (width, height)
 
 
 def rescaled_uv(uv: np.ndarray, page: np.ndarray, images: list[np.ndarray], size: tuple[int, int]) -> np.ndarray:
@@ -56,6 +46,8 @@ def sample_table(db: ImpostorDatabase) -> np.ndarray:
 
     The uv rectangles are normalised to each page's own size (the caller
     rescales them to the texture arrays); the level texels are left zero.
+    Texel 6 also carries the template's radius and centre height (z, w), so
+    templates of one crowd keep their own (engine/render/templates.py).
     """
     n = db.count
     table = np.zeros((n, len(SAMPLE_TEXELS), 4), np.float32)
@@ -65,6 +57,8 @@ def sample_table(db: ImpostorDatabase) -> np.ndarray:
     table[:, 5, 3] = np.maximum(db.page, 0)
     table[:, 6, 0] = db.mirrored
     table[:, 6, 1] = db.plane_depth
+    table[:, 6, 2] = db.radius
+    table[:, 6, 3] = db.centre[1]
     table[:, 7] = db.corner_depths()  # projective uv on tilted (PCA) quads
     return table
 
@@ -84,32 +78,36 @@ def set_view_uniforms(program: moderngl.Program, camera: Camera) -> None:
 
 
 class CrowdGPU:
-    """GPU state of one template: pages, sample table, palettes, keyframe meshes, and both programs."""
+    """GPU state of the crowd's templates: pages, sample table, palettes, keyframe meshes, and both programs."""
 
-    def __init__(self, ctx: moderngl.Context, db: ImpostorDatabase, model: CharacterModel, palettes: np.ndarray,
-                 instance_layout: InstanceLayout | None = None, hooks: ShaderHooks | None = None,
-                 capacity: int = 1024, lods: tuple[CharacterModel, ...] = ()) -> None:
-        self.ctx, self.db = ctx, db
+    def __init__(self, ctx: moderngl.Context, template: CrowdTemplate, instance_layout: InstanceLayout | None = None,
+                 hooks: ShaderHooks | None = None, capacity: int = 1024, atlas: str = "rgba8") -> None:
+        self.ctx, self.db = ctx, template.db
+        self.format = atlas_format(atlas)
+        self.format.check(len(self.db.region_names))
         self.instance_layout = instance_layout or InstanceLayout()
         self.hooks = hooks or ShaderHooks()
-        self.table = sample_table(db)
-        self.samples = ctx.texture((len(SAMPLE_TEXELS), db.count), 4, dtype="f4")
+        self.table = np.concatenate([sample_table(m.db) for m in template.members])  # each with its own sphere
+        self.samples = ctx.texture((len(SAMPLE_TEXELS), self.db.count), 4, dtype="f4")
         self.samples.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.pages: list[moderngl.TextureArray] = []  # albedo, normal: every loaded level's pages as layers
+        self.atlas: AtlasArrays | None = None  # every loaded level's pages as layers, in ``format``
         self.levels: list = []  # the LodLevels loaded beside level 0 (ensure_levels)
         self.load_pages([])
-        palettes = np.asarray(palettes, np.float32)
+        palettes = np.asarray(template.palettes, np.float32)
         rgba = np.concatenate([palettes, np.ones((*palettes.shape[:2], 1), np.float32)], axis=2)
         self.palettes = ctx.texture((palettes.shape[1], palettes.shape[0]), 4,
                                     (np.clip(rgba, 0, 1) * 255 + 0.5).astype(np.uint8).tobytes())
         self.palettes.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.meshes = []  # per mesh of the LOD chain: (shared attributes, index, [keyframe buffers])
-        for mesh in (model, *lods):
-            shared = np.concatenate([mesh.albedo, mesh.region[:, None].astype(np.float32)], axis=1)
-            frames = [ctx.buffer(np.concatenate([mesh.vertices[k], mesh.normals[k]], axis=1).astype(np.float32)
-                                 .tobytes()) for k in db.params["kept_keyframes"]]
-            self.meshes.append((ctx.buffer(shared.astype(np.float32).tobytes()),
-                                ctx.buffer(mesh.faces.astype(np.uint32).tobytes()), frames))
+        # per (mesh level, template), in the DrawList's group order: (shared attributes, index, [keyframe buffers])
+        self.meshes = []
+        for level in range(template.mesh_levels):
+            for member in template.members:
+                mesh = member.meshes[level]
+                shared = np.concatenate([mesh.albedo, mesh.region[:, None].astype(np.float32)], axis=1)
+                frames = [ctx.buffer(np.concatenate([mesh.vertices[k], mesh.normals[k]], axis=1)
+                                     .astype(np.float32).tobytes()) for k in member.db.params["kept_keyframes"]]
+                self.meshes.append((ctx.buffer(shared.astype(np.float32).tobytes()),
+                                    ctx.buffer(mesh.faces.astype(np.uint32).tobytes()), frames))
         self.capacity = max(int(capacity), 1)
         self.instances = ctx.buffer(reserve=self.capacity * self.instance_layout.floats * 4, dynamic=True)
         self._built_for = None
@@ -146,7 +144,7 @@ class CrowdGPU:
         return [self.ctx.vertex_array(program, [(self.instances, fmt, *names)])]
 
     def _polygon_arrays(self, program: moderngl.Program) -> list[moderngl.VertexArray]:
-        """One per (mesh level, keyframe), in the DrawList's group order."""
+        """One per (mesh level, template, keyframe), in the DrawList's group order."""
         fmt, names = self.instance_layout.vao_format(program)
         frame_fmt, frame_names = buffer_layout(program, [("3f", "mesh_position"), ("3f", "mesh_normal")])
         shared_fmt, shared_names = buffer_layout(program, [("3f", "mesh_albedo"), ("1f", "mesh_region")])
@@ -158,14 +156,15 @@ class CrowdGPU:
         """Level 0's pages and those of ``levels`` (LodLevels 1..) as the layers of one albedo and one normal
         texture array, and the sample table's rectangles and pages pointing into them: the shader reads any
         level with one fetch, no branch per level (a branch costs every level's fetch on a SIMD rasteriser).
-        Layers are padded to the largest page, so the GPU holds more than the levels' own bytes."""
+        Layers are padded to the largest page, so the GPU holds more than the levels' own bytes. The arrays are
+        stored in ``format`` (engine/render/atlas_formats.py)."""
         db = self.db
         albedo = [*db.albedo_pages, *(p for level in levels for p in level.albedo_pages)]
         normal = [*db.normal_pages, *(p for level in levels for p in level.normal_pages)]
-        for tex in self.pages:
-            tex.release()
-        albedo_array, size = texture_array(self.ctx, albedo)
-        self.pages = [albedo_array, texture_array(self.ctx, normal)[0]]
+        if self.atlas is not None:
+            self.atlas.release()
+        self.atlas = upload_pages(self.ctx, albedo, normal, self.format)
+        size = self.atlas.size
         self.table[:, 4] = rescaled_uv(db.uv, db.page, albedo, size)
         first = len(db.albedo_pages)
         for k, level in enumerate(levels, start=1):
@@ -175,6 +174,30 @@ class CrowdGPU:
             first += len(level.albedo_pages)
         self.samples.write(self.table.tobytes())
         self.levels = list(levels)
+
+    def set_format(self, name: str) -> None:
+        """Store the pages in atlas format ``name`` from now on (reloads them, with the levels already loaded)."""
+        fmt = atlas_format(name)
+        if fmt != self.format:
+            fmt.check(len(self.db.region_names))
+            self.format = fmt
+            self.load_pages(self.levels)
+
+    def atlas_switches(self) -> dict[str, bool]:
+        """The shader switches of the atlas format (atlas.glsl)."""
+        return {"separate_ids": self.format.separate_ids}
+
+    def bind_atlas(self, program: moderngl.Program, first_unit: int) -> int:
+        """Bind the atlas arrays the program reads from texture unit ``first_unit`` on; the next free unit."""
+        unit = first_unit
+        set_uniforms(program, {"region_scale": float(self.format.region_scale)})
+        for name, texture in (("albedo_pages", self.atlas.albedo), ("normal_pages", self.atlas.normal),
+                              ("id_pages", self.atlas.ids)):
+            if texture is not None and name in program:
+                texture.use(unit)
+                program[name].value = unit
+                unit += 1
+        return unit
 
     def ensure_levels(self) -> None:
         """Load the pre-filtered texture levels (engine/impostor/lod.py) beside level 0, once."""
@@ -196,18 +219,17 @@ class CrowdGPU:
             self.ensure_levels()
         self._upload(instances)
         program, (vao,) = self.impostors.get({
-            **light.switches(), "per_pixel_depth": bool(per_pixel_depth), "blend": bool(blend),
+            **light.switches(), **self.atlas_switches(), "per_pixel_depth": bool(per_pixel_depth), "blend": bool(blend),
             "depth_only": bool(depth_only), "antialias": bool(antialias), "orthographic": bool(camera.orthographic)})
         set_view_uniforms(program, camera)
-        set_uniforms(program, {"template_radius": float(self.db.radius), "views": int(self.db.layout.count),
-                               "centre_y": float(self.db.centre[1]), **self.db.layout.shader_uniforms()})
+        set_uniforms(program, {"views": int(self.db.layout.count), **self.db.layout.shader_uniforms()})
         light.apply(program)
-        textures = [("albedo_pages", self.pages[0]), ("normal_pages", self.pages[1]), ("samples", self.samples),
-                    ("palettes", self.palettes)]
-        for unit, (name, tex) in enumerate(textures):
+        unit = self.bind_atlas(program, 0)
+        for name, tex in (("samples", self.samples), ("palettes", self.palettes)):
             if name in program:
                 tex.use(unit)
                 program[name].value = unit
+                unit += 1
         soft = antialias and not depth_only
         if soft:
             self.ctx.enable(moderngl.BLEND)
@@ -218,7 +240,7 @@ class CrowdGPU:
 
     def draw_polygons(self, instances: np.ndarray, frame_starts: np.ndarray, camera: Camera,
                       light: ProgramLight) -> None:
-        """Draw polygon instance rows grouped by (mesh level, keyframe) (``frame_starts``)."""
+        """Draw polygon instance rows grouped by (mesh level, template, keyframe) (``frame_starts``)."""
         self._ensure(len(instances))
         if len(instances) == 0:
             return
@@ -239,5 +261,6 @@ class CrowdGPU:
         for variants in self._programs:
             variants.clear()
         self._programs = []
-        for obj in (*self.pages, self.samples, self.palettes, self.instances, *buffers):
+        self.atlas.release()
+        for obj in (self.samples, self.palettes, self.instances, *buffers):
             obj.release()

@@ -49,7 +49,7 @@ class FakeShadowGPU:
         self._built_for = None
 
     def _ensure(self, rows: int) -> None:
-        key = (tuple(self.layout.attributes), tuple(self.hooks.hooks))
+        key = (tuple(self.layout.attributes), tuple(self.hooks.hooks), self.crowd.format)
         if key == self._built_for and rows <= self.capacity:
             return
         for obj in (self.vao, self.buffer):
@@ -59,7 +59,7 @@ class FakeShadowGPU:
         self.buffer = self.ctx.buffer(reserve=self.capacity * self.layout.floats * 4, dynamic=True)
         generated = {"instance_inputs": self.layout.vertex_glsl(), "instance_varyings": self.layout.fragment_glsl()}
         self.program = build_program(self.ctx, "fake_shadow", "fake_shadow.vert", "fake_shadow.frag", generated,
-                                     self.hooks)
+                                     self.hooks, switches=self.crowd.atlas_switches())
         fmt, names = self.layout.vao_format(self.program)
         self.vao = self.ctx.vertex_array(self.program, [(self.buffer, fmt, *names)])
         self._built_for = key
@@ -74,10 +74,9 @@ class FakeShadowGPU:
         set_view_uniforms(program, view.camera)
         set_uniforms(program, {"light_direction": tuple(float(c) for c in sun.direction), "lift": LIFT,
                                "strength": strength})
-        for unit, (name, texture) in enumerate((("albedo_pages", self.crowd.pages[0]),
-                                                ("samples", self.crowd.samples))):
-            texture.use(unit)
-            program[name].value = unit
+        unit = self.crowd.bind_atlas(program, 0)
+        self.crowd.samples.use(unit)
+        program["samples"].value = unit
         ctx, framebuffer = self.ctx, view.target.framebuffer
         ctx.enable(moderngl.BLEND)
         ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA

@@ -37,14 +37,16 @@ FEET_LIT = 0.02  # m: agents whose shadow line is below this over the feet cast 
 
 def sun_records(world, rows: np.ndarray, sun: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(rows kept, their records): for agent ``rows``, the record of each one's keyframe seen from ``sun``."""
-    agents, db = world.agents, world.resource(CrowdTemplate).db
+    agents, template = world.agents, world.resource(CrowdTemplate)
+    db = template.db
     rows = np.ascontiguousarray(rows, np.int32)
     if len(rows) and (rows.min() < 0 or rows.max() >= agents.count):
         raise InvalidValueError(f"fake shadow rows outside the live agents 0..{agents.count - 1}")
     m = len(rows)
     local, keyframe = np.zeros((m, 3), np.float32), np.zeros(m, np.int32)
-    sun_in_agent_frame(rows, agents["heading"], agents["anim_phase"], np.asarray(sun, np.float64), db.keyframes,
-                       local, keyframe)
+    sun_in_agent_frame(rows, agents["heading"], agents["anim_phase"], np.asarray(sun, np.float64),
+                       template.keyframes, local, keyframe)
+    keyframe += np.clip(agents["template"][rows], 0, len(template.members) - 1) * template.keyframes
     views = np.zeros(m, np.int32)
     db.layout.encode_far(local, np.zeros(m, np.int8), np.ones(m, bool), views)
     records = keyframe * db.layout.count + views
@@ -57,7 +59,7 @@ class FakeShadowSelect(System):
 
     phase = Phase.VISIBILITY
     after = (GatherInstances,)
-    reads = ("position", "heading", "anim_phase", "palette", SHADOW.name)
+    reads = ("position", "heading", "anim_phase", "palette", "template", SHADOW.name)
     needs = (CrowdTemplate, InstanceLayout, Sunlight, ShadowSettings, Views)
     needs_mut = (FakeShadowGPU,)
 

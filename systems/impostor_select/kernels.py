@@ -18,7 +18,7 @@ OCCLUDED = -2  # inside the frustum, hidden behind the city (the culling system'
 @nb.njit(cache=True, parallel=True)
 def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, radius, activation, lod_d2,
              keyframes, kind, choice, local, far, texel_ratio, ortho_ratio, max_level, level, mesh_d2, ring_step,
-             hidden):
+             hidden, template, templates):
     """Per agent: frustum cull, then polygon or impostor, keyframe, and the eye direction in the agent frame.
 
     position (n, 3) float32, heading, anim_phase (n,) float32; eye (3,)
@@ -27,13 +27,17 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
     eye - agent); planes (6, 4) camera-relative, inward; the template's
     bounding sphere sits ``centre_y`` above the feet with ``radius``.
     Agents nearer than ``activation`` (eye to sphere centre) are POLYGON,
-    the others IMPOSTOR; ``choice`` gets the keyframe. For impostors,
+    the others IMPOSTOR; ``choice`` gets the keyframe: ``template[r] *
+    keyframes`` plus the one of the agent's phase (``template`` (n,) int32,
+    or empty: template 0; a row outside 0..``templates``-1 counts as 0, so no
+    index from a column reaches the records out of range). For impostors,
     ``local`` (n, 3) float32 gets the direction towards the eye in the
     agent's frame and ``far`` (n,) int8 the number of ``lod_d2`` squared
     distances (increasing) it is beyond. ``level`` (n,) int32 gets the
     texture level of an impostor: the nearest power of two to its bake
-    texels per screen pixel, ``texel_ratio * distance`` (perspective) or
-    ``ortho_ratio`` (orthographic), clamped to 0..``max_level``; a polygon's
+    texels per screen pixel, ``texel_ratio[t] * distance`` (perspective) or
+    ``ortho_ratio[t]`` (orthographic) of its template ``t`` ((templates,)
+    float64 each), clamped to 0..``max_level``; a polygon's
     ``level`` is its mesh in the LOD chain: how many of the squared distances
     ``mesh_d2`` (increasing) it is beyond. With ``ring_step`` > 0 (radians
     between elevation rings) the azimuth groups follow the thesis' rule
@@ -62,7 +66,10 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
         phase = np.float64(anim_phase[r])
         if not (phase >= 0.0 and phase < 1.0):  # NaN or out of range: keyframe 0, never int() of NaN
             phase = 0.0
-        choice[r] = min(int(phase * keyframes), keyframes - 1)
+        t = template[r] if r < template.shape[0] else 0
+        if t < 0 or t >= templates:
+            t = 0
+        choice[r] = t * keyframes + min(int(phase * keyframes), keyframes - 1)
         d2 = x * x + y * y + z * z
         if d2 < activation * activation:
             kind[r] = POLYGON
@@ -92,7 +99,7 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
                 if d2 > lod_d2[k]:
                     count += 1
         far[r] = count
-        ratio = ortho_ratio if ortho else texel_ratio * math.sqrt(d2)
+        ratio = ortho_ratio[t] if ortho else texel_ratio[t] * math.sqrt(d2)
         lv = 0
         while ratio >= 1.4142135623730951 and lv < max_level:  # nearest power of two: 2^(k-1/2) .. 2^(k+1/2)
             ratio *= 0.5
@@ -141,3 +148,21 @@ def group(kind, choice, view, views, record_page, pages, keyframes, impostor_row
             polygon_rows[frame_fill[key]] = r
             frame_fill[key] += 1
     return page_starts[pages], frame_starts[groups]
+
+
+@nb.njit(cache=True)
+def order_by_state(rows, choice, level, levels, records, out):
+    """``out`` (m,) = impostor agent ``rows`` (m,) ordered by (record, texture level): template, keyframe, view
+    (elevation ring, then azimuth) and level, the thesis' state order (a stable counting sort). ``choice`` holds
+    each agent's record (< ``records``) and ``level`` its texture level (< ``levels``), as group() left them."""
+    counts = np.zeros(records * levels + 1, np.int64)
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        counts[choice[r] * levels + level[r] + 1] += 1
+    for k in range(records * levels):
+        counts[k + 1] += counts[k]
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        key = choice[r] * levels + level[r]
+        out[counts[key]] = r
+        counts[key] += 1

@@ -16,15 +16,19 @@ def texture_level(d2, ortho, texel_ratio, ortho_ratio, max_level):
 
 
 def select(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, radius, activation, lod_d2, layout,
-           keyframes, record_page, hidden=None):
+           keyframes, record_page, hidden=None, template=None, templates=1):
     """(kind (n,) int8, choice (n,) int32: record or keyframe) as classify + encode_far + group give them;
-    ``hidden`` (n,) bool: agents the culler flagged (OCCLUDED where inside the frustum)."""
+    ``hidden`` (n,) bool: agents the culler flagged (OCCLUDED where inside the frustum); ``template`` (n,) int:
+    each agent's template of ``templates`` (keyframe blocks of ``keyframes``; outside the range: 0)."""
     rel = position.astype(np.float64) - eye
     rel[:, 1] += centre_y
     visible = ((rel @ planes[:, :3].T + planes[:, 3]) >= -radius).all(axis=1)
     phase = anim_phase.astype(np.float64)
     phase = np.where((phase >= 0.0) & (phase < 1.0), phase, 0.0)
     frame = np.minimum((phase * keyframes).astype(np.int64), keyframes - 1)
+    if template is not None:
+        t = np.asarray(template, np.int64)
+        frame = frame + np.where((t >= 0) & (t < templates), t, 0) * keyframes
     d2 = (rel ** 2).sum(axis=1)
     near = d2 < activation ** 2
     c, s = np.cos(heading.astype(np.float64)), np.sin(heading.astype(np.float64))

@@ -6,8 +6,10 @@ nearer than the activation distance become polygons (their keyframe from
 the animation clock); the others take the eye direction in their own
 frame (agents only turn about +Y; an orthographic view has one direction
 for all), the number of LOD distances they are beyond, and the view
-layout's sample for both. Visible agents' rows are then grouped by atlas
-page (impostors) and keyframe (polygons) in the view's DrawList;
+layout's sample for both; an agent's ``template`` column picks its block of
+keyframes (engine/render/templates.py). Visible agents' rows are then
+grouped by atlas page (impostors) and (mesh level, template, keyframe)
+(polygons) in the view's DrawList;
 :class:`GatherInstances` turns them into instance rows.
 """
 
@@ -21,14 +23,14 @@ from engine.render.crowd import CrowdTemplate, RenderSettings
 from engine.render.frame import View, Views
 from engine.render.instances import SELECTION_LOD, SELECTION_ROW, SELECTION_SAMPLE, InstanceLayout
 from engine.system import Phase, System
-from systems.impostor_select.kernels import CULLED, IMPOSTOR, OCCLUDED, classify, group
+from systems.impostor_select.kernels import CULLED, IMPOSTOR, OCCLUDED, classify, group, order_by_state
 
 
 class ImpostorSelect(System):
     """Cull the crowd, split polygons from impostors and pick samples, for every view."""
 
     phase = Phase.VISIBILITY
-    reads = ("position", "heading", "anim_phase")
+    reads = ("position", "heading", "anim_phase", "template")
     needs = (CrowdTemplate, RenderSettings)
     needs_mut = (Views,)
 
@@ -66,23 +68,42 @@ class ImpostorSelect(System):
         activation = settings.activation if settings.polygons and view.polygons else 0.0
         eye = camera.eye.astype(np.float64)
         towards = -camera.direction() if camera.orthographic else np.zeros(3)
-        texel_ratio, ortho_ratio = texel_ratios(db, camera, view.target.height if view.target else camera.height)
+        height_px = view.target.height if view.target else camera.height
+        texel_ratio, ortho_ratio = np.array([texel_ratios(m.db, camera, height_px) for m in template.members]).T
         classify(agents["position"], agents["heading"], agents["anim_phase"], eye, towards,
                  camera.frustum_planes_rel(), centre_y, radius, activation, settings.lod_d2(layout.lod_levels),
-                 db.keyframes, kind, choice, local, far, texel_ratio, ortho_ratio,
-                 settings.texture_levels, out.lod[:n], settings.mesh_d2(len(template.meshes)),
+                 template.keyframes, kind, choice, local, far, texel_ratio, ortho_ratio,
+                 settings.texture_levels, out.lod[:n], settings.mesh_d2(template.mesh_levels),
                  layout.elevation_ring_step() if settings.group_rule == "elevation" else 0.0,
-                 out.hidden[:n] if out.hidden.size >= n else out.hidden[:0])
+                 out.hidden[:n] if out.hidden.size >= n else out.hidden[:0], agents["template"],
+                 len(template.members))
         out.frustum_culled = int(np.count_nonzero(kind == CULLED))  # before group() culls empty records
         layout.encode_far(local, far, kind == IMPOSTOR, samples)
         pages = len(db.albedo_pages)
         out.page_starts = np.zeros(pages + 1, np.int64)
-        out.frame_starts = np.zeros(len(template.meshes) * db.keyframes + 1, np.int64)
+        out.frame_starts = np.zeros(template.mesh_levels * db.keyframes + 1, np.int64)
         m_imp, m_poly = group(kind, choice, samples, layout.count, db.page, pages, db.keyframes, out.impostor_rows,
                               out.polygon_rows, out.page_starts, out.frame_starts, out.lod[:n])
+        order_instances(settings.instance_order, out.impostor_rows[:m_imp], choice, out.lod[:n],
+                        settings.texture_levels + 1, db.count)
         out.eye, out.n_impostors, out.n_polygons = eye, int(m_imp), int(m_poly)
         out.culled = int(n - m_imp - m_poly)
         out.occluded = int(np.count_nonzero(kind == OCCLUDED))
+
+
+def order_instances(order: str, rows: np.ndarray, records: np.ndarray, level: np.ndarray, levels: int,
+                    count: int) -> None:
+    """Reorder the impostor ``rows`` (m,) in place: "page" leaves group()'s order (by atlas page, agents in row
+    order within a page), "state" sorts them by (record, texture level) (template, keyframe, view, level: the
+    thesis' order), "agent" by agent row (unsorted draws). ``page_starts`` slices the rows only in "page" order."""
+    if order == "page" or len(rows) < 2:
+        return
+    if order == "agent":
+        rows.sort()
+        return
+    out = np.empty_like(rows)
+    order_by_state(rows, records, level, levels, count, out)
+    rows[:] = out
 
 
 def texel_ratios(db, camera, height_px: int) -> tuple[float, float]:

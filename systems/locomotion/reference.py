@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 
-def walk(position, step, anim_phase, hm, inv_cycle, max_step):
-    """Returns (position, moved, anim_phase, step) as new arrays."""
+def walk(position, step, anim_phase, hm, inv_cycle, max_step, template=None):
+    """Returns (position, moved, anim_phase, step) as new arrays; ``inv_cycle`` a number, or (T,) per ``template``."""
     position, step = position.copy(), step.copy()
     before = hm.sample(position[:, 0], position[:, 2])
     after = hm.sample(position[:, 0] + step[:, 0], position[:, 2] + step[:, 2])
@@ -21,6 +21,9 @@ def walk(position, step, anim_phase, hm, inv_cycle, max_step):
     inside = (fi >= 0) & (fj >= 0) & (fi.astype(np.int64) < hm.shape[0]) & (fj.astype(np.int64) < hm.shape[1])
     position[inside, 1] = hm.heights[fi[inside].astype(np.int64), fj[inside].astype(np.int64)]
     moved = np.sqrt(step[:, 0].astype(np.float64) ** 2 + step[:, 2].astype(np.float64) ** 2).astype(np.float32)
-    phase = np.mod(anim_phase.astype(np.float64) + moved * inv_cycle, 1.0).astype(np.float32)
+    inv = np.atleast_1d(np.asarray(inv_cycle, np.float64))
+    t = np.zeros(len(position), np.int64) if template is None else np.asarray(template, np.int64)
+    inv = inv[np.where((t >= 0) & (t < len(inv)), t, 0)]
+    phase = np.mod(anim_phase.astype(np.float64) + moved * inv, 1.0).astype(np.float32)
     phase[phase >= 1.0] = 0.0
     return position, moved, phase, step

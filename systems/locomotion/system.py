@@ -3,17 +3,19 @@
 Each agent moves by its ``step`` (per-agent speeds were applied when the
 step was planned), takes its height from the heightmap (so it climbs
 steps and platforms), records the distance walked, and advances its walk
-cycle by that distance over the template's cycle length, so feet do not
-slide whatever the speed.
+cycle by that distance over its template's cycle length (Gait: one for the
+crowd, or one per template), so feet do not slide whatever the speed.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from engine.city.heightmap import Heightmap
 from engine.errors import InvalidValueError
-from engine.system import Phase, System
+from engine.system import Phase, System, optional
 from systems.inter_collision import InterCollision
 from systems.locomotion.kernels import walk
 from systems.navigation_settings import NavigationSettings
@@ -21,13 +23,22 @@ from systems.navigation_settings import NavigationSettings
 
 @dataclass(frozen=True)
 class Gait:
-    """Metres walked per animation cycle of the crowd's template (0: no walk cycle)."""
+    """Metres walked per animation cycle (0: no walk cycle): ``cycle_length`` for every agent, or ``per_template``,
+    one per template of the crowd, picked by the agent's ``template`` column (each body its own stride)."""
 
     cycle_length: float = 1.3
+    per_template: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        if not (self.cycle_length >= 0 and self.cycle_length < float("inf")):
-            raise InvalidValueError(f"cycle_length must be finite and >= 0, got {self.cycle_length}")
+        object.__setattr__(self, "per_template", tuple(float(c) for c in self.per_template))
+        for length in (self.cycle_length, *self.per_template):
+            if not (length >= 0 and length < float("inf")):
+                raise InvalidValueError(f"cycle_length must be finite and >= 0, got {length}")
+
+    def inverse_cycles(self) -> np.ndarray:
+        """(T,) float64: cycles per metre of each template (one entry without per-template cycles)."""
+        lengths = np.asarray(self.per_template or (self.cycle_length,), np.float64)
+        return np.divide(1.0, lengths, out=np.zeros_like(lengths), where=lengths > 0)
 
 
 class Locomotion(System):
@@ -35,15 +46,17 @@ class Locomotion(System):
 
     phase = Phase.SIMULATE
     after = (InterCollision,)
-    reads = ("position", "step", "anim_phase")
+    reads = ("position", "step", "anim_phase", optional("template"))
     writes = ("position", "step", "moved", "anim_phase")
     needs = (Heightmap, Gait, NavigationSettings)
+
+    _none = np.zeros(0, np.int32)
 
     def run_if(self) -> bool:
         return self.world.agents.count > 0
 
     def run(self, dt: float) -> None:
         agents, hm, gait = self.world.agents, self.world.resource(Heightmap), self.world.resource(Gait)
-        inv_cycle = 1.0 / gait.cycle_length if gait.cycle_length > 0 else 0.0
+        template = agents["template"] if gait.per_template and "template" in agents else self._none
         walk(agents["position"], agents["step"], agents["moved"], agents["anim_phase"], hm.heights, hm.x0, hm.z0,
-             1.0 / hm.cell, inv_cycle, self.world.resource(NavigationSettings).max_step)
+             1.0 / hm.cell, gait.inverse_cycles(), template, self.world.resource(NavigationSettings).max_step)

@@ -3,7 +3,6 @@
 // from the agent's palette (one pass for every region), the shared light on the baked normal, optional per-pixel
 // depth from the baked depth, from the texture level the selection picked; blended mode mixes the layout's
 // neighbouring samples after palette and light, so colour variety survives the blend (alpha-tested).
-uniform sampler2DArray albedo_pages;   // every texture level's pages (crowd_gpu.CrowdGPU.load_pages)
 uniform sampler2DArray normal_pages;
 uniform sampler2D palettes;   // (regions, palettes) RGBA8
 uniform mat4 view_proj;
@@ -11,7 +10,6 @@ uniform bool per_pixel_depth;
 uniform bool depth_only;   // shadow casters: no palette, no light
 uniform bool blend;
 uniform bool antialias;    // the pixel's coverage from 8 taps, blended over the frame (covered_colour)
-uniform float template_radius;
 uniform bool orthographic;
 uniform vec3 view_forward;
 #generated instance_varyings
@@ -22,6 +20,7 @@ in vec3 v_position;
 flat in vec2 v_turn;
 flat in vec3 v_plane_normal;
 out vec4 colour;
+#include "atlas.glsl"
 #include "lighting.glsl"
 #include "crowd_light.glsl"
 #include "common.glsl"
@@ -48,15 +47,15 @@ float surface_of(int record, vec2 uv, out Surface s) {
     // what one record shows at uv, from the instance's level: 1 and its surface, or 0 where it shows nothing
     // (alpha-tested: a texel of a level above 0 shows when it is at least half covered)
     float page = page_of(record, i_lod);
-    vec4 albedo = texture(albedo_pages, vec3(uv, page));
+    vec4 albedo = albedo_at(vec3(uv, page));
     s = Surface(vec3(0.0), vec3(0.0, 1.0, 0.0), 0.0);
     if (albedo.a == 0.0) return 0.0;
     vec4 baked = texture(normal_pages, vec3(uv, page));
     if (coverage_of(albedo, baked) < 0.5) return 0.0;
-    vec4 extra = texelFetch(samples, ivec2(6, record), 0);  // mirrored, plane depth
-    s.towards_eye = (baked.w * 2.0 - 1.0) * template_radius - extra.y;
+    vec4 extra = texelFetch(samples, ivec2(6, record), 0);  // mirrored, plane depth, template radius, centre y
+    s.towards_eye = (baked.w * 2.0 - 1.0) * extra.z - extra.y;
     if (depth_only) return 1.0;  // a shadow caster: the silhouette and its depth
-    int region = int(albedo.a * 255.0 + 0.5) - 1;
+    int region = region_of(albedo.a);
     s.base = albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
     s.normal = normal_of(baked);
     if (extra.x > 0.5) s.normal.x = -s.normal.x;
@@ -102,10 +101,10 @@ vec4 covered_colour(out float towards_eye) {
     float depth = 0.0, covered = 0.0;
     for (int k = 0; k < 8; ++k) {  // no early exit: on a SIMD rasteriser a branch costs both sides anyway
         vec3 p = vec3(clamp(uv + TAPS[k].x * dx + TAPS[k].y * dy, lo, hi), page);
-        vec4 albedo = texture(albedo_pages, p);
+        vec4 albedo = albedo_at(p);
         vec4 baked = texture(normal_pages, p);
         float shown = coverage_of(albedo, baked);
-        int region = max(int(albedo.a * 255.0 + 0.5) - 1, 0);
+        int region = max(region_of(albedo.a), 0);
         covered += shown;
         base += shown * albedo.rgb * texelFetch(palettes, ivec2(region, i_palette), 0).rgb;
         normal += shown * normal_of(baked);
@@ -113,8 +112,8 @@ vec4 covered_colour(out float towards_eye) {
     }
     towards_eye = 0.0;
     if (covered == 0.0) return vec4(0.0);
-    vec4 extra = texelFetch(samples, ivec2(6, i_sample), 0);  // mirrored, plane depth
-    Surface s = Surface(base / covered, normal, (depth / covered * 2.0 - 1.0) * template_radius - extra.y);
+    vec4 extra = texelFetch(samples, ivec2(6, i_sample), 0);  // mirrored, plane depth, template radius, centre y
+    Surface s = Surface(base / covered, normal, (depth / covered * 2.0 - 1.0) * extra.z - extra.y);
     if (extra.x > 0.5) s.normal.x = -s.normal.x;
     if (dot(s.normal, s.normal) < 1e-8) s.normal = vec3(0.0, 0.0, 1.0);  // opposite normals cancelled: face the quad
     towards_eye = s.towards_eye;

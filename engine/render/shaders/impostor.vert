@@ -4,7 +4,6 @@
 uniform mat4 view_proj;
 uniform bool blend;         // blended mode: the layout's neighbouring samples, weighted
 uniform int views;          // samples per keyframe
-uniform float centre_y;     // template centre above the feet, m
 uniform bool orthographic;
 uniform vec3 view_forward;  // the view's direction (orthographic views see every agent along it)
 #generated instance_inputs
@@ -24,6 +23,7 @@ void main() {
     v_blend_records = ivec4(record);
     v_blend_weights = vec4(1.0, 0.0, 0.0, 0.0);
     if (blend && LAYOUT_BLENDS == 1) {
+        float centre_y = texelFetch(samples, ivec2(6, record), 0).w;  // the template's centre above the feet, m
         vec3 towards = orthographic ? -view_forward : -(in_position + vec3(0.0, centre_y, 0.0));
         ivec4 neighbours;
         layout_blend(turn(towards, -in_heading), neighbours, v_blend_weights);
