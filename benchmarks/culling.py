@@ -83,8 +83,7 @@ def errors(report: Report, n: int, city: City, cameras: dict, size: tuple[int, i
                 table="error", agents=n, view=kind, method=method, cameras=t.cameras,
                 in_frustum=t.in_frustum / t.cameras, culled=t.occluded / t.cameras, culled_frac=t.culled_frac,
                 hidden_frac=t.hidden_frac, false_culls=t.false_culls)
-    for world in (probe.truth, probe.cull):
-        world.close()
+    probe.close()
     return out
 
 

@@ -278,7 +278,8 @@ def geojson_city(tmp_path) -> City:
 
 @pytest.fixture(scope="module")
 def procedural_probe():
-    return CullingProbe(make_city(seed=0), 2000, width=256, height=192)
+    with CullingProbe(make_city(seed=0), 2000, width=256, height=192) as probe:
+        yield probe
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -295,9 +296,9 @@ def test_no_false_culls_in_the_procedural_city(procedural_probe, kind):
 @pytest.mark.parametrize("kind", KINDS)
 def test_no_false_culls_in_a_geojson_city(tmp_path, kind):
     city = geojson_city(tmp_path)
-    p = CullingProbe(city, 600, width=256, height=192)
-    cams = probe_cameras(kind, 200, p.heightmap, city.bounds, seed=12, width=256, height=192)
-    tally = p.measure(cams, ("2.5d",))["2.5d"]
+    with CullingProbe(city, 600, width=256, height=192) as p:
+        cams = probe_cameras(kind, 200, p.heightmap, city.bounds, seed=12, width=256, height=192)
+        tally = p.measure(cams, ("2.5d",))["2.5d"]
     assert tally.false_culls == 0, tally.worst
     assert tally.occluded > 0
 

@@ -24,6 +24,14 @@ def test_config_sets_options_and_the_command_line_wins(tmp_path):
     assert args.plugin == ["tests.outside.crowd_mood:MoodPlugin"]
 
 
+def test_several_characters_come_from_repeated_flags_or_a_toml_list(tmp_path):
+    assert parse_args(["--character", "default:tall", "--character", "hero.npz:weight=0.3"]).character == \
+        ["default:tall", "hero.npz:weight=0.3"]
+    config = tmp_path / "scene.toml"
+    config.write_text('character = ["crowd", "default:teen:weight=0.5"]\n')
+    assert parse_args(["--config", str(config)]).character == ["crowd", "default:teen:weight=0.5"]
+
+
 def test_bad_config_and_values_are_explained(tmp_path, capsys):
     config = tmp_path / "scene.toml"
     config.write_text("agnets = 5\n")

@@ -90,7 +90,8 @@ def test_levels_shrink_keep_every_sample_and_mirror_like_level_zero():
     levels = build_levels(db)
     sizes = [db.tight_bytes] + [level.nbytes for level in levels]
     assert levels[0].nbytes < 0.6 * db.tight_bytes, "a quarter of every record's pixels, mirrored ones included"
-    assert all(b < 0.5 * a for a, b in zip(sizes[1:], sizes[2:])), sizes
+    assert all(b <= 0.5 * a for a, b in zip(sizes[1:], sizes[2:])), sizes  # at most half: small crops stop
+    # shrinking at a 4-pixel block, their slots aligned for compression
     record = int(np.flatnonzero(db.mirrored & (db.page >= 0))[0])
     x, y, w, h = db.rect[record]
     page = db.page[record]

@@ -70,7 +70,8 @@ class RenderSettings:
     layout's neighbouring samples, weighted by angle) instead of the nearest sample; antialias : impostor
     pixels take the nearest sample's coverage of the whole pixel (8 taps, blended over the frame) instead of
     one alpha-tested point; texture_levels : how many pre-filtered half-resolution levels far impostors may
-    use (engine/impostor/lod.py)."""
+    use (engine/impostor/lod.py); atlas_format : how the pages are stored on the GPU (atlas_formats.py; changed
+    at run time, the pages reload once); instance_order : the impostors' draw order."""
 
     activation: float = 12.0
     lod_distances: tuple[float, ...] = ()

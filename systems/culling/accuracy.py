@@ -78,6 +78,17 @@ class CullingProbe:
     def heightmap(self) -> Heightmap:
         return self.cull.resource(Heightmap)
 
+    def close(self) -> None:
+        """Close both worlds (and free their GPU resources)."""
+        self.truth.close()
+        self.cull.close()
+
+    def __enter__(self) -> CullingProbe:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def measure(self, cameras: list[Camera], methods: tuple[str, ...]) -> dict[str, Tally]:
         """Tallies per method over ``cameras``."""
         out = {m: Tally() for m in methods}
