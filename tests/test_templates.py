@@ -41,10 +41,11 @@ def _variant(name):
     return VARIANTS[name]
 
 
-def crowd_world(sources, templates, polygons=False, n=3):
+def crowd_world(sources, templates, polygons=False, n=3, levels=1):
     world = World(seed=0, capacity=n)
     world.add_plugin(RenderPlugin(width=W, height=H, templates=sources, palettes=1,
-                                  settings=RenderSettings(activation=4.0 if polygons else 0.0, polygons=polygons)))
+                                  settings=RenderSettings(activation=12.0 if polygons else 0.0, polygons=polygons,
+                                                          texture_levels=levels)))
     x = np.linspace(-3.0, 3.0, n)
     world.spawn(n, position=np.stack([x, np.zeros(n), np.zeros(n)], axis=1), heading=0.0)
     world.agents["template"] = np.asarray(templates, np.int32)
@@ -73,15 +74,20 @@ def iou(a, b):
     return (a & b).sum() / max((a | b).sum(), 1)
 
 
-@pytest.mark.parametrize("polygons", [False, True])
-def test_a_crowd_of_three_templates_draws_each_agent_with_its_own_silhouette(sources, polygons):
+@pytest.mark.parametrize("polygons, levels", [(False, 0), (False, 1), (True, 0)],
+                         ids=["impostors level 0", "impostors level 1", "polygons"])
+def test_a_crowd_of_three_templates_draws_each_agent_with_its_own_silhouette(sources, polygons, levels):
     """Each agent's pixels match a crowd of only its template, and not the other templates'."""
-    mixed = crowd_world(sources, [0, 1, 2], polygons)
+    mixed = crowd_world(sources, [0, 1, 2], polygons, levels=levels)
     got = coverage(mixed)
+    if polygons:
+        assert main_view(mixed).draw.n_polygons == 3, "all three drawn as polygons"
+    else:
+        assert main_view(mixed).draw.lod[:3].tolist() == [levels] * 3, f"every agent at texture level {levels}"
     mixed.close()
     alone = []
     for t in range(3):
-        world = crowd_world((sources[t],), [0, 0, 0], polygons)
+        world = crowd_world((sources[t],), [0, 0, 0], polygons, levels=levels)
         alone.append(coverage(world))
         world.close()
     for t, columns in enumerate(agent_columns(alone[0])):

@@ -166,6 +166,7 @@ class CrowdGPU:
         self.atlas = upload_pages(self.ctx, albedo, normal, self.format)
         size = self.atlas.size
         self.table[:, 4] = rescaled_uv(db.uv, db.page, albedo, size)
+        self.table[:, 5, 3] = np.maximum(db.page, 0)  # the merged database's pages: templates after the first
         first = len(db.albedo_pages)
         for k, level in enumerate(levels, start=1):
             page = np.where(level.page >= 0, level.page.astype(np.int64) + first, -1)

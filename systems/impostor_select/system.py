@@ -69,7 +69,8 @@ class ImpostorSelect(System):
         eye = camera.eye.astype(np.float64)
         towards = -camera.direction() if camera.orthographic else np.zeros(3)
         height_px = view.target.height if view.target else camera.height
-        texel_ratio, ortho_ratio = np.array([texel_ratios(m.db, camera, height_px) for m in template.members]).T
+        ratios = np.array([texel_ratios(m.db, camera, height_px) for m in template.members], np.float64)
+        texel_ratio, ortho_ratio = np.ascontiguousarray(ratios[:, 0]), np.ascontiguousarray(ratios[:, 1])
         classify(agents["position"], agents["heading"], agents["anim_phase"], eye, towards,
                  camera.frustum_planes_rel(), centre_y, radius, activation, settings.lod_d2(layout.lod_levels),
                  template.keyframes, kind, choice, local, far, texel_ratio, ortho_ratio,
