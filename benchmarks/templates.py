@@ -4,11 +4,13 @@ order, and foot sliding.
 1. Frames: for each agent count the default scene (orbit camera, the
    default hybrid) is built with 1, 4 and 8 templates (the walker; the
    mixed ``crowd``; every walker variant), equal shares, the same seed, so
-   the same crowd walks in each; frames along the orbit are timed
+   the same crowd walks in each, every world's atlas in one format
+   (``--atlas``, BC2 by default: eight RGBA8 atlases exceed the 1 GB that
+   llvmpipe takes in one texture); frames along the orbit are timed
    interleaved (benchmarks/protocol.py), every system and ``ctx.finish()``
    counted. ``frame_ratio_vs_one`` is the per-round ratio to 1 template.
-2. Atlas formats (engine/render/atlas_formats.py): the most-templates world
-   of the first count, impostors only, one still frame per format from the
+2. Atlas formats (engine/render/atlas_formats.py): the 4-template world
+   of the first count (the largest whose RGBA8 atlas loads), impostors only, one still frame per format from the
    orbit and from the street; ``memory_frac_of_rgba8`` is the bytes of the
    GPU texture arrays (every loaded level, layers padded) over RGBA8's,
    ``atlas_mb_per_template`` those bytes per template, ``psnr_db`` the frame
@@ -72,9 +74,10 @@ def characters(templates: int) -> list[str]:
     return [f"default:{v}" for v in names[:templates]]
 
 
-def scene(n: int, templates: int, args, keyframes) -> object:
+def scene(n: int, templates: int, args, keyframes, atlas: str = "auto") -> object:
     world, _, _ = build_scene(SceneOptions(agents=n, width=args.width, height=args.height, keyframes=keyframes,
                                            character=characters(templates)), progress=False)
+    world.resource(RenderSettings).atlas_format = atlas
     return world
 
 
@@ -90,7 +93,7 @@ def orbit(world, at: float) -> None:
     place(main_view(world).camera, "orbit", at, world.resource(City).bounds, CameraGuide(world.resource(Heightmap)))
 
 
-def frame_rows(report: Report, n: int, worlds: dict[int, object], frames: int) -> None:
+def frame_rows(report: Report, n: int, worlds: dict[int, object], frames: int, atlas: str) -> None:
     for k in range(3):  # warm-up: programs, levels, caches
         for world in worlds.values():
             orbit(world, 0.1 + 0.001 * k)
@@ -106,7 +109,7 @@ def frame_rows(report: Report, n: int, worlds: dict[int, object], frames: int) -
     base = timings[min(worlds)]
     for t, timing in timings.items():
         ratio, low, high = paired_ratio(timing, base)
-        report.add(table="frames", agents=n, templates=t, frame_ms=timing.median, low_ms=timing.low,
+        report.add(table="frames", agents=n, templates=t, atlas=atlas, frame_ms=timing.median, low_ms=timing.low,
                    high_ms=timing.high, frame_ratio_vs_one=ratio, ratio_low=low, ratio_high=high)
 
 
@@ -203,6 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=10)
     parser.add_argument("--width", type=int, default=1024)
     parser.add_argument("--height", type=int, default=768)
+    parser.add_argument("--atlas", default="bc2", choices=list(FORMATS),
+                        help="atlas format of every world of the frame and order tables (like with like: 8 RGBA8 "
+                             "atlases exceed llvmpipe's texture size)")
     args = parser.parse_args(argv)
     keyframes, walk_steps, slide_steps = None, WALK_STEPS, SLIDE_STEPS
     if args.quick:
@@ -211,17 +217,18 @@ def main(argv: list[str] | None = None) -> int:
     report = Report("benchmarks.templates")
     print(f"{args.width} x {args.height}, orbit camera, headless GL: {headless_context().info['GL_RENDERER']}")
     most = max(args.templates)
+    compared = max(t for t in args.templates if t <= len(CROWD))  # the largest crowd whose RGBA8 atlas fits
     for index, n in enumerate(args.counts):
-        worlds = {t: scene(n, t, args, keyframes) for t in sorted(set(args.templates))}
-        frame_rows(report, n, worlds, args.frames)
+        worlds = {t: scene(n, t, args, keyframes, args.atlas) for t in sorted(set(args.templates))}
+        frame_rows(report, n, worlds, args.frames, args.atlas)
         if index == 0:
-            format_rows(report, worlds[most], most)
+            format_rows(report, worlds[compared], compared)
         order_rows(report, n, worlds[most], max(args.frames, 3), most)
         for world in worlds.values():
             world.close()
     slide_rows(report, args.counts[0], args, keyframes, walk_steps, slide_steps)
     for table, columns in (
-            ("frames", ["agents", "templates", "frame_ms", "low_ms", "high_ms", "frame_ratio_vs_one", "ratio_low",
+            ("frames", ["agents", "templates", "atlas", "frame_ms", "low_ms", "high_ms", "frame_ratio_vs_one", "ratio_low",
                         "ratio_high"]),
             ("formats", ["view", "format", "templates", "memory_frac_of_rgba8", "atlas_mb_per_template", "psnr_db",
                          "frame_ms", "load_s", "regions_exact"]),

@@ -146,3 +146,33 @@ def test_compressed_crowd_frames_keep_the_silhouettes_and_the_colours():
         value = psnr(frames[name], frames["rgba8"], shown["rgba8"] | shown[name])
         assert value > 25, f"{name}: {value:.1f} dB against the RGBA8 frame (other colours: {floor:.1f})"
     world.close()
+
+
+def test_small_pages_share_layers_and_keep_their_own_rows():
+    from engine.render.atlas_formats import array_uv, place_pages
+
+    sizes = np.array([[64, 64], [64, 20], [32, 40], [64, 16], [64, 64], [48, 4]])
+    placement = place_pages(sizes)
+    assert placement.size == (64, 64) and placement.layers < len(sizes)
+    for layer in range(placement.layers):
+        rows = [(int(placement.y[i]), int(placement.y[i] + sizes[i, 1])) for i in np.flatnonzero(placement.layer == layer)]
+        rows.sort()
+        assert all(a[1] <= b[0] for a, b in zip(rows, rows[1:])) and rows[-1][1] <= 64, "stacked, not overlapping"
+    assert (placement.y % 4 == 0).all(), "on compression blocks"
+    images = [np.zeros((h, w, 4), np.uint8) for w, h in sizes]
+    uv = array_uv(np.array([[0.0, 0.0, 1.0, 1.0]] * len(sizes)), np.arange(len(sizes)), images, placement)
+    np.testing.assert_allclose(uv[:, 1] * 64, placement.y)
+    np.testing.assert_allclose(uv[:, 3] * 64, placement.y + sizes[:, 1])
+    np.testing.assert_allclose(uv[:, 2] * 64, sizes[:, 0])
+
+
+def test_auto_keeps_rgba8_while_it_fits_the_budget_then_compresses(monkeypatch):
+    from engine.render import atlas_formats
+    from engine.render.atlas_formats import resolve_format
+
+    pages = np.array([[4096, 4096]] * 3)
+    assert resolve_format("auto", pages, 5).name == "rgba8"  # 3 layers of 64 MB
+    monkeypatch.setattr(atlas_formats, "BUDGET_BYTES", 100 << 20)
+    assert resolve_format("auto", pages, 5).name == "bc2"
+    assert resolve_format("auto", pages, 20).name == "bc7", "more regions than BC2's alpha keeps"
+    assert resolve_format("bc3", pages, 5).name == "bc3", "a format asked for is kept"

@@ -25,8 +25,9 @@ edge blocks are not pulled towards the black of empty texels): BC2 and BC3
 by our numba encoders (engine/render/block_compression.py), BC7 by the GL
 driver (Mesa's BPTC encoder, read back; several times slower). The blocks
 are uploaded as the texture array's storage with raw GL calls (moderngl's
-texture arrays take no compressed formats). Layers are padded to a
-multiple of 4 texels. The blocks are kept in the bake cache under a hash of
+texture arrays take no compressed formats). Layers are sized to the largest page, rounded up to a multiple of 4 texels, smaller pages stacked
+in them (the level pages and the last, partly filled page of each template
+share layers). The blocks are kept in the bake cache under a hash of
 the pages, so a crowd compresses its atlas once.
 """
 
@@ -96,20 +97,83 @@ FORMATS = {f.name: f for f in (
 )}
 
 
+AUTO = "auto"
+BUDGET_BYTES = 1 << 30  # one texture array at most: llvmpipe refuses larger ones, and a fixed budget keeps
+# a scene that loads here loading everywhere
+
+
 def atlas_format(name: str) -> AtlasFormat:
+    """The format called ``name`` (``auto`` is resolved by :func:`resolve_format`)."""
     if name not in FORMATS:
-        raise InvalidValueError(f"atlas format must be one of {list(FORMATS)}, got {name!r}")
+        raise InvalidValueError(f"atlas format must be one of {[AUTO, *FORMATS]}, got {name!r}")
     return FORMATS[name]
 
 
-def padded_stack(images: list[np.ndarray], multiple: int = 4) -> np.ndarray:
-    """(layers, h, w, 4) uint8: ``images`` (h, w, 4) as layers, zero-padded to the largest, rounded up to ``multiple``."""
-    width = -(-max(p.shape[1] for p in images) // multiple) * multiple
-    height = -(-max(p.shape[0] for p in images) // multiple) * multiple
-    stack = np.zeros((len(images), height, width, 4), np.uint8)
-    for i, image in enumerate(images):
-        stack[i, : image.shape[0], : image.shape[1]] = image
+def resolve_format(name: str, page_sizes: np.ndarray, regions: int) -> AtlasFormat:
+    """``name``'s format; for ``auto``: RGBA8 (exact) while its albedo array of the pages (P, 2) (w, h) stays within
+    BUDGET_BYTES, else BC2 (a quarter of the bytes at about 38 dB against RGBA8 frames, benchmarks.templates;
+    BC7 for more than 15 regions)."""
+    if name != AUTO:
+        return atlas_format(name)
+    placement = place_pages(page_sizes)
+    rgba8 = placement.layers * placement.size[0] * placement.size[1] * 4
+    if rgba8 <= BUDGET_BYTES:
+        return FORMATS["rgba8"]
+    return FORMATS["bc2"] if regions <= FORMATS["bc2"].max_regions else FORMATS["bc7"]
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where each page lies in the texture array: its layer and the row it starts at (pages of a layer are
+    stacked from row 0 up), and the layers' (w, h), multiples of 4."""
+
+    layer: np.ndarray  # (P,) int64
+    y: np.ndarray  # (P,) int64
+    size: tuple[int, int]
+    layers: int
+
+
+def place_pages(sizes: np.ndarray, multiple: int = 4) -> Placement:
+    """Stack pages of ``sizes`` (P, 2) (w, h) into as few layers of the largest page's size as they fit
+    (first fit, tallest first): the level pages and the partly filled last page of each template share layers
+    instead of each taking a whole one."""
+    sizes = np.asarray(sizes, np.int64).reshape(-1, 2)
+    w = int(-(-sizes[:, 0].max() // multiple) * multiple)
+    h = int(-(-sizes[:, 1].max() // multiple) * multiple)
+    rounded = -(-sizes[:, 1] // multiple) * multiple
+    layer, y = np.zeros(len(sizes), np.int64), np.zeros(len(sizes), np.int64)
+    used: list[int] = []
+    for i in np.argsort(-rounded, kind="stable"):
+        for k, filled in enumerate(used):
+            if filled + rounded[i] <= h:
+                layer[i], y[i] = k, filled
+                used[k] += int(rounded[i])
+                break
+        else:
+            layer[i], y[i] = len(used), 0
+            used.append(int(rounded[i]))
+    return Placement(layer, y, (w, h), len(used))
+
+
+def stack_pages(images: list[np.ndarray], placement: Placement) -> np.ndarray:
+    """(layers, h, w, 4) uint8: ``images`` (h, w, 4) where ``placement`` puts them, the rest zero (empty)."""
+    w, h = placement.size
+    stack = np.zeros((placement.layers, h, w, 4), np.uint8)
+    for image, layer, y in zip(images, placement.layer, placement.y):
+        stack[layer, y: y + image.shape[0], : image.shape[1]] = image
     return stack
+
+
+def array_uv(uv: np.ndarray, page: np.ndarray, images: list[np.ndarray], placement: Placement) -> np.ndarray:
+    """(N, 4) uv rectangles normalised to each record's page (``page`` (N,), -1: none) as uv of the array layer
+    ``placement`` put that page in."""
+    index = np.maximum(page, 0)
+    sizes = np.array([p.shape[1::-1] for p in images], np.float64)[index]  # (N, 2) w, h
+    w, h = placement.size
+    y = placement.y[index].astype(np.float64)
+    u0, v0, u1, v1 = (uv[:, k].astype(np.float64) for k in range(4))
+    return np.stack([u0 * sizes[:, 0] / w, (y + v0 * sizes[:, 1]) / h, u1 * sizes[:, 0] / w,
+                     (y + v1 * sizes[:, 1]) / h], axis=1).astype(np.float32)
 
 
 class _GL:
@@ -191,10 +255,19 @@ def compressed_array(ctx: moderngl.Context, data: np.ndarray, size: tuple[int, i
     gl.bind(_TEXTURE_2D_ARRAY, texture.glo)
     data = np.ascontiguousarray(data, np.uint8)
     gl.compressed3d(_TEXTURE_2D_ARRAY, 0, gl_format, size[0], size[1], size[2], 0, data.size, data.ctypes.data)
-    if ctx.error != "GL_NO_ERROR":
-        texture.release()
-        raise InvalidValueError(f"the GL driver refused a compressed texture array of format {gl_format:#x}")
+    _refused(ctx, texture, size, data.size)
     return texture
+
+
+def _refused(ctx: moderngl.Context, texture: moderngl.TextureArray, size: tuple[int, int, int], nbytes: int) -> None:
+    """Raise (and free ``texture``) if the driver refused it: a texture array too large for it, most likely
+    (llvmpipe takes at most about 1 GB in one texture), rather than draw nothing."""
+    error = ctx.error
+    if error != "GL_NO_ERROR":
+        texture.release()
+        raise InvalidValueError(f"the GL driver refused a {size[0]} x {size[1]} x {size[2]} texture array of "
+                                f"{nbytes / 1e6:.0f} MB ({error}): use a compressed atlas_format (bc2: a quarter "
+                                f"of the bytes) or fewer templates")
 
 
 def encode_page_stack(ctx: moderngl.Context, stack: np.ndarray, covered: np.ndarray, codec: str,
@@ -245,8 +318,13 @@ class AtlasArrays:
     albedo: moderngl.TextureArray
     normal: moderngl.TextureArray
     ids: moderngl.TextureArray | None
-    size: tuple[int, int]  # (w, h) of every layer
+    placement: Placement  # where each page lies
     nbytes: int
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(w, h) of every layer."""
+        return self.placement.size
 
     def release(self) -> None:
         for texture in (self.albedo, self.normal, self.ids):
@@ -256,8 +334,10 @@ class AtlasArrays:
 
 def upload_pages(ctx: moderngl.Context, albedo: list[np.ndarray], normal: list[np.ndarray],
                  fmt: AtlasFormat) -> AtlasArrays:
-    """Albedo and normal pages (h, w, 4) uint8, ids in albedo alpha, as texture arrays in ``fmt``, nearest filtered."""
-    albedo_stack, normal_stack = padded_stack(albedo), padded_stack(normal)
+    """Albedo and normal pages (h, w, 4) uint8, ids in albedo alpha, as texture arrays in ``fmt``, nearest filtered,
+    the pages stacked into layers by :func:`place_pages`."""
+    placement = place_pages(np.array([p.shape[1::-1] for p in albedo]))
+    albedo_stack, normal_stack = stack_pages(albedo, placement), stack_pages(normal, placement)
     layers, h, w, _ = albedo_stack.shape
     ids = albedo_stack[..., 3]
     fmt.check(int(ids.max(initial=0)))
@@ -265,7 +345,9 @@ def upload_pages(ctx: moderngl.Context, albedo: list[np.ndarray], normal: list[n
     textures, total = [], 0
     for stack, gl_format, is_albedo in ((albedo_stack, fmt.albedo_gl, True), (normal_stack, fmt.normal_gl, False)):
         if gl_format is None:
+            _drain_errors(ctx)
             texture = ctx.texture_array((w, h, layers), 4, stack.tobytes())
+            _refused(ctx, texture, (w, h, layers), stack.nbytes)
             total += stack.nbytes
         else:
             blocks = cached_blocks(ctx, stack, covered, fmt.codec(gl_format, is_albedo), gl_format)
@@ -278,4 +360,4 @@ def upload_pages(ctx: moderngl.Context, albedo: list[np.ndarray], normal: list[n
         id_texture = ctx.texture_array((w, h, layers), 1, np.ascontiguousarray(ids).tobytes())
         id_texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         total += ids.nbytes
-    return AtlasArrays(textures[0], textures[1], id_texture, (w, h), total)
+    return AtlasArrays(textures[0], textures[1], id_texture, placement, total)

@@ -9,7 +9,7 @@ import numpy as np
 
 from engine.errors import InvalidValueError
 from engine.impostor.database import ImpostorDatabase
-from engine.render.atlas_formats import atlas_format
+from engine.render.atlas_formats import AUTO, atlas_format
 from engine.render.templates import TemplateMember, check_compatible, enclosing_sphere, merge_databases
 
 
@@ -84,14 +84,16 @@ class RenderSettings:
     antialias: bool = True  # +5.1 dB / +0.12 SSIM from the orbit for 1.16x the frame (README, Measured)
     texture_levels: int = 1  # pre-filtered half-resolution levels far impostors may use (0: full resolution only);
     # one: the antialiased orbit frame as accurate as at level 0 and faster; more: faster still, less accurate
-    atlas_format: str = "rgba8"  # how the pages are stored on the GPU: rgba8, bc2, bc3, bc7 (atlas_formats.py)
+    atlas_format: str = "auto"  # how the pages are stored on the GPU: rgba8, bc2, bc3, bc7, or auto (rgba8 while it
+    # fits one texture array of atlas_formats.BUDGET_BYTES, else bc2; atlas_formats.py)
     instance_order: str = "page"  # impostor draw order: "page" (by atlas page), "state" (template, keyframe, view,
     # level: the thesis' sort) or "agent" (unsorted); benchmarks.templates times them
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.activation) and self.activation >= 0):
             raise InvalidValueError(f"activation distance must be finite and >= 0, got {self.activation}")
-        atlas_format(self.atlas_format)  # a clear error for an unknown one
+        if self.atlas_format != AUTO:
+            atlas_format(self.atlas_format)  # a clear error for an unknown one
         if self.instance_order not in INSTANCE_ORDERS:
             raise InvalidValueError(f"instance_order must be one of {list(INSTANCE_ORDERS)}, got {self.instance_order!r}")
         if self.group_rule not in ("distance", "elevation"):

@@ -24,7 +24,7 @@ from engine.camera import gl_bytes
 from engine.gl import buffer_layout
 from engine.impostor.database import ImpostorDatabase
 from engine.impostor.lod import LEVELS, build_levels
-from engine.render.atlas_formats import AtlasArrays, atlas_format, upload_pages
+from engine.render.atlas_formats import AtlasArrays, AtlasFormat, array_uv, resolve_format, upload_pages
 from engine.render.crowd import CrowdTemplate
 from engine.render.instances import InstanceLayout
 from engine.render.lighting import ProgramLight
@@ -33,12 +33,6 @@ from engine.render.view import Camera
 
 SAMPLE_TEXELS = ("corner0", "corner1", "corner2", "corner3", "uv_rect", "normal_page", "mirrored_depth",
                  "corner_depths") + tuple(f"{k}_lod{level}" for level in range(1, LEVELS + 1) for k in ("uv_rect", "page"))
-
-
-def rescaled_uv(uv: np.ndarray, page: np.ndarray, images: list[np.ndarray], size: tuple[int, int]) -> np.ndarray:
-    """uv normalised to each page's own size, rescaled to a texture array of ``size`` (w, h)."""
-    sizes = np.array([p.shape[1::-1] for p in images], np.float32)[np.maximum(page, 0)]  # (N, 2) w, h
-    return uv * np.tile(sizes / np.asarray(size, np.float32), 2)
 
 
 def sample_table(db: ImpostorDatabase) -> np.ndarray:
@@ -81,10 +75,10 @@ class CrowdGPU:
     """GPU state of the crowd's templates: pages, sample table, palettes, keyframe meshes, and both programs."""
 
     def __init__(self, ctx: moderngl.Context, template: CrowdTemplate, instance_layout: InstanceLayout | None = None,
-                 hooks: ShaderHooks | None = None, capacity: int = 1024, atlas: str = "rgba8") -> None:
+                 hooks: ShaderHooks | None = None, capacity: int = 1024, atlas: str = "auto") -> None:
         self.ctx, self.db = ctx, template.db
-        self.format = atlas_format(atlas)
-        self.format.check(len(self.db.region_names))
+        self.asked = atlas  # the setting, "auto" included; ``format`` is what it resolved to
+        self.format = self._resolve(atlas, [])
         self.instance_layout = instance_layout or InstanceLayout()
         self.hooks = hooks or ShaderHooks()
         self.table = np.concatenate([sample_table(m.db) for m in template.members])  # each with its own sphere
@@ -156,31 +150,40 @@ class CrowdGPU:
         """Level 0's pages and those of ``levels`` (LodLevels 1..) as the layers of one albedo and one normal
         texture array, and the sample table's rectangles and pages pointing into them: the shader reads any
         level with one fetch, no branch per level (a branch costs every level's fetch on a SIMD rasteriser).
-        Layers are padded to the largest page, so the GPU holds more than the levels' own bytes. The arrays are
-        stored in ``format`` (engine/render/atlas_formats.py)."""
+        Pages are stacked into layers of the largest page's size (atlas_formats.place_pages), stored in
+        ``format`` (engine/render/atlas_formats.py)."""
         db = self.db
         albedo = [*db.albedo_pages, *(p for level in levels for p in level.albedo_pages)]
         normal = [*db.normal_pages, *(p for level in levels for p in level.normal_pages)]
         if self.atlas is not None:
             self.atlas.release()
         self.atlas = upload_pages(self.ctx, albedo, normal, self.format)
-        size = self.atlas.size
-        self.table[:, 4] = rescaled_uv(db.uv, db.page, albedo, size)
-        self.table[:, 5, 3] = np.maximum(db.page, 0)  # the merged database's pages: templates after the first
+        placement = self.atlas.placement
+        self.table[:, 4] = array_uv(db.uv, db.page, albedo, placement)
+        self.table[:, 5, 3] = placement.layer[np.maximum(db.page, 0)]  # every template's pages, merged
         first = len(db.albedo_pages)
         for k, level in enumerate(levels, start=1):
             page = np.where(level.page >= 0, level.page.astype(np.int64) + first, -1)
-            self.table[:, 6 + 2 * k] = rescaled_uv(level.uv, page, albedo, size)
-            self.table[:, 7 + 2 * k, 0] = np.maximum(page, 0)
+            self.table[:, 6 + 2 * k] = array_uv(level.uv, page, albedo, placement)
+            self.table[:, 7 + 2 * k, 0] = placement.layer[np.maximum(page, 0)]
             first += len(level.albedo_pages)
         self.samples.write(self.table.tobytes())
         self.levels = list(levels)
 
+    def _resolve(self, name: str, levels: list) -> AtlasFormat:
+        pages = [*self.db.albedo_pages, *(p for level in levels for p in level.albedo_pages)]
+        fmt = resolve_format(name, np.array([p.shape[1::-1] for p in pages]), len(self.db.region_names))
+        fmt.check(len(self.db.region_names))
+        return fmt
+
     def set_format(self, name: str) -> None:
-        """Store the pages in atlas format ``name`` from now on (reloads them, with the levels already loaded)."""
-        fmt = atlas_format(name)
+        """Store the pages in atlas format ``name`` (or ``auto``) from now on (reloads them, with the levels already
+        loaded, when the format changes)."""
+        if name == self.asked:
+            return
+        fmt = self._resolve(name, self.levels)
+        self.asked = name
         if fmt != self.format:
-            fmt.check(len(self.db.region_names))
             self.format = fmt
             self.load_pages(self.levels)
 
@@ -201,9 +204,12 @@ class CrowdGPU:
         return unit
 
     def ensure_levels(self) -> None:
-        """Load the pre-filtered texture levels (engine/impostor/lod.py) beside level 0, once."""
+        """Load the pre-filtered texture levels (engine/impostor/lod.py) beside level 0, once (``auto`` chooses
+        the format again for the larger atlas)."""
         if not self.levels:
-            self.load_pages(build_levels(self.db))
+            levels = build_levels(self.db)
+            self.format = self._resolve(self.asked, levels)
+            self.load_pages(levels)
 
     def _upload(self, instances: np.ndarray) -> None:
         self.instances.write(np.ascontiguousarray(instances, np.float32).tobytes())
