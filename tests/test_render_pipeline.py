@@ -25,6 +25,7 @@ from engine.city.procedural import make_city
 from engine.image_metrics import psnr
 from engine.impostor.baker import BakeParams, bake
 from engine.impostor.layouts import HALF_PI, LatLongLayout, OctahedralLayout, ViewLayout, angle_between
+from engine.render.crowd_gpu import sample_table_glsl
 from engine.render.crowd import RenderSettings
 from engine.render.frame import SKY, RenderTarget, View, Views
 from engine.render.lighting import Sunlight
@@ -239,7 +240,8 @@ def test_a_shader_compile_error_names_the_file_and_line(template):
     with pytest.raises(ShaderError, match=rf"impostor\.vert:{line}: error: no function with name 'forward_instance'"):
         build_program(ctx, "impostor", "impostor.vert", "impostor.frag", {"instance_inputs": "",
                                                                           "instance_varyings": "",
-                                                                          "layout_blend": ""})
+                                                                          "layout_blend": "",
+                                                                          "sample_table": sample_table_glsl()})
     with pytest.raises(ShaderError, match="no shader file 'missing.vert'"):
         build_program(ctx, "x", "missing.vert", "city.frag")
 

@@ -250,3 +250,18 @@ def test_every_draw_order_gives_the_same_picture(sources):
         images.append(main_view(world).target.read())
     assert all((image == images[0]).all() for image in images[1:])
     world.close()
+
+
+def test_a_crowd_with_more_records_than_a_texture_is_tall_draws_its_last_template(sources):
+    """70 templates of 256 records: 17,920 rows would pass llvmpipe's 16,384-texel limit, so the sample table wraps
+    its records (sample_texel); the last template's agent still shows its silhouette."""
+    many = tuple(sources[t % 3] for t in range(70))
+    world = crowd_world(many, [0, 0, 69], levels=0)
+    assert world.resource(CrowdTemplate).db.count == 70 * sources[0].db.count > 16_384
+    got = coverage(world)
+    world.close()
+    alone = crowd_world((sources[0],), [0, 0, 0], levels=0)
+    want = coverage(alone)
+    alone.close()
+    right = agent_columns(want)[2]
+    assert iou(got[:, right], want[:, right]) > 0.99, "template 69 is a copy of template 0"

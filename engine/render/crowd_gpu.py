@@ -35,6 +35,14 @@ SAMPLE_TEXELS = ("corner0", "corner1", "corner2", "corner3", "uv_rect", "normal_
                  "corner_depths") + tuple(f"{k}_lod{level}" for level in range(1, LEVELS + 1) for k in ("uv_rect", "page"))
 
 
+SAMPLE_ROW = 256  # records per row of the sample table texture: 14 x 256 texels wide, any crowd within its height
+
+
+def sample_table_glsl() -> str:
+    """The sample table's shape for impostor_common.glsl's ``sample_texel``."""
+    return f"const int SAMPLE_TEXELS = {len(SAMPLE_TEXELS)};\nconst int SAMPLE_ROW = {SAMPLE_ROW};"
+
+
 def sample_table(db: ImpostorDatabase) -> np.ndarray:
     """(N, len(SAMPLE_TEXELS), 4) float32 texels per record, in the order of SAMPLE_TEXELS (read by texelFetch).
 
@@ -82,7 +90,8 @@ class CrowdGPU:
         self.instance_layout = instance_layout or InstanceLayout()
         self.hooks = hooks or ShaderHooks()
         self.table = np.concatenate([sample_table(m.db) for m in template.members])  # each with its own sphere
-        self.samples = ctx.texture((len(SAMPLE_TEXELS), self.db.count), 4, dtype="f4")
+        rows = -(-self.db.count // SAMPLE_ROW)
+        self.samples = ctx.texture((len(SAMPLE_TEXELS) * SAMPLE_ROW, rows), 4, dtype="f4")
         self.samples.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.atlas: AtlasArrays | None = None  # every loaded level's pages as layers, in ``format``
         self.levels: list = []  # the LodLevels loaded beside level 0 (ensure_levels)
@@ -111,7 +120,7 @@ class CrowdGPU:
     def _generated(self) -> dict[str, str]:
         layout = self.instance_layout
         return {"instance_inputs": layout.vertex_glsl(), "instance_varyings": layout.fragment_glsl(),
-                "layout_blend": self.db.layout.blend_glsl()}
+                "layout_blend": self.db.layout.blend_glsl(), "sample_table": sample_table_glsl()}
 
     def _ensure(self, rows: int) -> None:
         """Instance buffer and program variants for the current instance layout and hooks, and ``rows`` rows."""
@@ -167,7 +176,9 @@ class CrowdGPU:
             self.table[:, 6 + 2 * k] = array_uv(level.uv, page, albedo, placement)
             self.table[:, 7 + 2 * k, 0] = placement.layer[np.maximum(page, 0)]
             first += len(level.albedo_pages)
-        self.samples.write(self.table.tobytes())
+        wrapped = np.zeros((self.samples.height * SAMPLE_ROW, *self.table.shape[1:]), np.float32)
+        wrapped[: len(self.table)] = self.table  # SAMPLE_ROW records to a texture row (sample_texel)
+        self.samples.write(wrapped.tobytes())
         self.levels = list(levels)
 
     def _resolve(self, name: str, levels: list) -> AtlasFormat:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from engine.render.crowd_gpu import CrowdGPU, set_uniforms, set_view_uniforms
+from engine.render.crowd_gpu import CrowdGPU, sample_table_glsl, set_uniforms, set_view_uniforms
 from engine.render.frame import View
 from engine.render.instances import InstanceLayout
 from engine.render.lighting import Sunlight
@@ -57,7 +57,8 @@ class FakeShadowGPU:
                 obj.release()
         self.capacity = max(rows, 2 * self.capacity, 256)
         self.buffer = self.ctx.buffer(reserve=self.capacity * self.layout.floats * 4, dynamic=True)
-        generated = {"instance_inputs": self.layout.vertex_glsl(), "instance_varyings": self.layout.fragment_glsl()}
+        generated = {"instance_inputs": self.layout.vertex_glsl(), "instance_varyings": self.layout.fragment_glsl(),
+                     "sample_table": sample_table_glsl()}
         self.program = build_program(self.ctx, "fake_shadow", "fake_shadow.vert", "fake_shadow.frag", generated,
                                      self.hooks, switches=self.crowd.atlas_switches())
         fmt, names = self.layout.vao_format(self.program)

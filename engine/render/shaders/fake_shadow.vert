@@ -13,7 +13,7 @@ void main() {
     forward_instance();
     int corner = gl_VertexID == 2 ? 3 : (gl_VertexID == 3 ? 2 : gl_VertexID);  // strip order 0 1 3 2
     v_turn = vec2(cos(in_heading), sin(in_heading));
-    vec3 local = turn_by(texelFetch(samples, ivec2(corner, in_sample), 0).xyz, v_turn);
+    vec3 local = turn_by(sample_texel(corner, in_sample).xyz, v_turn);
     v_ground = local - light_direction * (local.y / light_direction.y);
     gl_Position = view_proj * vec4(in_position + v_ground + vec3(0.0, lift, 0.0), 1.0);
 #hook vertex_end

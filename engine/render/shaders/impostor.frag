@@ -52,7 +52,7 @@ float surface_of(int record, vec2 uv, out Surface s) {
     if (albedo.a == 0.0) return 0.0;
     vec4 baked = texture(normal_pages, vec3(uv, page));
     if (coverage_of(albedo, baked) < 0.5) return 0.0;
-    vec4 extra = texelFetch(samples, ivec2(6, record), 0);  // mirrored, plane depth, template radius, centre y
+    vec4 extra = sample_texel(6, record);  // mirrored, plane depth, template radius, centre y
     s.towards_eye = (baked.w * 2.0 - 1.0) * extra.z - extra.y;
     if (depth_only) return 1.0;  // a shadow caster: the silhouette and its depth
     int region = region_of(albedo.a);
@@ -112,7 +112,7 @@ vec4 covered_colour(out float towards_eye) {
     }
     towards_eye = 0.0;
     if (covered == 0.0) return vec4(0.0);
-    vec4 extra = texelFetch(samples, ivec2(6, i_sample), 0);  // mirrored, plane depth, template radius, centre y
+    vec4 extra = sample_texel(6, i_sample);  // mirrored, plane depth, template radius, centre y
     Surface s = Surface(base / covered, normal, (depth / covered * 2.0 - 1.0) * extra.z - extra.y);
     if (extra.x > 0.5) s.normal.x = -s.normal.x;
     if (dot(s.normal, s.normal) < 1e-8) s.normal = vec3(0.0, 0.0, 1.0);  // opposite normals cancelled: face the quad
