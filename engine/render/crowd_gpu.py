@@ -21,6 +21,7 @@ import moderngl
 import numpy as np
 
 from engine.camera import gl_bytes
+from engine.errors import InvalidValueError
 from engine.gl import buffer_layout
 from engine.impostor.database import ImpostorDatabase
 from engine.impostor.lod import LEVELS, build_levels
@@ -91,6 +92,9 @@ class CrowdGPU:
         self.hooks = hooks or ShaderHooks()
         self.table = np.concatenate([sample_table(m.db) for m in template.members])  # each with its own sphere
         rows = -(-self.db.count // SAMPLE_ROW)
+        if rows > ctx.info["GL_MAX_TEXTURE_SIZE"]:
+            raise InvalidValueError(f"{self.db.count} impostor records need a sample table {rows} texels tall; "
+                                    f"this GL takes {ctx.info['GL_MAX_TEXTURE_SIZE']} (fewer templates or views)")
         self.samples = ctx.texture((len(SAMPLE_TEXELS) * SAMPLE_ROW, rows), 4, dtype="f4")
         self.samples.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.atlas: AtlasArrays | None = None  # every loaded level's pages as layers, in ``format``
