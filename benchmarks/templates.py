@@ -5,8 +5,8 @@ order, and foot sliding.
    default hybrid) is built with 1, 4 and 8 templates (the walker; the
    mixed ``crowd``; every walker variant), equal shares, the same seed, so
    the same crowd walks in each, every world's atlas in one format
-   (``--atlas``, BC2 by default: eight RGBA8 atlases exceed the 1 GB that
-   llvmpipe takes in one texture); frames along the orbit are timed
+   (``--atlas``, BC2 by default: what ``auto`` picks for eight templates,
+   whose RGBA8 atlas passes its 1 GiB budget); frames along the orbit are timed
    interleaved (benchmarks/protocol.py), every system and ``ctx.finish()``
    counted. ``frame_ratio_vs_one`` is the per-round ratio to 1 template.
 2. Atlas formats (engine/render/atlas_formats.py): the 4-template world
@@ -207,8 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--width", type=int, default=1024)
     parser.add_argument("--height", type=int, default=768)
     parser.add_argument("--atlas", default="bc2", choices=list(FORMATS),
-                        help="atlas format of every world of the frame and order tables (like with like: 8 RGBA8 "
-                             "atlases exceed llvmpipe's texture size)")
+                        help="atlas format of every world of the frame and order tables (like with like: what "
+                             "auto picks for 8 templates)")
     args = parser.parse_args(argv)
     keyframes, walk_steps, slide_steps = None, WALK_STEPS, SLIDE_STEPS
     if args.quick:

@@ -98,8 +98,9 @@ FORMATS = {f.name: f for f in (
 
 
 AUTO = "auto"
-BUDGET_BYTES = 1 << 30  # one texture array at most: llvmpipe refuses larger ones, and a fixed budget keeps
-# a scene that loads here loading everywhere
+BUDGET_BYTES = 1 << 30  # one texture array at most for auto's RGBA8: a margin below the ~1.5 GiB llvmpipe
+# allocates in one texture (23 layers of 4096 x 4096 RGBA8 load, 24 do not), and a fixed budget keeps a scene that
+# loads here loading on GPUs with less memory
 
 
 def atlas_format(name: str) -> AtlasFormat:
@@ -261,7 +262,7 @@ def compressed_array(ctx: moderngl.Context, data: np.ndarray, size: tuple[int, i
 
 def _refused(ctx: moderngl.Context, texture: moderngl.TextureArray, size: tuple[int, int, int], nbytes: int) -> None:
     """Raise (and free ``texture``) if the driver refused it: a texture array too large for it, most likely
-    (llvmpipe takes at most about 1 GB in one texture), rather than draw nothing."""
+    (llvmpipe takes at most about 1.5 GiB in one texture), rather than draw nothing."""
     error = ctx.error
     if error != "GL_NO_ERROR":
         texture.release()
