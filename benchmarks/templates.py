@@ -42,6 +42,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.frame import still, timed_frame  # noqa: E402
 from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # noqa: E402
 from engine.character.gait import foot_slide  # noqa: E402
 from engine.character.procedural import CROWD, VARIANTS  # noqa: E402
@@ -81,14 +82,6 @@ def scene(n: int, templates: int, args, keyframes, atlas: str = "auto") -> objec
     return world
 
 
-def timed_step(world, dt: float) -> float:
-    target = main_view(world).target
-    start = time.perf_counter()
-    world.step(dt)
-    target.ctx.finish()
-    return (time.perf_counter() - start) * 1e3
-
-
 def orbit(world, at: float) -> None:
     place(main_view(world).camera, "orbit", at, world.resource(City).bounds, CameraGuide(world.resource(Heightmap)))
 
@@ -97,13 +90,13 @@ def frame_rows(report: Report, n: int, worlds: dict[int, object], frames: int, a
     for k in range(3):  # warm-up: programs, levels, caches
         for world in worlds.values():
             orbit(world, 0.1 + 0.001 * k)
-            timed_step(world, 1 / 30)
+            timed_frame(world)
     position = iter(range(10 ** 6))
 
     def frame_of(world):
         def run():
             orbit(world, 0.1 + 0.2 * (next(position) // len(worlds)) / max(frames, 1))
-            return timed_step(world, 1 / 30)
+            return timed_frame(world)
         return run
     timings = interleaved({t: frame_of(w) for t, w in worlds.items()}, rounds=frames)
     base = timings[min(worlds)]
@@ -111,19 +104,6 @@ def frame_rows(report: Report, n: int, worlds: dict[int, object], frames: int, a
         ratio, low, high = paired_ratio(timing, base)
         report.add(table="frames", agents=n, templates=t, atlas=atlas, frame_ms=timing.median, low_ms=timing.low,
                    high_ms=timing.high, frame_ratio_vs_one=ratio, ratio_low=low, ratio_high=high)
-
-
-def still(world, **settings) -> tuple[np.ndarray, float]:
-    """The current crowd (dt = 0) with the given render settings: image (h, w, 3) in [0, 1] and its ms."""
-    render = world.resource(RenderSettings)
-    saved = {k: getattr(render, k) for k in settings}
-    for k, v in settings.items():
-        setattr(render, k, v)
-    ms = timed_step(world, 0.0)
-    image = main_view(world).target.read().astype(np.float64) / 255
-    for k, v in saved.items():
-        setattr(render, k, v)
-    return image, ms
 
 
 def format_rows(report: Report, world, templates: int) -> None:
