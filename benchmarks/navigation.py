@@ -1,17 +1,27 @@
-"""Navigation speed against collision quality, beside ORCA (RVO2 through pyrvo).
+"""Long-run navigation quality and speed, ours beside ORCA (RVO2 through pyrvo).
 
 For each agent count the default city is scaled so the density stays the
-same (240 m a side per 10,000 agents). Our SIMULATE phase (goals ->
-heightmap avoidance -> inter-collision grid -> locomotion) is timed per
-step; ORCA (``pyrvo``, optional: ``pip install -e .[bench]``) runs from the
-same start positions with the same goals, steered by the same flow fields
-(its preferred velocity), with the buildings as obstacles; its time is
-``do_step`` alone (setting preferred velocities from Python is left out, in
-ORCA's favour). Both are measured after the same number of steps:
-agents inside buildings, overlapping pairs, minimum separation over the
-sum of radii, stuck fraction and progress towards goals.
+same (240 m a side per 10,000 agents), agents of radius 0.3 m, speeds
+N(1.3, 0.15) m/s, 8 goals, dt 1/30 s. Our SIMULATE phase (goals -> wall
+avoidance -> inter-collision grid -> locomotion) runs to each checkpoint
+(default 1, 20, 60, 100 s of simulated time); ORCA (``pyrvo``, optional:
+``pip install -e .[bench]``; neighbour distance 2 m, 10 neighbours, time
+horizons 2 s / 1 s) starts from the same positions with the same goals,
+the same per-agent arrival distances and the same flow fields for its
+preferred velocity, the footprints taller than a step and the map's edges
+as obstacles. Metrics (:mod:`systems.navigation_metrics`, independent of
+either simulator's own geometry): centres inside the exact footprint
+polygons, discs more than 2 cm past a wall, overlapping pairs, minimum
+separation over the sum of radii, stuck (moved less than 10% of the
+preferred distance over the last 2 s) and progress (walking distance
+gained over the last 2 s over the distance walkable). After the last
+checkpoint, our SIMULATE time per step is the mean over a further run of
+steps (steady state, whole spatial-sort periods), with the thread count
+stated; ORCA's is its ``do_step`` alone over the whole run, on one thread.
 
-    python -m benchmarks.navigation [--counts 10000 100000 1000000] [--orca-max 100000] [--json PATH] [--quick]
+    python -m benchmarks.navigation [--counts 10000 100000] [--seconds 1 20 60 100] [--orca-max 100000]
+                                    [--json PATH] [--quick]
+    python -m benchmarks.navigation --contention    # 5,000 agents alone and beside a busy-loop process
 """
 
 from __future__ import annotations
@@ -21,24 +31,28 @@ import sys
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.baselines import Orca, available  # noqa: E402
 from benchmarks.protocol import Report, arguments  # noqa: E402
 from engine import World  # noqa: E402
 from engine.city.heightmap import Heightmap  # noqa: E402
 from engine.city.model import City  # noqa: E402
 from engine.city.procedural import make_city  # noqa: E402
 from systems.goals import FlowField  # noqa: E402
-from systems.navigation import NavigationPlugin, Walkable  # noqa: E402
-from systems.navigation_metrics import CrowdMetrics, measure  # noqa: E402
+from systems.goals.reference import arrival_distances  # noqa: E402
+from systems.navigation import NavigationPlugin  # noqa: E402
+from systems.navigation_metrics import CrowdMetrics, CrowdState  # noqa: E402
 from systems.navigation_settings import NavigationSettings  # noqa: E402
 
 DT = 1 / 30
+WINDOW = 2.0  # s: stuck and progress are measured over the last WINDOW seconds before a checkpoint
 
 
-def build(n: int, seed: int = 0) -> tuple[World, NavigationPlugin]:
+def build(n: int, seed: int = 0) -> World:
     size = 240.0 * math.sqrt(n / 10_000)
     big = n > 200_000
     world = World(seed=seed, capacity=n)
@@ -47,129 +61,170 @@ def build(n: int, seed: int = 0) -> tuple[World, NavigationPlugin]:
     world.add_plugin(plugin)
     plugin.spawn(world, n)
     world.finalize()
-    return world, plugin
+    return world
 
 
-def world_metrics(world: World, x, z, radius, speed, moved, goal, before, elapsed):
-    return measure(x, z, radius, moved, goal, speed, elapsed, before, world.resource(Heightmap),
-                   world.resource(Walkable).mask, world.resource(FlowField))
+def checkpoints(seconds: list[float]) -> list[tuple[int, int]]:
+    """(mark step, measure step) of each checkpoint: the window's start and its end."""
+    out = []
+    for t in seconds:
+        end = round(t / DT)
+        out.append((max(end - round(WINDOW / DT), 0), end))
+    return out
 
 
-def run_ours(world: World, steps: int, timed: int) -> dict:
-    """Metrics after ``steps`` steps, then the mean SIMULATE ms over ``timed`` more."""
-    metrics = CrowdMetrics(world)
-    metrics()
-    for _ in range(steps):
-        world.step(DT)
-    result = metrics()
+def run_ours(world: World, seconds: list[float], timed: int) -> tuple[list[dict], dict]:
+    """Metrics at each checkpoint, then the mean SIMULATE ms over ``timed`` more steps."""
+    metrics, rows, k = CrowdMetrics(world), [], 0
+    for mark, end in checkpoints(seconds):
+        while k < end:
+            if k == mark:
+                metrics.mark()
+            world.step(DT)
+            k += 1
+        rows.append({"t_s": k * DT, **metrics()})
     per_system = {s.label(): 0.0 for s in world.active_systems}
     wall = time.perf_counter()
     for _ in range(timed):
         world.step(DT)
         for name, ms in world.timings.items():
             per_system[name] += ms / timed
-    result["wall_ms"] = (time.perf_counter() - wall) * 1e3 / timed
-    result["simulate_ms"] = sum(per_system.values())
-    result["per_system"] = per_system
-    return result
+    return rows, {"wall_ms": (time.perf_counter() - wall) * 1e3 / timed, "simulate_ms": sum(per_system.values()),
+                  "per_system": per_system}
 
 
-def run_orca(world: World, start: np.ndarray, goal: np.ndarray, speed: np.ndarray, radii: np.ndarray, steps: int,
-             seed: int) -> dict:
-    """ORCA from ``start`` (n, 2) with goals, speeds and radii (n,) as ours began, along the same flow fields."""
-    import pyrvo
+def orca_walls(world: World) -> list[np.ndarray]:
+    """The footprints taller than a step, and four thin slabs just outside the map's edges."""
+    city, hm = world.resource(City), world.resource(Heightmap)
+    step = world.resource(NavigationSettings).max_step
+    walls = [ring for ring, h in zip(city.footprints, city.heights) if h > step]
+    x0, z0 = hm.x0, hm.z0
+    x1, z1 = x0 + hm.shape[1] * hm.cell, z0 + hm.shape[0] * hm.cell
+    t = 1.0
+    for a, b, c, d in ((x0 - t, z0 - t, x1 + t, z0), (x0 - t, z1, x1 + t, z1 + t), (x0 - t, z0, x0, z1),
+                       (x1, z0, x1 + t, z1)):
+        walls.append(np.array([(a, b), (c, b), (c, d), (a, d)]))
+    return walls
 
+
+def run_orca(world: World, start: CrowdState, seconds: list[float], seed: int) -> tuple[list[dict], float]:
+    """ORCA from ``start`` along our flow fields with our goal rule; metrics at each checkpoint, and ms per step."""
     field, settings = world.resource(FlowField), world.resource(NavigationSettings)
-    speed = np.asarray(speed, np.float64)
-    radius = float(radii.max())
-    sim = pyrvo.RVOSimulator()
-    sim.set_time_step(DT)
-    sim.set_agent_defaults(2.0, 10, 2.0, 1.0, radius, float(speed.max()))
-    for x, z in start:
-        sim.add_agent((float(x), float(z)))
-    city = world.resource(City)
-    for ring, height in zip(city.footprints, city.heights):
-        if height > settings.max_step:
-            sim.add_obstacle([(float(a), float(b)) for a, b in ring])
-    sim.process_obstacles()
+    orca = Orca(DT, start.xz, start.radius, start.speed * 1.0, orca_walls(world))
+    metrics = CrowdMetrics(world)
     rng = np.random.default_rng(seed)
-    goal = goal.copy()
-    pos = start.astype(np.float64).copy()
-    _, before = world_metrics(world, pos[:, 0], pos[:, 1], radii, speed, np.ones(len(pos)), goal, None, 0.0)
-    goal0 = goal.copy()
+    goal, pos, speed = start.goal.copy(), start.xz.copy(), start.speed
     nz, nx = field.heading.shape[1:]
-    orca_s, last = 0.0, pos.copy()
-    for _ in range(steps):
-        gx, gz = field.goals_xz[goal, 0], field.goals_xz[goal, 1]
-        arrived = (pos[:, 0] - gx) ** 2 + (pos[:, 1] - gz) ** 2 < settings.arrival ** 2
-        goal[arrived] = (goal[arrived] + 1 + rng.integers(0, field.count - 1, arrived.sum())) % field.count
-        i = np.clip(((pos[:, 1] - field.z0) / field.cell).astype(int), 0, nz - 1)
-        j = np.clip(((pos[:, 0] - field.x0) / field.cell).astype(int), 0, nx - 1)
-        heading = field.heading[goal, i, j].astype(np.float64)
-        direct = np.arctan2(field.goals_xz[goal, 0] - pos[:, 0], field.goals_xz[goal, 1] - pos[:, 1])
-        heading = np.where(np.isfinite(heading), heading, direct)
-        vx, vz = speed * np.sin(heading), speed * np.cos(heading)
-        for a in range(len(pos)):
-            sim.set_agent_pref_velocity(a, (float(vx[a]), float(vz[a])))
-        t0 = time.perf_counter()
-        sim.do_step()
-        orca_s += time.perf_counter() - t0
-        last = pos
-        pos = np.array([sim.get_agent_position(a).to_tuple() for a in range(len(pos))])
-    moved = np.hypot(*(pos - last).T)
-    moved[moved < 1e-6] = 0.0
-    before = np.where(goal == goal0, before, np.nan)
-    metrics, _ = world_metrics(world, pos[:, 0], pos[:, 1], radii, speed, moved, goal, before, steps * DT)
-    metrics["orca_ms"] = orca_s * 1e3 / steps
-    return metrics
+    rows, k = [], 0
+    for mark, end in checkpoints(seconds):
+        while k < end:
+            if k == mark:
+                metrics.mark(CrowdState(start.ids, pos, goal.copy(), start.radius, speed, k * DT))
+            distance = arrival_distances(start.ids, goal, settings.arrival, settings.arrival_spread)
+            gx, gz = field.goals_xz[goal, 0], field.goals_xz[goal, 1]
+            arrived = (pos[:, 0] - gx) ** 2 + (pos[:, 1] - gz) ** 2 < distance ** 2
+            goal[arrived] = (goal[arrived] + 1 + rng.integers(0, field.count - 1, arrived.sum())) % field.count
+            i = np.clip(((pos[:, 1] - field.z0) / field.cell).astype(int), 0, nz - 1)
+            j = np.clip(((pos[:, 0] - field.x0) / field.cell).astype(int), 0, nx - 1)
+            heading = field.heading[goal, i, j].astype(np.float64)
+            direct = np.arctan2(field.goals_xz[goal, 0] - pos[:, 0], field.goals_xz[goal, 1] - pos[:, 1])
+            heading = np.where(np.isfinite(heading), heading, direct)
+            pos = orca.step(np.stack([speed * np.sin(heading), speed * np.cos(heading)], axis=1))
+            k += 1
+        rows.append({"t_s": k * DT, **metrics(CrowdState(start.ids, pos, goal.copy(), start.radius, speed, k * DT))})
+    return rows, orca.step_ms
+
+
+def contention(n: int = 5000, steps: int = 90) -> dict:
+    """Median SIMULATE ms per step at ``n`` agents after 2 s, alone and beside a busy-loop process."""
+    import subprocess
+
+    world = build(n)
+    for _ in range(60):
+        world.step(DT)
+
+    def median_ms() -> float:
+        ms = []
+        for _ in range(steps):
+            world.step(DT)
+            ms.append(sum(world.timings.values()))
+        return float(np.median(ms))
+
+    alone = median_ms()
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        time.sleep(0.5)
+        shared = median_ms()
+    finally:
+        busy.kill()
+        busy.wait()
+    world.close()
+    return {"agents": n, "alone_ms": alone, "busy_neighbour_ms": shared, "slowdown": shared / alone}
 
 
 def row(name: str, n: int, ms: float, m: dict) -> str:
-    return (f"{name:<6} {n:>9} {ms:>10.2f} {ms * 1e6 / n:>9.1f} {m['inside_buildings']:>7} "
-            f"{m['overlapping_pairs']:>9} {m['min_separation']:>8.3f} {m['stuck'] / n:>7.1%} "
-            f"{m['mean_progress']:>9.3f}")
+    return (f"{name:<6} {n:>9} {m['t_s']:>6.0f} {ms:>10.2f} {ms * 1e6 / n:>9.1f} {m['inside_buildings']:>7} "
+            f"{m['wall_crossings']:>6} {m['overlapping_pairs']:>9} {m['min_separation']:>8.3f} "
+            f"{m['stuck'] / n:>7.2%} {m['mean_progress']:>9.3f}")
 
 
 def metrics_row(name: str, n: int, ms: float, m: dict) -> dict:
-    return {"method": name, "agents": n, "step_ms": ms, "ns_per_agent_step": ms * 1e6 / n,
-            "inside_buildings": m["inside_buildings"], "overlapping_pairs": m["overlapping_pairs"],
-            "min_separation": m["min_separation"], "stuck_frac": m["stuck"] / n, "progress": m["mean_progress"]}
+    return {"method": name, "agents": n, "t_s": m["t_s"], "step_ms": ms, "ns_per_agent_step": ms * 1e6 / n,
+            "inside_buildings": m["inside_buildings"], "wall_crossings": m["wall_crossings"],
+            "overlapping_pairs": m["overlapping_pairs"], "min_separation": m["min_separation"],
+            "stuck_frac": m["stuck"] / n, "progress": m["mean_progress"]}
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = arguments("navigation speed and collision quality against ORCA")
-    parser.add_argument("--counts", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
+    parser = arguments("long-run navigation quality and speed against ORCA")
+    parser.add_argument("--counts", type=int, nargs="+", default=[10_000, 100_000])
+    parser.add_argument("--seconds", type=float, nargs="+", default=[1.0, 20.0, 60.0, 100.0],
+                        help="checkpoints, s of simulated time")
     parser.add_argument("--orca-max", type=int, default=100_000, help="largest count ORCA is run at")
-    parser.add_argument("--steps", type=int, default=30, help="steps before the metrics (both methods)")
+    parser.add_argument("--contention", action="store_true",
+                        help="only time 5,000 agents alone and beside a busy-loop process")
     args = parser.parse_args(argv)
+    if args.contention:
+        import os
+
+        m = contention()
+        print(f"{m['agents']} agents on {numba.get_num_threads()} thread(s), OMP_WAIT_POLICY="
+              f"{os.environ.get('OMP_WAIT_POLICY')}: {m['alone_ms']:.2f} ms/step alone, "
+              f"{m['busy_neighbour_ms']:.2f} ms beside a busy loop ({m['slowdown']:.2f}x)")
+        report = Report("benchmarks.navigation")
+        report.add(**m, threads=numba.get_num_threads(), wait_policy=os.environ.get("OMP_WAIT_POLICY"))
+        report.write(args.json)
+        return 0
     if args.quick:
-        args.counts, args.steps = [2000], 10
+        args.counts, args.seconds = [2000], [1.0, 4.0]
     report = Report("benchmarks.navigation")
-    try:
-        import pyrvo  # noqa: F401
-        have_orca = True
-    except ImportError:
-        have_orca = False
-        print("pyrvo is not installed (pip install -e .[bench]): ORCA columns are left out")
-    print(f"dt = {DT:.4f} s, density 10,000 agents per 240 m x 240 m city, metrics after {args.steps} steps")
-    print(f"{'method':<6} {'agents':>9} {'ms/step':>10} {'ns/agent':>9} {'inside':>7} {'overlaps':>9} "
-          f"{'min sep':>8} {'stuck':>7} {'progress':>9}")
+    have_orca = available("pyrvo")
+    if not have_orca:
+        print("pyrvo is not installed (pip install -e .[bench]): ORCA rows are left out")
+    threads = numba.get_num_threads()
+    print(f"dt = {DT:.4f} s, density 10,000 agents per 240 m x 240 m city; ours on {threads} thread(s) "
+          f"({numba.threading_layer() if hasattr(numba, 'threading_layer') else ''}), ORCA on 1")
+    print(f"{'method':<6} {'agents':>9} {'t s':>6} {'ms/step':>10} {'ns/agent':>9} {'inside':>7} {'walls':>6} "
+          f"{'overlaps':>9} {'min sep':>8} {'stuck':>7} {'progress':>9}")
     for n in args.counts:
         started = time.perf_counter()
-        world, _ = build(n)
+        world = build(n)
         setup = time.perf_counter() - started
-        start = world.agents["position"][:, [0, 2]].astype(np.float64).copy()  # before our rows are re-sorted
-        goal, speed, radii = (world.agents[c].copy() for c in ("goal", "speed", "radius"))
-        ours = run_ours(world, args.steps, timed=16 * max(1, int(2e6 // n // 16)))  # whole sort periods
-        report.add(**metrics_row("ours", n, ours["simulate_ms"], ours), setup_s=setup, wall_ms=ours["wall_ms"])
-        print(row("ours", n, ours["simulate_ms"], ours) + f"   (setup {setup:.1f} s, wall {ours['wall_ms']:.2f} ms/step: "
-              + ", ".join(f"{k} {v:.2f}" for k, v in ours["per_system"].items()) + ")")
+        start = CrowdState.of(world)  # before our rows are re-sorted
+        ours, timing = run_ours(world, args.seconds, timed=16 * max(1, int(2e6 // n // 16)))
+        for m in ours:
+            report.add(**metrics_row("ours", n, timing["simulate_ms"], m), threads=threads, setup_s=setup)
+            print(row("ours", n, timing["simulate_ms"], m))
+        print(f"       setup {setup:.1f} s, wall {timing['wall_ms']:.2f} ms/step: "
+              + ", ".join(f"{k} {v:.2f}" for k, v in timing["per_system"].items()))
         if have_orca and n <= args.orca_max:
-            orca = run_orca(world, start, goal, speed, radii, args.steps, seed=1)
-            report.add(**metrics_row("orca", n, orca["orca_ms"], orca),
-                       ours_speedup=orca["orca_ms"] / ours["simulate_ms"])
-            print(row("orca", n, orca["orca_ms"], orca) + f"   (ours is {orca['orca_ms'] / ours['simulate_ms']:.0f}x "
-                  "faster per agent-step)")
+            orca, orca_ms = run_orca(world, start, args.seconds, seed=1)
+            for m in orca:
+                report.add(**metrics_row("orca", n, orca_ms, m), threads=1,
+                           ours_speedup=orca_ms / timing["simulate_ms"])
+                print(row("orca", n, orca_ms, m))
+            print(f"       ours is {orca_ms / timing['simulate_ms']:.1f}x faster per agent-step ({threads} thread(s) "
+                  "against 1)")
         world.close()
     report.write(args.json)
     return 0

@@ -121,19 +121,18 @@ def plots(results: dict[str, dict], out: Path) -> list[str]:
                xscale="log", title="Frame time against image error")
         ax.legend(fontsize=7)
         made.append(save(fig, out / "frame_vs_error.png", plt))
-    nav = results["navigation"]["rows"]
+    nav = [r for r in results["navigation"]["rows"] if "t_s" in r]
     if nav:
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
-        for method in sorted({r["method"] for r in nav}):
-            rows = [r for r in nav if r["method"] == method]
-            axes[0].plot([r["ns_per_agent_step"] for r in rows], [r["overlapping_pairs"] for r in rows], "o-",
-                         label=method)
-            axes[1].plot([r["ns_per_agent_step"] for r in rows], [100 * r["stuck_frac"] for r in rows], "o-",
-                         label=method)
-        axes[0].set(xlabel="ns per agent-step", ylabel="overlapping pairs", xscale="log")
-        axes[1].set(xlabel="ns per agent-step", ylabel="stuck, %", xscale="log")
-        axes[0].legend()
-        fig.suptitle("Navigation speed against collision quality")
+        for method, agents in sorted({(r["method"], r["agents"]) for r in nav}):
+            rows = sorted((r for r in nav if (r["method"], r["agents"]) == (method, agents)), key=lambda r: r["t_s"])
+            label = f"{method} {agents:,}"
+            axes[0].plot([r["t_s"] for r in rows], [100 * r["stuck_frac"] for r in rows], "o-", label=label)
+            axes[1].plot([r["t_s"] for r in rows], [r["progress"] for r in rows], "o-", label=label)
+        axes[0].set(xlabel="simulated time, s", ylabel="stuck over the last 2 s, %")
+        axes[1].set(xlabel="simulated time, s", ylabel="progress along shortest paths")
+        axes[0].legend(fontsize=7)
+        fig.suptitle("Navigation over a long run")
         made.append(save(fig, out / "navigation.png", plt))
     memory = [r for r in results["frame"]["rows"] if r.get("table") == "atlas"]
     choices = (("level 0 only", "impostors, level 0 only", "level0_mb"),

@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
         args.counts = [5_000]
     report = Report("benchmarks.step_undo")
     for n in args.counts:
-        world, _ = build(n)
+        world = build(n)
         for _ in range(20):
             world.step(1 / 30)
 

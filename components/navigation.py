@@ -9,6 +9,10 @@ from components.column import Column
 GOAL = Column("goal", np.int32, (), 0, "index of the agent's destination in the goal set (bounded by the plugin)",
               low=0)
 STEP = Column("step", np.float32, (3,), 0.0, "displacement planned for this step, m (x, y, z)")
+VELOCITY = Column("velocity", np.float32, (2,), 0.0,
+                  "velocity averaged over about the last NavigationSettings.smoothing s, m/s (x, z)")
+WAITED = Column("waited", np.float32, (), 0.0,
+                "time walked slower than NavigationSettings.slow of the preferred speed, s", low=0.0)
 MOVED = Column("moved", np.float32, (), 0.0, "distance walked in the last step, m")
 ANIM_PHASE = Column("anim_phase", np.float32, (), 0.0, "walk-cycle phase in [0, 1), advanced by distance walked",
                     low=0.0, high=1.0)

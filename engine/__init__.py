@@ -1,4 +1,16 @@
-"""Throng engine core: agent store, world, systems, phases, plugins."""
+"""Throng engine core: agent store, world, systems, phases, plugins.
+
+Importing it sets ``OMP_WAIT_POLICY=PASSIVE`` unless it is set already:
+numba's OpenMP threads then sleep instead of spinning while they wait, so
+a process sharing the CPU costs a navigation step 1.6-2.0x (three runs)
+instead of 2.4-2.5x (unset), for about 12% more time alone (2 cores,
+5,000 agents: ``python -m benchmarks.navigation --contention``, with
+``OMP_WAIT_POLICY`` set or not).
+"""
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before numba starts its OpenMP threads
 
 from engine.errors import (
     AssetWarning,

@@ -38,7 +38,7 @@ def run_headless(world: World, frames: int, out: Path, path: str = "orbit", dt: 
     camera, target, draw = view.camera, view.target, view.draw
     bounds, guide = world.resource(City).bounds, CameraGuide(world.resource(Heightmap))
     crowd = CrowdMetrics(world)
-    crowd()  # the baseline for the progress figure
+    crowd.mark()  # the start of the stuck and progress window: the whole run
     writer = open_video(out / "frames.mp4") if video and frames else None
     records, error = [], None
     try:

@@ -21,7 +21,27 @@ class NavigationSettings:
     max_dt : s, a larger ``dt`` is clamped to it (motion per step is bounded;
         the lost time is not made up).
     arrival : m, distance at which a goal counts as reached.
+    arrival_spread : m, each agent turns for its next goal at its own
+        distance in [arrival, arrival + arrival_spread) (a fixed function of
+        its id and goal), so crowds disperse around a goal instead of piling
+        up on its point.
+    route : what an agent does on arrival: "random" (another goal, drawn
+        from the world's generator) or "cycle" (the next goal, a patrol).
+    smoothing : s, the time the ``velocity`` column averages over (what
+        neighbours predict from, and what patience reads).
+    patience : s an agent walks slower than ``slow`` times its speed before
+        it gives up its goal for another (inf: never).
+    slow : the fraction of its speed below which an agent counts as held up.
     turn_rate : rad/s, how fast agents turn towards their goal direction.
+    headway : s, time gap kept to what is ahead: the speed is at most the
+        free distance ahead over ``headway`` (Moussaid et al.'s tau).
+    repulsion : push apart of agents closer than their radii, relative to
+        the goal direction at full overlap.
+    passing : the passing side, as a shift (in sums of radii) of where an
+        oncoming neighbour is judged to be: > 0 keeps to the right, < 0 to
+        the left, 0 no preference.
+    sight : m, how far the steering looks for neighbours (Moussaid et al.'s
+        d_max).
     """
 
     max_step: float = 0.5
@@ -30,13 +50,33 @@ class NavigationSettings:
     probe: float = 0.4
     max_dt: float = 0.25
     arrival: float = 3.0
+    arrival_spread: float = 12.0
+    route: str = "random"
+    patience: float = 1.5
+    slow: float = 0.4
+    smoothing: float = 0.5
     turn_rate: float = math.radians(240.0)
+    headway: float = 0.65
+    repulsion: float = 2.0
+    passing: float = 1.0
+    sight: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("max_step", "turn_step", "probe", "max_dt", "arrival", "turn_rate"):
+        for name in ("max_step", "turn_step", "probe", "max_dt", "arrival", "turn_rate", "headway",
+                     "sight", "smoothing", "slow"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InvalidValueError(f"NavigationSettings.{name} must be a positive number, got {value!r}")
+        for name in ("arrival_spread", "repulsion"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise InvalidValueError(f"NavigationSettings.{name} must be a number >= 0, got {value!r}")
+        if not (isinstance(self.patience, (int, float)) and self.patience > 0):  # inf allowed: never
+            raise InvalidValueError(f"NavigationSettings.patience must be > 0 s (inf: never), got {self.patience!r}")
+        if self.route not in ("random", "cycle"):
+            raise InvalidValueError(f"NavigationSettings.route must be 'random' or 'cycle', got {self.route!r}")
+        if not (isinstance(self.passing, (int, float)) and -1.0 <= self.passing <= 1.0):
+            raise InvalidValueError(f"NavigationSettings.passing must be in -1..1, got {self.passing!r}")
         if not isinstance(self.look_ahead, int) or not 1 <= self.look_ahead <= 8:
             raise InvalidValueError(f"NavigationSettings.look_ahead must be an integer in 1..8, got {self.look_ahead!r}")
         if self.turn_step > math.pi:

@@ -55,7 +55,8 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
     assert "speed against error" in text and "Commit" in text
     assert len(list(out.glob("*.png"))) >= 6
     columns = {"frame": {"frame_ms", "psnr_db", "ssim", "speedup", "psnr_1spp_db"},
-               "navigation": {"ns_per_agent_step", "overlapping_pairs", "stuck_frac"},
+               "navigation": {"ns_per_agent_step", "overlapping_pairs", "stuck_frac", "wall_crossings", "t_s",
+                              "inside_buildings", "progress"},
                "engine_overhead": {"engine_ms", "overhead_per_system_us"},
                "popping": {"mean_change", "max_jump"}, "step_undo": {"overhead_frac"},
                "texture_groups": {"working_set_mb", "rule", "psnr_db"},
@@ -81,3 +82,21 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
     empty.mkdir()
     with pytest.raises(SystemExit, match="missing"):
         report.main(["--quick", "--out", str(empty), "--only", "engine_overhead"])
+
+
+def test_the_scenarios_benchmark_measures_our_crowd_with_pedpy(tmp_path):
+    """The quick run of the standard scenarios (ours only: ORCA and JuPedSim are the bench extra's), with
+    plausible physics: slower when denser, more flow through a wider door, lanes measured."""
+    from benchmarks import scenarios
+
+    path = tmp_path / "scenarios.json"
+    assert scenarios.main(["--quick", "--methods", "ours", "--json", str(path), "--plots", str(tmp_path)]) == 0
+    rows = json.loads(path.read_text())["rows"]
+    ring = sorted((r for r in rows if r["scenario"] == "ring"), key=lambda r: r["density"])
+    assert len(ring) == 2 and ring[0]["speed_mps"] > ring[1]["speed_mps"] > 0
+    assert all(abs(r["speed_mps"] - r["weidmann_mps"]) < 0.3 for r in ring)
+    doors = sorted((r for r in rows if r["scenario"] == "bottleneck"), key=lambda r: r["width_m"])
+    assert len(doors) == 2 and 0 < doors[0]["flow_per_s"] < doors[1]["flow_per_s"]
+    (counter,) = [r for r in rows if r["scenario"] == "counterflow"]
+    assert 0 <= counter["lane_order"] <= 1 and counter["bidirectional_flow"] > 0
+    assert len(list(tmp_path.glob("scenario_*.png"))) == 3

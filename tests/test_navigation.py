@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 
 from engine import InvalidValueError, World
 from engine.city.heightmap import Heightmap, walkable_mask
@@ -14,11 +15,12 @@ from engine.testing import step_guarded
 from systems.goals import FlowField
 from systems.goals import kernels as goal_kernels
 from systems.goals import reference as goal_reference
+from engine.city.walls import Walls, segments_d2, step_clear
 from systems.heightmap_avoidance import kernels as avoid_kernels
 from systems.heightmap_avoidance import reference as avoid_reference
 from systems.inter_collision import CollisionGrid
 from systems.inter_collision import kernels as grid_kernels
-from systems.inter_collision import reference as grid_reference
+from systems.inter_collision import reference as inter_reference
 from systems.locomotion import kernels as walk_kernels
 from systems.locomotion import reference as walk_reference
 from systems.navigation import NavigationPlugin, Walkable
@@ -50,103 +52,248 @@ def agents_on(hm, n, seed=0, spread=0.45):
 
 # -- kernels against references ---------------------------------------------------------------
 def test_distance_field_matches_relaxation_reference():
-    for seed in range(3):
-        walkable = np.random.default_rng(seed).random((18, 23)) > 0.25
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        walkable = rng.random((18, 23)) > 0.25
         walkable[5, 7] = True
+        cost = np.ones(walkable.shape, np.float32) if seed < 2 else rng.uniform(1, 3, walkable.shape).astype(np.float32)
+        walls = random_walls(seed, k=6, size=11.5)  # thin walls across the 0.5 m grid, as its move masks
+        blocked = walls.moves(0.0, 0.0, 0.5, walkable.shape) if seed % 2 else np.zeros(walkable.shape, np.uint8)
         out = np.empty(walkable.shape, np.float32)
-        goal_kernels.distance_field(walkable, 5, 7, 0.5, out)
-        np.testing.assert_allclose(out, goal_reference.distance_field(walkable, 5, 7, 0.5), rtol=1e-6)
+        goal_kernels.distance_field(walkable, cost, blocked, 5, 7, 0.5, out)
+        np.testing.assert_allclose(out, goal_reference.distance_field(walkable, cost, blocked, 5, 7, 0.5), rtol=1e-6)
         assert out[5, 7] == 0 and np.isinf(out[~walkable]).all()
+        if seed % 2:
+            assert blocked.any()
+            k = 4  # a move and its way back are refused alike
+            i, j = np.argwhere((blocked[:, :-1] >> k) & 1)[0]
+            assert (blocked[i, j + 1] >> 3) & 1
 
 
-def test_steer_matches_reference():
+def test_goal_steer_matches_reference():
     hm = random_heightmap()
     position, heading, _ = agents_on(hm, 500, seed=1)
     goals = RNG.uniform(-8, 8, size=(4, 2))
     field = RNG.uniform(0, 2 * np.pi, size=(4, *hm.shape)).astype(np.float32)
     field[:, ::3, ::5] = np.nan
     goal = RNG.integers(0, 4, 500).astype(np.int32)
+    ids = RNG.permutation(10_000)[:500].astype(np.int64)
+    velocity = RNG.normal(0, 0.5, (500, 2)).astype(np.float32)
+    speed = RNG.uniform(0.8, 1.6, 500).astype(np.float32)
+    waited = RNG.choice([0.0, 0.5, 1.45], 500).astype(np.float32)
     arrived = np.zeros(500, bool)
-    got = heading.copy()
-    goal_kernels.steer(position, got, goal, goals, field, hm.x0, hm.z0, 1 / hm.cell, 3.0, 0.3, arrived)
-    want, want_arrived = goal_reference.steer(position, heading, goal, goals, field, hm.x0, hm.z0, 1 / hm.cell,
-                                              3.0, 0.3)
+    got, got_waited = heading.copy(), waited.copy()
+    goal_kernels.steer(position, got, goal, ids, goals, field, hm.x0, hm.z0, 1 / hm.cell, 3.0, 6.0, 0.3, arrived,
+                       velocity, speed, got_waited, 0.1, 1.5, 0.4)
+    want, want_arrived, want_waited = goal_reference.steer(position, heading, goal, ids, goals, field, hm.x0, hm.z0,
+                                                           1 / hm.cell, 3.0, 6.0, 0.3, velocity, speed, waited, 0.1,
+                                                           1.5, 0.4)
     np.testing.assert_array_equal(arrived, want_arrived)
     np.testing.assert_allclose(got, want, atol=2e-6)
+    np.testing.assert_allclose(got_waited, want_waited, atol=1e-6)
+    slow = np.hypot(*velocity.T) < 0.4 * speed
+    assert (arrived & slow & (waited > 1.39)).any(), "agents out of patience give up their goal"
+
+
+def random_walls(seed=0, k=25, size=20.0):
+    """Random wall segments in a size x size box (from the origin), and the map edges."""
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0, size, (k, 2))
+    b = a + rng.normal(0, 3.0, (k, 2))
+    inner = np.concatenate([a, b], axis=1)
+    edges = np.array([(0, 0, size, 0), (size, 0, size, size), (size, size, 0, size), (0, size, 0, 0)], float)
+    return Walls(np.concatenate([inner, edges]), 0.0, 0.0, size, size, 1.0, 1.0)
+
+
+def clear_points(walls, n, radius, seed=0):
+    """n points at least ``radius`` (+1 cm) from every wall and 2 radius (+1 cm) from each other."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        p = rng.uniform(0.5, walls.width - 0.5, 2)
+        if walls.distance(p[:1], p[1:])[0] >= radius + 0.01 and \
+                (not out or np.hypot(*(np.array(out) - p).T).min() >= 2 * radius + 0.01):
+            out.append(p)
+    return np.array(out)
+
+
+def test_wall_tests_match_shapely():
+    walls = random_walls(seed=1)
+    lines = shapely.multilinestrings([[(a, b), (c, d)] for a, b, c, d in walls.segments])
+    rng = np.random.default_rng(2)
+    p = rng.uniform(0, 20, (400, 2))
+    d = rng.normal(0, 0.6, (400, 2)) * rng.choice([0.1, 1.0, 4.0], (400, 1))
+    r = rng.uniform(0.1, 0.5, 400)
+    got_distance = walls.distance(p[:, 0], p[:, 1])
+    want_distance = np.minimum(shapely.distance(shapely.points(p), lines), walls.reach)
+    np.testing.assert_allclose(got_distance, want_distance, atol=1e-9)
+    for k in range(400):
+        got = step_clear(*walls.grid, p[k, 0], p[k, 1], d[k, 0], d[k, 1], r[k])
+        path = shapely.LineString([p[k], p[k] + d[k]])
+        start = shapely.distance(shapely.Point(p[k]), lines)
+        swept = shapely.distance(path, lines)
+        if abs(swept - min(r[k], start)) > 1e-7:  # away from the tie, the rule is the sweep against min(r, start)
+            assert got == (swept >= min(r[k], start)), (k, swept, start, r[k])
+    for _ in range(4):  # segments_d2 against shapely on crossing, touching and apart pairs
+        s = rng.uniform(0, 4, 8)
+        want = shapely.distance(shapely.LineString([s[:2], s[2:4]]), shapely.LineString([s[4:6], s[6:]]))
+        assert math.sqrt(segments_d2(*s)) == pytest.approx(want, abs=1e-9)
 
 
 @pytest.mark.parametrize("look_ahead", [1, 3])
-def test_avoid_heights_matches_reference(look_ahead):
-    hm = random_heightmap(seed=look_ahead)
-    position, heading, speed = agents_on(hm, 400, seed=look_ahead)
-    step = np.zeros((400, 3), np.float32)
-    got = heading.copy()
-    args = (0.1, 0.5, math.radians(15), 25, 0.4, look_ahead)
-    avoid_kernels.avoid_heights(position, got, speed, step, hm.heights, hm.x0, hm.z0, 1 / hm.cell, *args)
-    want_heading, want_step = avoid_reference.avoid_heights(position, heading, speed, hm, *args)
-    np.testing.assert_array_equal(got, want_heading)
-    np.testing.assert_allclose(step, want_step, atol=1e-6)
-
-
-def test_inter_collision_matches_reference():
-    hm = random_heightmap(nz=60, nx=70, seed=5)  # several 8 m tiles, so colours and tiles interleave
-    position, heading, speed = agents_on(hm, 900, seed=5)
-    keep = np.isfinite(position[:, 1]) & (position[:, 1] < 1)
-    position, heading = position[keep], heading[keep]
-    n = len(position)
-    step = np.zeros((n, 3), np.float32)
-    step[:, 0], step[:, 2] = 0.3 * np.sin(heading), 0.3 * np.cos(heading)
+def test_avoid_walls_matches_reference(look_ahead):
+    walls = random_walls(seed=look_ahead)
+    n = 300
+    xz = clear_points(walls, n, 0.3, seed=look_ahead)
+    position = np.zeros((n, 3), np.float32)
+    position[:, 0], position[:, 2] = xz[:, 0], xz[:, 1]
+    heading = RNG.uniform(0, 2 * np.pi, n).astype(np.float32)
+    speed = RNG.uniform(0.8, 1.8, n).astype(np.float32)
     radius = RNG.uniform(0.2, 0.3, n).astype(np.float32)
-    grid = CollisionGrid.covering(hm, 0.62)
-    sidestep = np.radians([35.0, 70.0])
+    step = np.zeros((n, 3), np.float32)
+    got = heading.copy()
+    args = (0.1, math.radians(15), 25, 0.4, look_ahead)
+    avoid_kernels.avoid_walls(position, got, speed, radius, step, *walls.grid, *args)
+    want_step = avoid_reference.avoid_walls(position, heading, speed, radius, walls.segments, *args)
+    np.testing.assert_array_equal(got, heading)  # the heading is the goals system's
+    np.testing.assert_allclose(step, want_step, atol=1e-6)
+    planned = np.arctan2(step[:, 0], step[:, 2])
+    turned = np.abs(np.angle(np.exp(1j * (planned - heading)))) > 1e-3
+    assert turned[np.hypot(step[:, 0], step[:, 2]) > 0].any(), "some agents faced walls and stepped aside"
+
+
+def grid_for_test(walls, cell=1.0):
+    hm = Heightmap(np.zeros((int(walls.depth / 0.5), int(walls.width / 0.5)), np.float32), walls.x0, walls.z0, 0.5)
+    return CollisionGrid.covering(hm, cell)
+
+
+def processing_order(grid, position, keys_reverse):
+    """The kernel's order, independently: rows by (tile rank, cell in tile, row), reversed within a tile."""
+    i = np.clip(((position[:, 2] - grid.z0) / grid.cell).astype(int), 0, grid.nz - 1)
+    j = np.clip(((position[:, 0] - grid.x0) / grid.cell).astype(int), 0, grid.nx - 1)
+    cpt = grid.cpt
+    rank = grid.tile_rank[(i // cpt) * grid.ntx + j // cpt]
+    key = rank * cpt * cpt + (i % cpt) * cpt + j % cpt
+    order = np.lexsort((np.arange(len(position)), key))
+    if keys_reverse:
+        order = np.concatenate([order[rank[order] == t][::-1] for t in np.unique(rank)])
+    return order
+
+
+def test_register_puts_every_row_in_its_cell():
+    grid = grid_for_test(random_walls())
+    for n in (0, 1, 500):
+        position = np.zeros((n, 3), np.float32)
+        position[:, 0], position[:, 2] = RNG.uniform(-3, 23, n), RNG.uniform(-3, 23, n)  # some off the grid
+        if n:
+            position[0] = [np.nan, 0, np.inf]
+        keys, order = np.empty(n, np.int64), np.empty(n, np.int64)
+        grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
+        assert sorted(order.tolist()) == list(range(n))
+        for k in np.flatnonzero(np.diff(grid.starts)):
+            assert (keys[order[grid.starts[k]:grid.starts[k + 1]]] == k).all()
+        finite = np.isfinite(position).all(axis=1)
+        want = processing_order(grid, position[finite], False)
+        np.testing.assert_array_equal(np.flatnonzero(finite)[want], order[np.isin(order, np.flatnonzero(finite))])
+
+
+def steer_scene(seed, n=60):
+    """Sparse agents among random walls (fewer neighbours than the cap), moving and with planned steps."""
+    walls = random_walls(seed=seed, k=10)
+    xz = clear_points(walls, n, 0.3, seed=seed)
+    position = np.zeros((n, 3), np.float32)
+    position[:, 0], position[:, 2] = xz[:, 0], xz[:, 1]
+    rng = np.random.default_rng(seed)
+    angle = rng.uniform(0, 2 * np.pi, n)
+    step = np.zeros((n, 3), np.float32)
+    step[:, 0], step[:, 2] = 0.045 * np.sin(angle), 0.045 * np.cos(angle)
+    step[::7] = 0.0
+    velocity = (rng.normal(0, 1.0, (n, 2))).astype(np.float32)
+    radius = rng.uniform(0.2, 0.3, n).astype(np.float32)
+    return walls, position, step, velocity, radius
+
+
+def test_steer_matches_reference():
+    settings = NavigationSettings()
+    for seed in (3, 4):
+        walls, position, step, velocity, radius = steer_scene(seed)
+        grid = grid_for_test(walls)
+        n = len(position)
+        goal = np.zeros(n, np.int32)
+        goal[n // 2:] = 1
+        nz, nx = 40, 40
+        gz, gx = np.meshgrid(np.arange(nz) * 0.5 + 0.25, np.arange(nx) * 0.5 + 0.25, indexing="ij")
+        distance = np.stack([np.hypot(gx - 2, gz - 18), np.hypot(gx - 18, gz - 2)]).astype(np.float32)
+
+        def field(g, x, z):
+            i, j = math.floor(z / 0.5), math.floor(x / 0.5)
+            return float(distance[g, i, j]) if 0 <= i < nz and 0 <= j < nx else math.inf
+
+        keys, order = np.empty(n, np.int64), np.empty(n, np.int64)
+        grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
+        got = step.copy()
+        wall_sight = walls.reach - float(radius.max())
+        grid_kernels.steer(position, velocity, got, radius, float(radius.max()), order, grid.starts, *grid.layout,
+                           1 / 30, settings.sight, settings.headway, settings.repulsion, settings.passing, grid.angles,
+                           grid.sides, *walls.grid[:8], wall_sight, goal, distance, 0.0, 0.0, 2.0, 64,
+                           grid.free_time)
+        want = inter_reference.steer(position, velocity, step, radius, goal, field, walls.segments, 1 / 30, settings,
+                                     grid.angles, grid.sides, wall_sight, grid.free_time)
+        np.testing.assert_allclose(got, want, atol=2e-5)
+        assert (np.abs(got - step) > 1e-4).any(), "some steps were turned or slowed"
+
+
+def test_resolve_matches_reference_and_leaves_no_overlap():
     for reverse in (False, True):
-        got_step, got_heading = step.copy(), heading.copy()
-        held = np.full(n, -1, np.int64)
-        grid.cells[...] = -1
-        inv = 1 / grid.cell
-        order, done = np.empty(n, np.int64), np.empty(n, np.uint8)
-        grid_kernels.register(position, grid.cells, held, grid.x0, grid.z0, inv, 1 / grid.tile, *grid.tiles, order,
-                              grid.starts)
-        cancelled = grid_kernels.resolve(position, got_step, got_heading, radius, grid.cells, held, order,
-                                         grid.starts, done, grid.x0, grid.z0, inv, hm.heights, hm.x0, hm.z0,
-                                         1 / hm.cell, 0.5, sidestep, reverse, True)
-        sequence = grid_reference.processing_order(position, grid.x0, grid.z0, grid.tile, *grid.tiles, reverse)
-        want_step, want_heading, want_cancelled = grid_reference.resolve(
-            position, step, heading, radius, grid.cells.shape, grid.x0, grid.z0, grid.cell, hm, 0.5, sidestep,
-            sequence, True)
-        np.testing.assert_array_equal(got_step, want_step)
-        np.testing.assert_array_equal(got_heading, want_heading)
-        assert cancelled == want_cancelled and 0 < cancelled < n
+        walls, position, step, _, radius = steer_scene(5, n=200)
+        step *= 8.0  # long steps: many conflicts
+        grid = grid_for_test(walls)
+        n = len(position)
+        keys, order, done = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.uint8)
+        grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
+        got = step.copy()
+        reach = 2 * float(radius.max()) + 2 * 0.36 + 1e-3
+        cancelled = grid_kernels.resolve(position, got, radius, done, order, grid.starts, *grid.layout,
+                                         grid.cpt ** 2, grid.colour_starts, reach, *walls.grid, grid.sidestep, reverse)
+        want, want_cancelled = inter_reference.resolve(position, step, radius, walls.segments, grid.sidestep,
+                                                       processing_order(grid, position, reverse))
+        np.testing.assert_array_equal(got, want)
+        assert cancelled == want_cancelled
         assert done.all()
-        occupied = np.flatnonzero(grid.cells.ravel() >= 0)
-        assert sorted(held[held >= 0].tolist()) == occupied.tolist(), "held lists exactly the written cells"
-        grid_kernels.register(position[:0], grid.cells, held, grid.x0, grid.z0, inv, 1 / grid.tile, *grid.tiles,
-                              order[:0], grid.starts)
-        assert (grid.cells == -1).all(), "registering clears every held cell"
+        end = (position[:, [0, 2]] + got[:, [0, 2]]).astype(np.float64)
+        pairs, _ = neighbour_pairs(end[:, 0], end[:, 1], radius.astype(np.float64), 0.6)
+        assert pairs == 0
+        assert (walls.distance(end[:, 0], end[:, 1]) >= radius - 1e-6).all()
+        assert (got != step).any()
 
 
 @pytest.mark.parametrize("per_template", [False, True])
-def test_walk_matches_reference_and_refuses_a_rounded_step_into_a_wall(per_template):
+def test_walk_matches_reference(per_template):
     hm = random_heightmap(seed=7)
     position, _, _ = agents_on(hm, 300, seed=7)
     position[:, 1] = np.nan_to_num(position[:, 1], posinf=0)
     step = RNG.normal(scale=0.3, size=(300, 3)).astype(np.float32)
     step[:, 1] = 0
     phase = RNG.uniform(0, 1, 300).astype(np.float32)
+    velocity = RNG.normal(size=(300, 2)).astype(np.float32)
     inv = np.array([1 / 1.3, 1 / 1.6, 0.0]) if per_template else np.array([1 / 1.3])
     template = RNG.integers(-1, 4, 300).astype(np.int32) if per_template else np.zeros(0, np.int32)  # -1, 3: first
-    got_pos, got_step, moved, got_phase = position.copy(), step.copy(), np.zeros(300, np.float32), phase.copy()
-    walk_kernels.walk(got_pos, got_step, moved, got_phase, hm.heights, hm.x0, hm.z0, 1 / hm.cell, inv, template, 0.5)
-    want_pos, want_moved, want_phase, want_step = walk_reference.walk(position, step, phase, hm, inv, 0.5,
-                                                                      template if per_template else None)
-    np.testing.assert_array_equal(got_step, want_step)
-    np.testing.assert_allclose(got_pos, want_pos, atol=1e-6)
-    np.testing.assert_allclose(moved, want_moved, rtol=1e-6)
-    np.testing.assert_allclose(got_phase, want_phase, atol=1e-6)
-    assert ((got_phase >= 0) & (got_phase < 1)).all()
-    if per_template:
-        assert (got_phase[template == 2] == phase[template == 2]).all(), "a template without a walk cycle stands still"
-    assert (got_step[:, 0] == 0).any(), "some random steps hit walls and were refused"
+    for dt in (0.1, 0.0):
+        got_pos, moved, got_phase, got_v = position.copy(), np.zeros(300, np.float32), phase.copy(), velocity.copy()
+        walk_kernels.walk(got_pos, step, moved, got_v, got_phase, hm.heights, hm.x0, hm.z0, 1 / hm.cell, inv, template,
+                          0.5, dt, 0.5)
+        want_pos, want_moved, want_v, want_phase = walk_reference.walk(position, step, phase, hm, inv, 0.5, dt,
+                                                                       velocity, 0.5,
+                                                                       template if per_template else None)
+        np.testing.assert_allclose(got_pos, want_pos, atol=1e-6)
+        np.testing.assert_allclose(moved, want_moved, rtol=1e-6)
+        np.testing.assert_allclose(got_v, want_v, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(got_phase, want_phase, atol=1e-6)
+        assert ((got_phase >= 0) & (got_phase < 1)).all()
+        if per_template:
+            assert (got_phase[template == 2] == phase[template == 2]).all(), "no walk cycle: the phase stands"
+    tall = np.abs(hm.sample(got_pos[:, 0], got_pos[:, 2]) - position[:, 1]) > 0.5
+    assert tall.any() and (got_pos[tall, 1] == position[tall, 1]).all(), "a wall-high cell never lifts an agent"
 
 
 def test_neighbour_pairs_match_brute_force():
@@ -164,34 +311,18 @@ def test_neighbour_pairs_match_brute_force():
 
 # -- the rules in small scenes -------------------------------------------------------------
 def corridor_world(heights, settings=None, cell=0.5, seed=0):
-    """A world over a hand-made heightmap (walls where height > max_step), one goal far along +z."""
+    """A world over a hand-made heightmap (walls: the cells higher than max_step), one goal far along +z."""
     nz, nx = heights.shape
-    city = City([], [], [0, 0, nx * cell, nz * cell])
     hm = Heightmap(heights, 0.0, 0.0, cell)
-    world = World(seed=seed)
-    plugin = NavigationPlugin(city=city, goals=1)
-    plugin.build = lambda w: _build_on(plugin, w, hm, settings or NavigationSettings())
-    world.add_plugin(plugin)
-    return world, plugin
-
-
-def _build_on(plugin, world, hm, settings):
-    from components.motion import RADIUS, SPEED
-    from components.navigation import ANIM_PHASE, GOAL, MOVED, STEP
-    from systems.goals import Goals, build_flow_field
-    from systems.heightmap_avoidance import HeightmapAvoidance
-    from systems.inter_collision import InterCollision
-    from systems.locomotion import Gait, Locomotion
-
-    world.declare(SPEED, RADIUS, GOAL, STEP, MOVED, ANIM_PHASE)
+    settings = settings or NavigationSettings()
     walk = walkable_mask(hm, settings.max_step)
     i, j = np.argwhere(walk)[-1]  # the walkable cell farthest along +z
-    goal = np.array([[hm.x0 + (j + 0.5) * hm.cell, hm.z0 + (i + 0.5) * hm.cell]])
-    for resource in (plugin.city, hm, Walkable(walk), settings, build_flow_field(hm, walk, goal),
-                     CollisionGrid.covering(hm, 0.62), Gait(1.3)):
-        world.insert(resource)
-    for system in (Goals(), HeightmapAvoidance(), InterCollision(), Locomotion()):
-        world.add_system(system)
+    goal = np.array([[(j + 0.5) * cell, (i + 0.5) * cell]])
+    world = World(seed=seed)
+    plugin = NavigationPlugin(city=City([], [], [0, 0, nx * cell, nz * cell]), heightmap=hm, goal_points=goal,
+                              settings=settings)
+    world.add_plugin(plugin)
+    return world, plugin
 
 
 def test_agent_turns_away_from_a_wall_and_look_ahead_turns_sooner():
@@ -204,8 +335,9 @@ def test_agent_turns_away_from_a_wall_and_look_ahead_turns_sooner():
         for k in range(200):
             world.step(0.1)
             pos = world.agents["position"][0]
-            assert pos[2] < 10.0, "never through the wall"
-            if "z" not in first_turn.get(look, {}) and abs(math.sin(world.agents["heading"][0])) > 0.1:
+            assert pos[2] < 10.0 - 0.3 + 0.02 or pos[0] > 15.0, "never through the wall, only round its end"
+            step = world.agents["step"][0]
+            if "z" not in first_turn.get(look, {}) and abs(step[0]) > 0.1 * math.hypot(step[0], step[2]):
                 first_turn[look] = {"z": float(pos[2])}
         world.close()
     assert first_turn[4]["z"] < first_turn[1]["z"], first_turn
@@ -337,14 +469,14 @@ def test_all_navigation_systems_write_only_what_they_declare(small_city):
 def test_spatial_sort_orders_rows_by_tile_and_values_follow_ids(small_city):
     world, _ = nav_world(small_city, 500)
     ids = world.agents.ids.copy()
-    goals = world.agents["goal"].copy()
-    by_id = dict(zip(ids.tolist(), goals.tolist()))
+    speeds = world.agents["speed"].copy()  # a column no system writes
+    by_id = dict(zip(ids.tolist(), speeds.tolist()))
     assert isinstance(world.system(SpatialSort), SpatialSort)
     world.step(0.0)  # frame 0: the sort runs
     p, hm = world.agents["position"].astype(np.float64), world.resource(Heightmap)
     key = np.floor((p[:, 2] - hm.z0) / 8.0).astype(np.int64) * 10**6 + np.floor((p[:, 0] - hm.x0) / 8.0)
     assert (np.diff(key) >= 0).all()
-    assert {i: g for i, g in zip(world.agents.ids.tolist(), world.agents["goal"].tolist())} == by_id
+    assert {i: v for i, v in zip(world.agents.ids.tolist(), world.agents["speed"].tolist())} == by_id
     world.close()
     world.close()
 

@@ -8,15 +8,21 @@ import math
 import numba as nb
 import numpy as np
 
+from engine.city.walls import move
+
 TWO_PI = np.float32(2.0 * math.pi)
 PI = np.float32(math.pi)
 SQRT2 = math.sqrt(2.0)
 
 
 @nb.njit(cache=True)
-def distance_field(walkable, goal_i, goal_j, cell, out):
-    """Dijkstra distances (m) from one goal cell over 8-connected walkable cells.
+def distance_field(walkable, cost, blocked, goal_i, goal_j, cell, out):
+    """Dijkstra distances (m, weighted) from one goal cell over 8-connected walkable cells.
 
+    A move between two cells costs its length times the mean of their
+    ``cost`` (nz, nx) float32 (>= 1; 1 everywhere: plain distance); bit k
+    of ``blocked`` (nz, nx) uint8 refuses the move to neighbour
+    ``MOVES[k]`` (a wall between the centres, however thin).
     Diagonal moves need both orthogonal neighbours walkable (no corner
     cutting). Unreachable cells get +inf. ``out`` (nz, nx) float32; the
     search itself runs in float64 so a rounded distance never re-queues a cell.
@@ -34,39 +40,38 @@ def distance_field(walkable, goal_i, goal_j, cell, out):
         i, j = c // nx, c % nx
         if d > dist[i, j]:
             continue
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                if di == 0 and dj == 0:
-                    continue
-                a, b = i + di, j + dj
-                if a < 0 or a >= nz or b < 0 or b >= nx or not walkable[a, b]:
-                    continue
-                if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
-                    continue
-                nd = d + (SQRT2 if di != 0 and dj != 0 else 1.0) * cell
-                if nd < dist[a, b]:
-                    dist[a, b] = nd
-                    heapq.heappush(heap, (nd, a * nx + b))
+        for k in range(8):
+            di, dj = move(k)
+            a, b = i + di, j + dj
+            if a < 0 or a >= nz or b < 0 or b >= nx or not walkable[a, b] or (blocked[i, j] >> k) & 1:
+                continue
+            if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
+                continue
+            nd = d + (SQRT2 if di != 0 and dj != 0 else 1.0) * cell * 0.5 * (cost[i, j] + cost[a, b])
+            if nd < dist[a, b]:
+                dist[a, b] = nd
+                heapq.heappush(heap, (nd, a * nx + b))
     out[:, :] = dist
     return 1
 
 
 @nb.njit(cache=True)
-def descent_headings(dist, walkable, out):
-    """Heading (rad) towards the lowest neighbour of each cell; NaN at the goal and where unreachable."""
+def descent_headings(dist, walkable, blocked, out):
+    """Heading (rad) towards the lowest neighbour of each cell (moves ``blocked`` refused, as in
+    :func:`distance_field`); NaN at the goal and where unreachable."""
     nz, nx = dist.shape
     for i in range(nz):
         for j in range(nx):
             best, bi, bj = dist[i, j], 0, 0
-            for di in range(-1, 2):
-                for dj in range(-1, 2):
-                    a, b = i + di, j + dj
-                    if (di == 0 and dj == 0) or a < 0 or a >= nz or b < 0 or b >= nx:
-                        continue
-                    if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
-                        continue
-                    if dist[a, b] < best:
-                        best, bi, bj = dist[a, b], di, dj
+            for k in range(8):
+                di, dj = move(k)
+                a, b = i + di, j + dj
+                if a < 0 or a >= nz or b < 0 or b >= nx or (blocked[i, j] >> k) & 1:
+                    continue
+                if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
+                    continue
+                if dist[a, b] < best:
+                    best, bi, bj = dist[a, b], di, dj
             if bi == 0 and bj == 0:
                 out[i, j] = np.nan
             else:
@@ -84,11 +89,26 @@ def wrap_angle(a):
     return a if a < TWO_PI and a >= 0.0 else np.float32(0.0)
 
 
+@nb.njit(cache=True, inline="always")
+def arrival_distance(agent_id, goal, arrival, spread):
+    """Where agent ``agent_id`` counts as arrived at ``goal``: a fixed value in [arrival, arrival + spread)."""
+    u = ((agent_id * 0.6180339887498949 + goal * 0.7548776662466927) % 1.0 + 1.0) % 1.0
+    return arrival + spread * u
+
+
 @nb.njit(cache=True, parallel=True)
-def steer(position, heading, goal, goals_xz, field, x0, z0, inv_cell, arrival, max_turn, arrived):
-    """Turn each agent towards its goal by at most ``max_turn`` rad; flag arrivals.
+def steer(position, heading, goal, ids, goals_xz, field, x0, z0, inv_cell, arrival, spread, max_turn, arrived,
+          velocity, speed, waited, dt, patience, slow_fraction):
+    """Turn each agent towards its goal by at most ``max_turn`` rad; flag arrivals, and agents out of patience.
+
+    ``waited`` (n,) float32 (written) counts the seconds an agent has
+    walked slower than ``slow_fraction`` of its ``speed`` (n,) float32 (its
+    ``velocity`` (n, 2) float32, averaged over the last moments), 0 once
+    it walks faster; past ``patience`` s it is flagged as arrived (it gives up this
+    goal for another, and its count restarts).
 
     position (n, 3) float32, heading (n,) float32 (written), goal (n,) int32,
+    ids (n,) int64 (each agent's arrival distance, :func:`arrival_distance`),
     goals_xz (k, 2) float64, field (k, nz, nx) float32 headings (NaN: head
     straight for the goal), arrived (n,) bool (written). An agent whose goal
     is outside 0..k-1 is left untouched; returns how many there were (the
@@ -105,10 +125,12 @@ def steer(position, heading, goal, goals_xz, field, x0, z0, inv_cell, arrival, m
             continue
         x, z = position[r, 0], position[r, 2]
         gx, gz = goals_xz[g, 0], goals_xz[g, 1]
-        if (x - gx) ** 2 + (z - gz) ** 2 < arrival * arrival:
-            arrived[r] = True
-            continue
-        arrived[r] = False
+        v2 = np.float64(velocity[r, 0]) ** 2 + np.float64(velocity[r, 1]) ** 2
+        slow = v2 < (slow_fraction * np.float64(speed[r])) ** 2
+        wait = np.float64(waited[r]) + dt if slow else 0.0
+        reach = arrival_distance(ids[r], g, arrival, spread)
+        arrived[r] = (x - gx) ** 2 + (z - gz) ** 2 < reach * reach or wait > patience
+        waited[r] = 0.0 if arrived[r] else np.float32(wait)  # still steered for this goal: with one goal it stays
         fi, fj = (z - z0) * inv_cell, (x - x0) * inv_cell
         desired = np.nan
         if fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx:  # floats first: int() of 1e19 overflows

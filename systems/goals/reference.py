@@ -6,8 +6,11 @@ import math
 
 import numpy as np
 
+from engine.city.walls import MOVES
 
-def distance_field(walkable: np.ndarray, goal_i: int, goal_j: int, cell: float) -> np.ndarray:
+
+def distance_field(walkable: np.ndarray, cost: np.ndarray, blocked: np.ndarray, goal_i: int, goal_j: int,
+                   cell: float) -> np.ndarray:
     """Bellman-Ford style relaxation until nothing changes (slow, obvious)."""
     nz, nx = walkable.shape
     dist = np.full((nz, nx), np.inf)
@@ -15,32 +18,43 @@ def distance_field(walkable: np.ndarray, goal_i: int, goal_j: int, cell: float) 
         return dist.astype(np.float32)
     dist[goal_i, goal_j] = 0.0
     pad = np.pad(walkable, 1)
+    padded_cost = np.pad(cost.astype(np.float64), 1, constant_values=1.0)
     changed = True
     while changed:
         changed = False
         padded = np.pad(dist, 1, constant_values=np.inf)
         best = dist.copy()
-        for di in (-1, 0, 1):
-            for dj in (-1, 0, 1):
-                if di == dj == 0:
-                    continue
-                shifted = padded[1 + di:1 + di + nz, 1 + dj:1 + dj + nx]
-                ok = pad[1 + di:1 + di + nz, 1 + dj:1 + dj + nx] & walkable
-                if di and dj:
-                    ok &= pad[1 + di:1 + di + nz, 1:1 + nx] & pad[1:1 + nz, 1 + dj:1 + dj + nx]
-                step = (math.sqrt(2.0) if di and dj else 1.0) * cell
-                candidate = np.where(ok, shifted + step, np.inf)
-                best = np.minimum(best, candidate)
+        for k, (di, dj) in enumerate(MOVES):
+            open_move = ((blocked >> k) & 1) == 0  # the move between (i, j) and (i + di, j + dj), either way
+            shifted = padded[1 + di:1 + di + nz, 1 + dj:1 + dj + nx]
+            ok = pad[1 + di:1 + di + nz, 1 + dj:1 + dj + nx] & walkable & open_move
+            if di and dj:
+                ok &= pad[1 + di:1 + di + nz, 1:1 + nx] & pad[1:1 + nz, 1 + dj:1 + dj + nx]
+            mean = 0.5 * (cost + padded_cost[1 + di:1 + di + nz, 1 + dj:1 + dj + nx])
+            step = (math.sqrt(2.0) if di and dj else 1.0) * cell * mean
+            candidate = np.where(ok, shifted + step, np.inf)
+            best = np.minimum(best, candidate)
         if (best < dist - 1e-9).any():
             dist, changed = best, True
     return dist.astype(np.float32)
 
 
-def steer(position, heading, goal, goals_xz, field, x0, z0, inv_cell, arrival, max_turn):
-    """Returns (new heading (n,) float32, arrived (n,) bool)."""
+def arrival_distances(ids, goal, arrival, spread):
+    """Each agent's arrival distance (n,) float64, as the kernel's ``arrival_distance``."""
+    u = np.mod(np.mod(np.asarray(ids) * 0.6180339887498949 + np.asarray(goal) * 0.7548776662466927, 1.0) + 1.0, 1.0)
+    return arrival + spread * u
+
+
+def steer(position, heading, goal, ids, goals_xz, field, x0, z0, inv_cell, arrival, spread, max_turn, velocity,
+          speed, waited, dt, patience, slow_fraction):
+    """Returns (new heading (n,) float32, arrived (n,) bool, waited (n,) float32)."""
     x, z = position[:, 0].astype(np.float64), position[:, 2].astype(np.float64)
     gx, gz = goals_xz[goal, 0], goals_xz[goal, 1]
-    arrived = (x - gx) ** 2 + (z - gz) ** 2 < arrival * arrival
+    reach = arrival_distances(ids, goal, arrival, spread)
+    slow = np.hypot(velocity[:, 0].astype(np.float64), velocity[:, 1].astype(np.float64)) < slow_fraction * speed
+    wait = np.where(slow, waited.astype(np.float64) + dt, 0.0)
+    arrived = ((x - gx) ** 2 + (z - gz) ** 2 < reach * reach) | (wait > patience)
+    waited = np.where(arrived, 0.0, wait).astype(np.float32)
     fi, fj = (z - z0) * inv_cell, (x - x0) * inv_cell
     nz, nx = field.shape[1:]
     inside = (fi >= 0) & (fj >= 0) & (fi.astype(np.int64) < nz) & (fj.astype(np.int64) < nx)
@@ -55,4 +69,4 @@ def steer(position, heading, goal, goals_xz, field, x0, z0, inv_cell, arrival, m
     two_pi = np.float32(2 * np.pi)
     new = np.where(new < 0, new + two_pi, np.where(new >= two_pi, new - two_pi, new)).astype(np.float32)
     new[(new >= two_pi) | (new < 0)] = 0.0
-    return np.where(arrived, heading, new).astype(np.float32), arrived
+    return new.astype(np.float32), arrived, waited

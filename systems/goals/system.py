@@ -2,10 +2,16 @@
 
 A :class:`FlowField` holds, for each of k goal positions, the walking
 distance from every walkable cell (Dijkstra, 8-connected, no corner
-cutting) and the heading towards the lowest neighbour. Each step the
+cutting; optionally weighted up near walls) and the heading towards the lowest neighbour. Each step the
 :class:`Goals` system turns every agent towards its field's heading (at
-most ``turn_rate * dt``), and gives agents within ``arrival`` of their goal
-another goal drawn from the world's generator.
+most ``turn_rate * dt``), and gives agents that come within their own
+arrival distance of their goal (``arrival`` plus up to ``arrival_spread``,
+fixed per agent and goal, so arrivals spread over a disc instead of
+meeting on one point) another goal: drawn from the world's generator, or
+with ``route="cycle"`` the next one (a patrol of the goals in order).
+An agent held below ``slow`` of its speed for ``patience`` seconds
+(a jam in its way) gives up its goal the same way and walks for another:
+jams shed their edges instead of growing.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from engine.city.heightmap import Heightmap
+from engine.city.walls import Walls
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
 from systems.goals.kernels import descent_headings, distance_field, steer
@@ -59,22 +66,37 @@ def coarse_walkable(walkable: np.ndarray, factor: int) -> np.ndarray:
     return padded.reshape(cz, factor, cx, factor).any(axis=(1, 3))
 
 
-def build_flow_field(hm: Heightmap, walkable: np.ndarray, goals_xz: np.ndarray, factor: int = 1) -> FlowField:
-    """Flow fields for goal positions (k, 2) on the heightmap grid pooled by ``factor``."""
+def build_flow_field(hm: Heightmap, walkable: np.ndarray, goals_xz: np.ndarray, factor: int = 1,
+                     walls: Walls | None = None, keep: float = 1.0, wall_cost: float = 0.0) -> FlowField:
+    """Flow fields for goal positions (k, 2) on the heightmap grid pooled by ``factor``.
+
+    With ``walls``, no move crosses a wall (however thin: the heightmap may
+    miss a 10 cm wall between cell centres), and a cell whose centre is
+    ``c < keep`` m from a wall costs ``1 + wall_cost (1 - c / keep)`` per
+    metre, so paths keep off walls where the street is wide enough and
+    still pass narrow openings.
+    """
     goals_xz = np.asarray(goals_xz, np.float64).reshape(-1, 2)
     if len(goals_xz) == 0 or not np.isfinite(goals_xz).all():
         raise InvalidValueError("a flow field needs at least one finite goal position")
     mask = coarse_walkable(walkable, factor)
     cell = hm.cell * factor
     nz, nx = mask.shape
+    cost = np.ones((nz, nx), np.float32)
+    blocked = np.zeros((nz, nx), np.uint8) if walls is None else walls.moves(hm.x0, hm.z0, cell, (nz, nx))
+    if walls is not None and wall_cost > 0:
+        cz, cx = np.meshgrid(hm.z0 + (np.arange(nz) + 0.5) * cell, hm.x0 + (np.arange(nx) + 0.5) * cell,
+                             indexing="ij")
+        near = walls.distance(cx.ravel(), cz.ravel()).reshape(nz, nx)
+        cost += (wall_cost * np.clip(1.0 - near / keep, 0.0, 1.0)).astype(np.float32)
     distance = np.empty((len(goals_xz), nz, nx), np.float32)
     heading = np.empty_like(distance)
     for g, (gx, gz) in enumerate(goals_xz):
         i, j = int((gz - hm.z0) // cell), int((gx - hm.x0) // cell)
         if not (0 <= i < nz and 0 <= j < nx and mask[i, j]):
             raise InvalidValueError(f"goal {g} at ({gx:.2f}, {gz:.2f}) is not on a walkable cell")
-        distance_field(mask, i, j, cell, distance[g])
-        descent_headings(distance[g], mask, heading[g])
+        distance_field(mask, cost, blocked, i, j, cell, distance[g])
+        descent_headings(distance[g], mask, blocked, heading[g])
     return FlowField(goals_xz, distance, heading, hm.x0, hm.z0, cell)
 
 
@@ -82,8 +104,8 @@ class Goals(System):
     """Steer agents along their goal's flow field; new goals on arrival."""
 
     phase = Phase.SIMULATE
-    reads = ("position", "heading", "goal")
-    writes = ("heading", "goal")
+    reads = ("position", "heading", "goal", "velocity", "speed", "waited")
+    writes = ("heading", "goal", "waited")
     needs = (FlowField, NavigationSettings)
 
     def setup(self, world) -> None:
@@ -99,8 +121,10 @@ class Goals(System):
             self._arrived = np.zeros(agents.capacity, bool)
         arrived = self._arrived[: agents.count]
         max_turn = settings.turn_rate * settings.clamp_dt(dt)
-        bad = steer(agents["position"], agents["heading"], agents["goal"], field.goals_xz, field.heading,
-                    field.x0, field.z0, 1.0 / field.cell, settings.arrival, max_turn, arrived)
+        bad = steer(agents["position"], agents["heading"], agents["goal"], agents.ids, field.goals_xz, field.heading,
+                    field.x0, field.z0, 1.0 / field.cell, settings.arrival, settings.arrival_spread, max_turn,
+                    arrived, agents["velocity"], agents["speed"], agents["waited"], settings.clamp_dt(dt),
+                    settings.patience, settings.slow)
         if bad:
             goal = agents["goal"]
             rows = np.flatnonzero((goal < 0) | (goal >= field.count))
@@ -109,4 +133,5 @@ class Goals(System):
         rows = np.flatnonzero(arrived)
         if rows.size and field.count > 1:
             goal = agents["goal"]
-            goal[rows] = (goal[rows] + 1 + self.world.rng.integers(0, field.count - 1, rows.size)) % field.count
+            skip = 0 if settings.route == "cycle" else self.world.rng.integers(0, field.count - 1, rows.size)
+            goal[rows] = (goal[rows] + 1 + skip) % field.count

@@ -1,4 +1,4 @@
-"""Heightmap collision avoidance (turn away from steps higher than max_step)."""
+"""Heightmap collision avoidance: the thesis' turning rule, tested against the exact walls (no step crosses one)."""
 
 from systems.heightmap_avoidance.system import HeightmapAvoidance
 

@@ -1,4 +1,4 @@
-"""Numba kernel of heightmap collision avoidance (the thesis' rule)."""
+"""Numba kernel of wall avoidance (the thesis' turning rule, against the exact walls)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numba as nb
 import numpy as np
 
-from engine.city.heightmap import height_at
+from engine.city.walls import step_clear
 
 
 @nb.njit(cache=True, inline="always")
@@ -17,32 +17,19 @@ def turn_offset(t, turn_step):
     return k * turn_step if t % 2 == 1 else -k * turn_step
 
 
-@nb.njit(cache=True, inline="always")
-def step_is_free(heights, x0, z0, inv_cell, x, z, h0, angle, distance, probe, look_ahead, max_step):
-    """Whether the step of ``distance`` along ``angle``, then ``look_ahead - 1`` probes of ``probe`` m
-    each from the previous predicted position, all stay within ``max_step`` of the height before them."""
-    sx, sz = math.sin(angle), math.cos(angle)
-    px, pz, hp = x, z, h0
-    for k in range(look_ahead):
-        length = distance if k == 0 else probe
-        px += length * sx
-        pz += length * sz
-        h = height_at(heights, x0, z0, inv_cell, px, pz)
-        if not abs(h - hp) <= max_step:  # inf and NaN are refused too
-            return False
-        hp = h
-    return True
-
-
 @nb.njit(cache=True, parallel=True)
-def avoid_heights(position, heading, speed, step, heights, x0, z0, inv_cell, dt, max_step, turn_step,
-                  turns, probe_min, look_ahead):
-    """Plan each agent's step, turning away from height differences above ``max_step``.
+def avoid_walls(position, heading, speed, radius, step, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
+                wnx, wreach, dt, turn_step, turns, probe, look_ahead):
+    """Plan each agent's step, turning away from walls before reaching them.
 
-    position (n, 3) float32; heading (n,) float32 (written: the free
-    direction found); speed (n,) float32; step (n, 3) float32 (written: the
-    planned displacement, zero when boxed in); ``turns`` offsets are tried.
-    Returns nothing; an agent with no free direction keeps its heading and
+    position (n, 3) float32; heading (n,) float32 (the direction wanted,
+    not changed: the goals system steers it again each step, so a turn
+    kept here would fight it at a wall); speed, radius (n,) float32; step
+    (n, 3) float32 (written: the planned displacement, zero when boxed in).
+    Directions ``heading + turn_offset(t)`` for t < ``turns`` are tried,
+    first with the disc swept over the step plus ``look_ahead - 1`` probes
+    of ``max(step, probe)`` m, then (none free) over the step alone; the
+    step goes along the first free one. An agent with no free direction
     plans no step.
     """
     for r in nb.prange(position.shape[0]):
@@ -51,14 +38,18 @@ def avoid_heights(position, heading, speed, step, heights, x0, z0, inv_cell, dt,
         step[r, 0], step[r, 1], step[r, 2] = 0.0, 0.0, 0.0
         if distance == 0.0:
             continue
-        h0 = height_at(heights, x0, z0, inv_cell, x, z)
-        probe = max(distance, probe_min)
-        for t in range(turns):
-            angle = np.float64(heading[r]) + turn_offset(t, turn_step)
-            if step_is_free(heights, x0, z0, inv_cell, x, z, h0, angle, distance, probe, look_ahead, max_step):
-                if t > 0:
-                    wrapped = angle % (2.0 * math.pi)
-                    heading[r] = np.float32(wrapped) if np.float32(wrapped) < np.float32(2.0 * math.pi) else 0.0
-                step[r, 0] = np.float32(distance * math.sin(angle))
-                step[r, 2] = np.float32(distance * math.cos(angle))
+        ri = np.float64(radius[r])
+        ahead = distance + (look_ahead - 1) * max(distance, probe)
+        for sweep in (ahead, distance):
+            found = False
+            for t in range(turns):
+                angle = np.float64(heading[r]) + turn_offset(t, turn_step)
+                sx, sz = math.sin(angle), math.cos(angle)
+                if step_clear(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, x, z,
+                              sweep * sx, sweep * sz, ri):
+                    step[r, 0] = np.float32(distance * sx)
+                    step[r, 2] = np.float32(distance * sz)
+                    found = True
+                    break
+            if found or ahead == distance:
                 break

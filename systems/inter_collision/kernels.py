@@ -1,4 +1,10 @@
-"""Numba kernel of the inter-collision grid."""
+"""Numba kernels of the inter-collision grid: a cell list, steering, and the step resolution.
+
+The cell list is one counting sort of the rows by a key that orders the
+cells tile by tile, the tiles by colour (so the rows of one tile, and of
+one cell, are contiguous, and the tiles of one colour are a run of keys);
+``keymap`` (nz * nx,) holds each cell's key (:func:`cell_keys`).
+"""
 
 from __future__ import annotations
 
@@ -7,150 +13,388 @@ import math
 import numba as nb
 import numpy as np
 
-from engine.city.heightmap import clamped_index, height_at
+from engine.city.heightmap import clamped_index
+from engine.city.walls import point_segment_d2, step_clear
 
-
-@nb.njit(cache=True, inline="always")
-def _cell(gx0, gz0, inv, nz, nx, x, z):
-    fi, fj = (z - gz0) * inv, (x - gx0) * inv
-    if not (fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx):  # compared as floats: int() of inf or 1e19 overflows
-        return -1, -1
-    return int(fi), int(fj)
+GOLDEN = 0.6180339887498949
 
 
 @nb.njit(cache=True)
-def register(position, grid, held, gx0, gz0, inv, inv_tile, ntz, ntx, order, starts):
-    """Put each agent's row in its cell and sort the rows by (tile colour, tile), in one pass.
+def cell_keys(nz, nx, cpt, ntx, tile_rank, out):
+    """Key (nz * nx,) of each cell: its tile's rank (tiles ordered by colour) times cells per tile, plus the
+    cell's place in its tile."""
+    for i in range(nz):
+        for j in range(nx):
+            out[i * nx + j] = tile_rank[(i // cpt) * ntx + j // cpt] * cpt * cpt + (i % cpt) * cpt + j % cpt
 
-    Grid: the lowest row wins a shared cell. ``held`` (capacity,) int64
-    lists the flat cells written since the last call (-1: none); they are
-    cleared first, so the grid is never swept whole; on return ``held[r]``
-    is the cell row ``r`` holds. Order: colour = (ti % 2) * 2 + tj % 2 of
-    the tile (ti, tj) of ``1 / inv_tile`` metres; tiles of one colour are a
-    whole tile apart and can be resolved in parallel. Writes ``order`` (n,)
-    and ``starts`` (4 * ntz * ntx + 1,): the rows of key k are
-    ``order[starts[k]:starts[k + 1]]``.
+
+@nb.njit(cache=True)
+def register(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
+    """Sort rows into cells: ``order[starts[k]:starts[k + 1]]`` are the rows in the cell of key k.
+
+    position (n, 3) float32; a position off the grid (or NaN) counts in the
+    nearest edge cell. keys (n,) int64 and order (n,) int64 are written;
+    starts (K + 1,) int64 is zeroed first.
     """
-    nz, nx = grid.shape
-    for k in range(held.shape[0]):
-        if held[k] >= 0:
-            grid.flat[held[k]] = -1
-            held[k] = -1
-    tiles = ntz * ntx
-    n = position.shape[0]
-    keys = np.empty(n, np.int64)
     starts[:] = 0
-    for r in range(n):
-        x, z = position[r, 0], position[r, 2]
-        i, j = _cell(gx0, gz0, inv, nz, nx, x, z)
-        if i >= 0 and grid[i, j] == -1:
-            grid[i, j] = r
-            held[r] = i * nx + j
-        ti = clamped_index((z - gz0) * inv_tile, ntz)
-        tj = clamped_index((x - gx0) * inv_tile, ntx)
-        keys[r] = ((ti % 2) * 2 + tj % 2) * tiles + ti * ntx + tj
+    for r in range(position.shape[0]):
+        i = clamped_index((np.float64(position[r, 2]) - gz0) * inv, nz)
+        j = clamped_index((np.float64(position[r, 0]) - gx0) * inv, nx)
+        keys[r] = keymap[i * nx + j]
         starts[keys[r] + 1] += 1
     for k in range(1, starts.shape[0]):
         starts[k] += starts[k - 1]
     fill = starts[:-1].copy()
-    for r in range(n):
+    for r in range(position.shape[0]):
         order[fill[keys[r]]] = r
         fill[keys[r]] += 1
 
 
 @nb.njit(cache=True, inline="always")
-def _resolve_one(r, position, step, heading, radius, grid, held, done, gx0, gz0, inv, heights, x0, z0, inv_cell,
-                 max_step, cosines, sines, look_ahead):
-    """Accept, turn or cancel the step of row ``r``; returns 1 when cancelled (see :func:`resolve`)."""
-    nz, nx = grid.shape
-    sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
-    if sx == 0.0 and sz == 0.0:
-        done[r] = 1
-        return 0
-    x, z = np.float64(position[r, 0]), np.float64(position[r, 2])
-    oi, oj = _cell(gx0, gz0, inv, nz, nx, x, z)
-    h0 = height_at(heights, x0, z0, inv_cell, x, z)
-    for a in range(1 + 2 * cosines.shape[0]):
-        c, s = 1.0, 0.0
-        if a > 0:
-            c, s = cosines[(a - 1) // 2], sines[(a - 1) // 2] * (1.0 if a % 2 == 1 else -1.0)
-        dx, dz = c * sx + s * sz, -s * sx + c * sz  # rotation about +Y by +-sidestep
-        tx, tz = x + dx, z + dz
-        if a > 0 and not abs(height_at(heights, x0, z0, inv_cell, tx, tz) - h0) <= max_step:
-            continue
-        ti, tj = _cell(gx0, gz0, inv, nz, nx, tx, tz)
-        if ti < 0:
-            continue
-        holder = grid[ti, tj]
-        if holder != -1 and holder != r:
-            continue
-        if look_ahead:
-            li, lj = _cell(gx0, gz0, inv, nz, nx, tx + dx, tz + dz)
-            if li >= 0 and grid[li, lj] != -1 and grid[li, lj] != r:
+def _window(x, z, reach, gx0, gz0, inv, nz, nx):
+    """Cell rows and columns (i0, i1, j0, j1), inclusive, within ``reach`` of (x, z), clamped to the grid."""
+    i0 = clamped_index((z - reach - gz0) * inv, nz)
+    i1 = clamped_index((z + reach - gz0) * inv, nz)
+    j0 = clamped_index((x - reach - gx0) * inv, nx)
+    j1 = clamped_index((x + reach - gx0) * inv, nx)
+    return i0, i1, j0, j1
+
+
+@nb.njit(cache=True, inline="always")
+def _pair_angle(a, b):
+    """A direction (rad) for two agents at one point: a fixed function of the pair, opposite for (b, a)."""
+    lo, hi = min(a, b), max(a, b)
+    u = ((lo * 7919 + hi * 104729) * GOLDEN) % 1.0
+    return 2.0 * math.pi * u + (0.0 if a < b else math.pi)
+
+
+@nb.njit(cache=True, inline="always")
+def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, ux, uz, radius, horizon):
+    """How far a disc at (x, z) moves along u (unit) before touching a wall listed in its cell; ``horizon`` if not.
+
+    Only the walls of the agent's own wall-grid cell are seen (those within
+    the grid's reach), so ``horizon`` + radius should not exceed it.
+    """
+    fi, fj = (z - wz0) * winv, (x - wx0) * winv
+    if not (fi >= 0.0 and fj >= 0.0 and fi < wnz and fj < wnx):
+        return 0.0
+    c = int(fi) * wnx + int(fj)
+    best = horizon
+    r2 = radius * radius
+    for k in range(walls_starts[c], walls_starts[c + 1]):
+        s = walls_items[k]
+        ax, az, bx, bz = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
+        for e in range(2):  # the end caps
+            cx, cz = (ax, az) if e == 0 else (bx, bz)
+            px, pz = x - cx, z - cz
+            b = px * ux + pz * uz
+            q = px * px + pz * pz - r2
+            if q <= 0.0:
+                if b < 0.0:
+                    return 0.0
                 continue
-        free = True
-        for di in range(-1, 2):
-            if not free:
-                break
-            for dj in range(-1, 2):
-                a_i, a_j = ti + di, tj + dj
-                if a_i < 0 or a_i >= nz or a_j < 0 or a_j >= nx:
-                    continue
-                o = grid[a_i, a_j]
-                if o == -1 or o == r:
-                    continue
-                ox, oz = np.float64(position[o, 0]), np.float64(position[o, 2])
-                if done[o]:  # already resolved this step: at its new place
-                    ox += step[o, 0]
-                    oz += step[o, 2]
-                limit = np.float64(radius[r]) + np.float64(radius[o])
-                new_d2 = (tx - ox) ** 2 + (tz - oz) ** 2
-                if new_d2 < limit * limit and new_d2 < (x - ox) ** 2 + (z - oz) ** 2:
-                    free = False
-                    break
-        if not free:
+            disc = b * b - q
+            if b < 0.0 and disc >= 0.0:
+                best = min(best, -b - math.sqrt(disc))
+        sx, sz = bx - ax, bz - az
+        length = math.sqrt(sx * sx + sz * sz)
+        if length == 0.0:
             continue
-        step[r, 0], step[r, 2] = np.float32(dx), np.float32(dz)
-        if a > 0:
-            h = math.atan2(dx, dz)
-            heading[r] = np.float32(h + 2.0 * math.pi if h < 0.0 else h)
-        if oi >= 0 and grid[oi, oj] == r:
-            grid[oi, oj] = -1
-        grid[ti, tj] = r
-        held[r] = ti * nx + tj
-        done[r] = 1
+        sx, sz = sx / length, sz / length
+        nx_, nz_ = -sz, sx
+        side = (x - ax) * nx_ + (z - az) * nz_  # signed distance from the wall's line
+        along = (x - ax) * sx + (z - az) * sz
+        toward = ux * nx_ + uz * nz_
+        if abs(side) < radius and along >= 0.0 and along <= length:
+            if side * toward < 0.0:
+                return 0.0
+            continue
+        if side * toward >= 0.0:
+            continue
+        t = (abs(side) - radius) / abs(toward)
+        hit = along + t * (ux * sx + uz * sz)
+        if hit >= 0.0 and hit <= length:
+            best = min(best, t)
+    return best
+
+
+@nb.njit(cache=True, inline="always")
+def _distance_at(distance, g, fx0, fz0, finv, x, z):
+    """Walking distance to goal ``g`` from the field cell holding (x, z); inf off the field or for a bad goal."""
+    fi, fj = (z - fz0) * finv, (x - fx0) * finv
+    if g < 0 or g >= distance.shape[0] or not (fi >= 0.0 and fj >= 0.0 and fi < distance.shape[1]
+                                                and fj < distance.shape[2]):
+        return math.inf
+    return np.float64(distance[g, int(fi), int(fj)])
+
+
+BLOCK = 256  # rows per parallel task of the steering (its scratch is allocated once per block)
+N_X, N_Z, N_C, N_DW, N_W2, N_WX, N_WZ = range(7)  # scratch rows: d, |d|^2 - l^2, d.w, |w|^2, w
+
+
+@nb.njit(cache=True, inline="always")
+def _free_along(scratch, count, ux, uz, v0, horizon, moving):
+    """How far I walk along u (unit) at v0 before touching a stored neighbour, ``horizon`` if never.
+
+    The neighbour at d moving at w: relative position d + (w - v0 u) t,
+    contact when its length reaches the sum of radii l (from the stored
+    dot products). Already closer than l: 0 when the two approach, else
+    free. ``moving`` False: the neighbours as they stand now (w = 0).
+    """
+    f = horizon
+    for k in range(count):
+        du = scratch[N_X, k] * ux + scratch[N_Z, k] * uz
+        c = scratch[N_C, k]
+        if moving:
+            b = scratch[N_DW, k] - v0 * du
+            a = scratch[N_W2, k] - 2.0 * v0 * (scratch[N_WX, k] * ux + scratch[N_WZ, k] * uz) + v0 * v0
+        else:
+            b, a = -v0 * du, v0 * v0
+        if c <= 0.0:
+            if b < 0.0:
+                return 0.0
+            continue
+        if b >= 0.0 or a <= 0.0:
+            continue
+        disc = b * b - a * c
+        if disc >= 0.0:
+            f = min(f, v0 * (-b - math.sqrt(disc)) / a)
+    return f
+
+
+@nb.njit(cache=True, parallel=True)
+def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv, nz, nx, keymap, dt,
+          sight, headway, repulsion, passing, angles, sides, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
+          wnx, wall_sight, goal, distance, fx0, fz0, finv, max_neighbours, free_time):
+    """Choose each agent's direction and speed among its neighbours (reads start positions; writes ``step``).
+
+    After the heuristic of Moussaid, Helbing and Theraulaz (2011): agent i,
+    planned direction e and speed v0 = |s| / dt, looks along directions
+    rotated from e by each of ``angles`` (rad, > 0 to the right) and for
+    each finds f, the distance it can walk before touching a neighbour (all
+    within ``sight``, assumed to keep their velocities: :func:`_free_along`)
+    or a wall (within ``wall_sight``:
+    :func:`wall_contact`), at most ``sight``. It takes the direction whose
+    point f ahead is nearest its goal along the goal's ``distance`` field
+    (k, nz, nx) float32 (cells of 1 / ``finv`` m from (fx0, fz0)), less
+    0.05 f per radian turned (ties: the first in ``angles``), at speed
+    min(v0, g / headway), g the free distance along it to the neighbours
+    as they stand now (the collision-free speed model's rule: a time gap
+    to the one ahead, whatever its speed, which shapes the fundamental
+    diagram and the flow through openings). Scoring by the field rather than by a point
+    ahead (Moussaid's rule, kept where the agent has no field) lets a
+    crowd queueing for a corner pass it wide when that is nearly as short.
+    ``goal`` (n,) int32; an empty array or a bad goal: no field. An oncoming
+    neighbour is seen ``passing`` sums of radii to its left of where it is,
+    so head-on meetings keep right and counter-flows form lanes. Agents
+    closer than their radii (spawned in one spot) push apart instead, with
+    ``repulsion`` times the overlap over the sum of radii (a pair at one
+    point along a direction fixed by the pair). Steps straight ahead that
+    are free for ``free_time`` s of walking (or ``sight``) are kept as
+    planned (the common case; only the speed rule applies). An agent
+    that can walk less than 5% of ``sight`` in every direction within
+    ``angles`` (a knot of people who all want to pass through each other)
+    steps aside at half pace into the freest of the directions ``sides``
+    (any, right first), so knots untie instead of freezing.
+
+    Neighbours are gathered from the 3 x 3 cells around first, then the
+    rest of the cells within sight (not those wholly behind), up to
+    ``max_neighbours`` (so in a crowd the nearest ones).
+
+    position (n, 3) float32, velocity (n, 2) float32 (m/s, x z), step (n, 3)
+    float32, radius (n,) float32, r_max its largest; order/starts from
+    :func:`register`.
+    """
+    n = position.shape[0]
+    cell = 1.0 / inv
+    cos_a, sin_a = np.cos(angles), np.sin(angles)
+    cos_s, sin_s = np.cos(sides), np.sin(sides)
+    for block in nb.prange((n + BLOCK - 1) // BLOCK):
+        scratch = np.empty((7, max_neighbours))  # once per block of rows, not per agent
+        for r in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
+            sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
+            length = math.sqrt(sx * sx + sz * sz)
+            if length == 0.0:
+                continue
+            x, z, ri = np.float64(position[r, 0]), np.float64(position[r, 2]), np.float64(radius[r])
+            ex, ez = sx / length, sz / length
+            v0 = length / dt
+            count = 0
+            px, pz = 0.0, 0.0
+            ci = clamped_index((z - gz0) * inv, nz)
+            cj = clamped_index((x - gx0) * inv, nx)
+            rings = int(math.ceil((sight + ri + r_max) * inv))
+            behind = 0.71 * cell + ri + r_max  # a cell whose centre is further behind holds nobody I can meet
+            for near in range(2):  # the 3 x 3 cells around first, so a crowd fills the list with its nearest
+                reach = 1 if near == 0 else rings
+                if near == 1 and (count >= max_neighbours or rings <= 1):
+                    break
+                for i in range(max(ci - reach, 0), min(ci + reach + 1, nz)):
+                    for j in range(max(cj - reach, 0), min(cj + reach + 1, nx)):
+                        if near == 1 and abs(i - ci) <= 1 and abs(j - cj) <= 1:
+                            continue
+                        ahead = ((j + 0.5) * cell + gx0 - x) * ex + ((i + 0.5) * cell + gz0 - z) * ez
+                        if near == 1 and ahead < -behind:
+                            continue
+                        key = keymap[i * nx + j]
+                        for k in range(starts[key], starts[key + 1]):
+                            o = order[k]
+                            if o == r:
+                                continue
+                            dx, dz = np.float64(position[o, 0]) - x, np.float64(position[o, 2]) - z
+                            d2 = dx * dx + dz * dz
+                            limit = ri + np.float64(radius[o])
+                            if d2 > (sight + limit) ** 2:
+                                continue
+                            if d2 < limit * limit:  # overlapping (spawned in one spot): push apart
+                                d = math.sqrt(d2)
+                                if d < 1e-9:
+                                    a = _pair_angle(r, o)
+                                    ux, uz = math.sin(a), math.cos(a)
+                                else:
+                                    ux, uz = dx / d, dz / d
+                                push = repulsion * (limit - d) / limit
+                                px -= push * ux
+                                pz -= push * uz
+                            if count < max_neighbours:
+                                wx, wz = np.float64(velocity[o, 0]), np.float64(velocity[o, 1])
+                                if wx * ex + wz * ez < 0.0:  # oncoming: judged further to its left (not when close)
+                                    shift = passing * min(max(math.sqrt(d2) / limit - 1.0, 0.0), 1.0) * limit
+                                    dx += shift * ez
+                                    dz -= shift * ex
+                                scratch[N_X, count], scratch[N_Z, count] = dx, dz
+                                scratch[N_C, count] = dx * dx + dz * dz - limit * limit
+                                scratch[N_DW, count] = dx * wx + dz * wz
+                                scratch[N_W2, count] = wx * wx + wz * wz
+                                scratch[N_WX, count], scratch[N_WZ, count] = wx, wz
+                                count += 1
+            if px != 0.0 or pz != 0.0:
+                ex, ez = ex + px, ez + pz
+                norm = math.sqrt(ex * ex + ez * ez)
+                if norm > 1e-12:
+                    ex, ez = ex / norm, ez / norm
+            g = goal[r] if r < goal.shape[0] else -1
+            here = math.nan  # read once needed: a field lookup misses the cache
+            best_score, best_f, best_x, best_z = math.inf, 0.0, ex, ez
+            for a in range(angles.shape[0]):
+                ca, sa = cos_a[a], sin_a[a]
+                ux, uz = ex * ca - ez * sa, ez * ca + ex * sa  # e rotated towards its right (-ez, ex)
+                f = wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, ux, uz, ri,
+                                 wall_sight)
+                f = min(sight if f >= wall_sight else f, _free_along(scratch, count, ux, uz, v0, sight, True))
+                if a == 0 and f >= min(sight, v0 * free_time) and px == 0.0 and pz == 0.0:
+                    best_f = f
+                    break  # the way ahead is free for ``free_time`` s: keep the plan
+                if a == 0:
+                    here = _distance_at(distance, g, fx0, fz0, finv, x, z)
+                if math.isfinite(here):  # progress along the goal's field, a little less for turning
+                    there = _distance_at(distance, g, fx0, fz0, finv, x + f * ux, z + f * uz)
+                    score = there - here + 0.05 * abs(angles[a]) * f if math.isfinite(there) else math.inf
+                else:  # no field here: Moussaid's distance to the point ``sight`` ahead
+                    score = sight * sight + f * f - 2.0 * sight * f * ca
+                if score < best_score:
+                    best_score, best_f, best_x, best_z = score, f, ux, uz
+            if best_f < 0.05 * sight:  # blocked ahead: step aside into the freest way, right first, at half pace
+                v0 *= 0.5
+                for a in range(sides.shape[0]):
+                    ca, sa = cos_s[a], sin_s[a]
+                    ux, uz = ex * ca - ez * sa, ez * ca + ex * sa
+                    f = wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, ux, uz, ri,
+                                     wall_sight)
+                    f = min(f, _free_along(scratch, count, ux, uz, v0, sight, True))
+                    if f > best_f + 0.01:
+                        best_f, best_x, best_z = f, ux, uz
+            gap = min(best_f, _free_along(scratch, count, best_x, best_z, 1.0, sight, False))  # a time gap to
+            speed = min(v0, gap / headway)  # where the neighbours are now, moving or not
+            step[r, 0], step[r, 2] = np.float32(speed * dt * best_x), np.float32(speed * dt * best_z)
+
+
+@nb.njit(cache=True, inline="always")
+def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx,
+                      keymap, reach):
+    """No neighbour now apart (r_i + r_j or more, to a millionth) comes closer than that to the path
+    (x, z)..(qx, qz); pairs that overlap already (spawned in one spot) are free to part any way."""
+    i0, i1, j0, j1 = _window(x, z, reach, gx0, gz0, inv, nz, nx)
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            key = keymap[i * nx + j]
+            for k in range(starts[key], starts[key + 1]):
+                o = order[k]
+                if o == r:
+                    continue
+                ox, oz = position[o, 0], position[o, 2]
+                if done[o]:  # already resolved this step: at its new place, computed as locomotion will
+                    ox, oz = ox + step[o, 0], oz + step[o, 2]
+                px, pz = np.float64(ox), np.float64(oz)
+                limit = ri + np.float64(radius[o])
+                swept = point_segment_d2(px, pz, x, z, qx, qz)
+                if swept < limit * limit * (1.0 - 1e-9):
+                    if (px - x) ** 2 + (pz - z) ** 2 >= limit * limit * (1.0 - 1e-6):  # apart (to rounding): stay so
+                        return False
+    return True
+
+
+@nb.njit(cache=True, inline="always")
+def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, keymap, reach,
+                 walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, cosines, sines):
+    """Accept, turn, shorten or cancel the step of row ``r``; returns 1 when cancelled (see :func:`resolve`)."""
+    sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
+    done[r] = 1
+    if sx == 0.0 and sz == 0.0:
+        return 0
+    x32, z32 = position[r, 0], position[r, 2]
+    x, z, ri = np.float64(x32), np.float64(z32), np.float64(radius[r])
+    tries = 1 + 2 * cosines.shape[0]
+    for a in range(2 * tries):
+        b = a % tries
+        scale = 1.0 if a < tries else 0.5
+        c, s = 1.0, 0.0
+        if b > 0:  # -angle (to the right) first, then +angle
+            c, s = cosines[(b - 1) // 2], sines[(b - 1) // 2] * (-1.0 if b % 2 == 1 else 1.0)
+        dx32 = np.float32(scale * (c * sx + s * sz))
+        dz32 = np.float32(scale * (-s * sx + c * sz))
+        qx, qz = np.float64(x32 + dx32), np.float64(z32 + dz32)  # the float32 sum locomotion stores
+        if not step_clear(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, x, z, qx - x, qz - z,
+                          ri):
+            continue
+        if not _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
+                                 nx, keymap, reach):
+            continue
+        step[r, 0], step[r, 2] = dx32, dz32
         return 0
     step[r, 0], step[r, 1], step[r, 2] = 0.0, 0.0, 0.0
-    done[r] = 1
     return 1
 
 
 @nb.njit(cache=True, parallel=True)
-def resolve(position, step, heading, radius, grid, held, order, starts, done, gx0, gz0, inv, heights, x0, z0,
-            inv_cell, max_step, sidestep, reverse, look_ahead):
-    """Accept, turn or cancel each planned step so agents do not collide; returns the cancelled count.
+def resolve(position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, keymap, per_tile, colour_starts,
+            reach, walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, sidestep, reverse):
+    """Accept, turn, shorten or cancel each step so no pair overlaps and no disc crosses a wall; returns cancelled.
 
-    Agents are taken one at a time within a tile (in ``order``, from
-    :func:`register`; backwards when ``reverse``), tiles of one colour
-    in parallel, the four colours one after another, so an accepted step is
-    seen by every agent resolved after it. A step is accepted when its
-    target cell (and with ``look_ahead`` the cell one step further) is free
-    or the agent's own, and it brings the agent no closer to any neighbour
-    already nearer than the sum of their radii. Otherwise the step rotated
-    by each of ``sidestep`` (rad; +a then -a, each also checked on the
-    heightmap) is tried; failing all, it is cancelled. ``grid`` and
-    ``held`` must hold :func:`register`'s result and are kept up to date;
-    ``done`` (n,) uint8 is scratch.
+    Agents are taken one at a time within a tile (backwards when
+    ``reverse``), the tiles of one colour in parallel (a tile apart, their
+    agents cannot interact), the four colours one after another, so each
+    agent sees every step accepted before it. A step is accepted when the
+    disc's sweep is clear of the walls (:func:`engine.city.walls.step_clear`)
+    and brings no neighbour that is apart closer to the path than
+    r_i + r_j, tested on the float32 end point locomotion will store;
+    else the step turned by each ``sidestep`` angle (right first), then all
+    of them at half length, are tried; failing all, it is cancelled.
+    ``reach`` must cover r_i + r_max + the longest step + this step (cells
+    further away cannot hold a neighbour it could touch); the rows of tile
+    rank t are those of keys t * per_tile .. (t + 1) * per_tile. done (n,)
+    uint8 is scratch.
     """
     cosines, sines = np.cos(sidestep), np.sin(sidestep)
     done[:] = 0
-    tiles = (starts.shape[0] - 1) // 4
+    tiles = colour_starts[4]
     cancelled = np.zeros(tiles, np.int64)
     for colour in range(4):
-        for t in nb.prange(tiles):
-            lo, hi = starts[colour * tiles + t], starts[colour * tiles + t + 1]
+        for t in nb.prange(colour_starts[colour], colour_starts[colour + 1]):
+            lo, hi = starts[t * per_tile], starts[(t + 1) * per_tile]
             for k in range(hi - lo):
                 r = order[hi - 1 - k] if reverse else order[lo + k]
-                cancelled[t] += _resolve_one(r, position, step, heading, radius, grid, held, done, gx0, gz0, inv,
-                                             heights, x0, z0, inv_cell, max_step, cosines, sines, look_ahead)
+                cancelled[t] += _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx,
+                                             keymap, reach, walls_starts, walls_items, segments, wx0,
+                                             wz0, winv, wnz, wnx, wreach, cosines, sines)
     return cancelled.sum()

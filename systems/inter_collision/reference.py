@@ -1,8 +1,8 @@
-"""Plain reference of the inter-collision grid: a dict grid and brute-force neighbours.
+"""Plain references of the inter-collision kernels: brute-force neighbours, shapely walls, no cell list.
 
-Valid when the grid cell is at least the largest sum of two radii (then
-every pair that can collide lies in neighbouring cells, as the kernel
-assumes).
+Valid where the kernels' bounds do not bite: fewer than ``max_neighbours``
+agents within sight of anyone (the kernel keeps the nearest cells' first),
+and every agent closer than the wall grid's reach to the walls it meets.
 """
 
 from __future__ import annotations
@@ -10,85 +10,146 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import shapely
 
 
-def processing_order(position, gx0, gz0, tile, ntz, ntx, reverse):
-    """Rows in the kernel's order: by tile colour, then tile, then row (backwards within a tile if reverse)."""
-    ti = np.clip(((position[:, 2] - gz0) * (1.0 / tile)).astype(np.int64), 0, ntz - 1)
-    tj = np.clip(((position[:, 0] - gx0) * (1.0 / tile)).astype(np.int64), 0, ntx - 1)
-    key = ((ti % 2) * 2 + tj % 2) * (ntz * ntx) + ti * ntx + tj
-    rows = np.arange(len(position))
-    return np.lexsort((-rows if reverse else rows, key))
+def contact_distance(d, u, w, limit, v0, horizon):
+    """How far one walks along u at v0 before a neighbour at d moving at w is within ``limit``."""
+    r = np.asarray(w, np.float64) - v0 * np.asarray(u, np.float64)
+    c = float(np.dot(d, d)) - limit * limit
+    b = float(np.dot(d, r))
+    if c <= 0.0:
+        return 0.0 if b < 0.0 else horizon
+    a = float(np.dot(r, r))
+    if b >= 0.0 or a <= 0.0 or b * b - a * c < 0.0:
+        return horizon
+    return min(v0 * (-b - math.sqrt(b * b - a * c)) / a, horizon)
 
 
-def resolve(position, step, heading, radius, grid_shape, gx0, gz0, gcell, hm, max_step, sidestep, order,
-            look_ahead):
-    """Agents resolved one by one in ``order``; returns (step (n, 3) float32, heading (n,) float32, cancelled)."""
-    step, heading = step.copy(), heading.copy()
-    nz, nx = grid_shape
-    inv = 1.0 / gcell
+def wall_contact(walls, p, u, radius, horizon):
+    """How far a disc at p moves along u before touching a wall (shapely: bisection on the distance)."""
+    def clear(t):
+        return shapely.distance(shapely.Point(*(p + t * u)), walls) >= radius
 
-    def cell(x, z):
-        fi, fj = (z - gz0) * inv, (x - gx0) * inv
-        if fi < 0 or fj < 0 or int(fi) >= nz or int(fj) >= nx:
-            return None
-        return int(fi), int(fj)
+    if shapely.distance(shapely.Point(*p), walls) < radius:
+        return 0.0 if not clear(1e-6) or shapely.distance(shapely.Point(*(p + 1e-6 * u)), walls) < \
+            shapely.distance(shapely.Point(*p), walls) else horizon
+    if clear(horizon) and shapely.distance(shapely.LineString([p, p + horizon * u]), walls) >= radius:
+        return horizon
+    lo, hi = 0.0, horizon  # the first touch: the path up to lo is clear, up to hi is not
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if shapely.distance(shapely.LineString([p, p + mid * u]), walls) >= radius:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
-    def height(x, z):
-        fi, fj = (z - hm.z0) * (1.0 / hm.cell), (x - hm.x0) * (1.0 / hm.cell)
-        if fi < 0 or fj < 0 or int(fi) >= hm.shape[0] or int(fj) >= hm.shape[1]:
-            return math.inf
-        return float(hm.heights[int(fi), int(fj)])
 
-    holder: dict[tuple[int, int], int] = {}
-    for r in range(len(position)):
-        c = cell(float(position[r, 0]), float(position[r, 2]))
-        if c is not None and c not in holder:
-            holder[c] = r
-    registered = set(holder.values())
-    where = {r: np.array([position[r, 0], position[r, 2]], np.float64) for r in registered}
+def steer(position, velocity, step, radius, goal, field, segments, dt, settings, angles, sides, wall_sight,
+          free_time):
+    """The steering of :func:`systems.inter_collision.kernels.steer`, agent by agent; returns the new step."""
+    walls = shapely.multilinestrings([[(a, b), (c, d)] for a, b, c, d in segments])
+    pos = position[:, [0, 2]].astype(np.float64)
+    vel = velocity.astype(np.float64)
+    out = step.copy()
+    sight, passing = settings.sight, settings.passing
+    for r in range(len(pos)):
+        s = step[r, [0, 2]].astype(np.float64)
+        length = float(np.hypot(*s))
+        if length == 0.0:
+            continue
+        e, v0, ri = s / length, length / dt, float(radius[r])
+        push = np.zeros(2)
+        near = []
+        for o in range(len(pos)):
+            if o == r:
+                continue
+            d = pos[o] - pos[r]
+            limit = ri + float(radius[o])
+            dist = float(np.hypot(*d))
+            if dist > sight + limit:
+                continue
+            if dist < limit:
+                push -= settings.repulsion * (limit - dist) / limit * d / dist
+                continue  # overlapping ones only push
+            if np.dot(vel[o], e) < 0.0:
+                shift = passing * min(max(dist / limit - 1.0, 0.0), 1.0) * limit
+                d = d + shift * np.array([e[1], -e[0]])
+            near.append((d, vel[o], limit))
+        if push.any():
+            e = e + push
+            e = e / np.hypot(*e)
+        here = field(goal[r], *pos[r])
+        best = (math.inf, 0.0, e)
+        for k, angle in enumerate(angles):
+            u = e * math.cos(angle) + np.array([-e[1], e[0]]) * math.sin(angle)
+            f = wall_contact(walls, pos[r], u, ri, wall_sight)
+            f = sight if f >= wall_sight else f
+            for d, w, limit in near:
+                f = min(f, contact_distance(d, u, w, limit, v0, sight))
+            if k == 0 and f >= min(sight, v0 * free_time) and not push.any():
+                best = (0.0, f, u)
+                break
+            there = field(goal[r], *(pos[r] + f * u))
+            score = there - here + 0.05 * abs(angle) * f if math.isfinite(there) else math.inf
+            if score < best[0]:
+                best = (score, f, u)
+        _, f, u = best
+        if f < 0.05 * sight:
+            v0 *= 0.5
+            for angle in sides:
+                w_ = e * math.cos(angle) + np.array([-e[1], e[0]]) * math.sin(angle)
+                g = wall_contact(walls, pos[r], w_, ri, wall_sight)
+                for d, w, limit in near:
+                    g = min(g, contact_distance(d, w_, w, limit, v0, sight))
+                if g > f + 0.01:
+                    f, u = g, w_
+        gap = f
+        for d, _, limit in near:
+            gap = min(gap, contact_distance(d, u, np.zeros(2), limit, 1.0, sight))
+        speed = min(v0, gap / settings.headway)
+        out[r, 0], out[r, 2] = np.float32(speed * dt * u[0]), np.float32(speed * dt * u[1])
+    return out
+
+
+def resolve(position, step, radius, segments, sidestep, order):
+    """Agents resolved one by one in ``order`` against all others and shapely walls; returns (step, cancelled)."""
+    walls = shapely.multilinestrings([[(a, b), (c, d)] for a, b, c, d in segments])
+    step = step.copy()
+    where = position[:, [0, 2]].copy()  # float32: where each agent stands (moved ones: where they stepped)
     cancelled = 0
     for r in order:
-        sx, sz = float(step[r, 0]), float(step[r, 2])
-        if sx == 0.0 and sz == 0.0:
+        s = step[r, [0, 2]].astype(np.float64)
+        if not s.any():
             continue
-        x, z = float(position[r, 0]), float(position[r, 2])
-        h0 = height(x, z)
-        angles = [0.0] + [s * a for a in sidestep for s in (1.0, -1.0)]
-        for n, angle in enumerate(angles):
-            c, s = math.cos(angle), math.sin(angle)
-            dx, dz = c * sx + s * sz, -s * sx + c * sz
-            tx, tz = x + dx, z + dz
-            if n > 0 and not abs(height(tx, tz) - h0) <= max_step:
+        p = position[r, [0, 2]].astype(np.float64)
+        tries = [(1.0, 0.0)] + [(1.0, sign * a) for a in sidestep for sign in (-1.0, 1.0)]
+        tries += [(0.5, a) for _, a in tries]
+        for scale, angle in tries:
+            c, sn = math.cos(angle), math.sin(angle)
+            d32 = np.array([scale * (c * s[0] + sn * s[1]), scale * (-sn * s[0] + c * s[1])]).astype(np.float32)
+            q = (position[r, [0, 2]] + d32).astype(np.float64)
+            path = shapely.LineString([p, q]) if (q != p).any() else shapely.Point(*p)
+            start = shapely.distance(shapely.Point(*p), walls)
+            if shapely.distance(path, walls) ** 2 < min(float(radius[r]) ** 2, start ** 2) * (1 - 1e-9):
                 continue
-            target = cell(tx, tz)
-            if target is None or holder.get(target, r) != r:
-                continue
-            if look_ahead:
-                ahead = cell(tx + dx, tz + dz)
-                if ahead is not None and holder.get(ahead, r) != r:
-                    continue
             blocked = False
-            for o, p in where.items():
+            for o in range(len(position)):
                 if o == r:
                     continue
                 limit = float(radius[r]) + float(radius[o])
-                new_d = math.hypot(tx - p[0], tz - p[1])
-                if new_d ** 2 < limit ** 2 and new_d ** 2 < (x - p[0]) ** 2 + (z - p[1]) ** 2:
+                other = shapely.Point(*where[o].astype(np.float64))
+                apart = float(np.sum((where[o].astype(np.float64) - p) ** 2)) >= limit * limit * (1 - 1e-6)
+                if apart and shapely.distance(path, other) ** 2 < limit * limit * (1 - 1e-9):
                     blocked = True
+                    break
             if blocked:
                 continue
-            step[r, 0], step[r, 2] = np.float32(dx), np.float32(dz)
-            if n > 0:
-                h = math.atan2(dx, dz)
-                heading[r] = np.float32(h + 2 * math.pi if h < 0 else h)
-            old = cell(x, z)
-            if old is not None and holder.get(old) == r:
-                del holder[old]
-            holder[target] = r
-            where[r] = np.array([x + float(np.float32(dx)), z + float(np.float32(dz))])
+            step[r, 0], step[r, 2] = d32
+            where[r] = position[r, [0, 2]] + d32
             break
         else:
             step[r] = 0.0
             cancelled += 1
-    return step, heading, cancelled
+    return step, cancelled

@@ -1,18 +1,26 @@
-"""Inter-collision grid: agents do not walk into each other.
+"""Inter-collision grid: agents make way for each other and never overlap.
 
-The thesis' inter-collision map: a grid of cells (about one body wide)
-holding the id of the agent in each cell. An agent does not enter a cell
-held by another (nor, with look-ahead, one held a step further), and an
-agent does not come closer to a neighbour that is already nearer than the
-sum of their radii. Refused steps try small side-steps (rotated, checked
-on the heightmap) before being cancelled. Agents are resolved one by one
-inside 8 m tiles, the tiles of one of four colours in parallel (a tile
-apart, their agents cannot interact), and the order inside a tile
-alternates every step so no agent always goes first.
+The thesis' inter-collision map, a grid of cells about a body wide, here
+holding any number of agents per cell (a cell list rebuilt each step by
+one counting sort), searched as far as the largest radius and the
+longest step need (so any radius works). Two passes:
 
-Agents sharing a cell at the start (all spawned in one spot) are not all
-registered: the lowest row holds the cell and the others become visible
-as soon as they step into a free cell.
+1. **steer** (all agents in parallel, from the start positions): each
+   planned step is turned away from neighbours it would touch (a short
+   repulsion), sideways for neighbours it would meet within
+   ``anticipation`` seconds at their current velocities (oncoming ones
+   passed on the right, so counter-flows form lanes), and slowed to the
+   free gap ahead over ``headway`` seconds (the collision-free speed
+   model: followers yield instead of pushing);
+2. **resolve** (one agent at a time inside 8 m tiles, the tiles of one of
+   four colours in parallel): a step is kept only if the body's swept
+   disc stays clear of the walls and of every neighbour (as it stands now,
+   or where it has just stepped), measured on the float32 positions
+   locomotion will store; else turned steps (right first) and half steps
+   are tried; else it is cancelled. No pair that is apart ever overlaps;
+   pairs that overlap already (spawned in one spot) only push each other
+   apart, free of the test, so a heap of agents spreads at walking pace.
+   The order inside a tile alternates every step.
 """
 
 from __future__ import annotations
@@ -20,47 +28,105 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 from engine.city.heightmap import Heightmap
+from engine.city.walls import Walls
 from engine.errors import InvalidValueError
-from engine.system import Phase, System
+from engine.system import Phase, System, optional
+from systems.goals import FlowField
 from systems.heightmap_avoidance import HeightmapAvoidance
-from systems.inter_collision.kernels import register, resolve
+from systems.inter_collision.kernels import cell_keys, register, resolve, steer
 from systems.navigation_settings import NavigationSettings
+
+
+@nb.njit(cache=True)
+def longest(values, columns):
+    """Largest Euclidean norm over ``columns`` of the rows of ``values`` (n, k) (0 when empty)."""
+    best = 0.0
+    for r in range(values.shape[0]):
+        s = 0.0
+        for c in columns:
+            s += np.float64(values[r, c]) ** 2
+        best = max(best, s)
+    return math.sqrt(best)
 
 
 @dataclass
 class CollisionGrid:
-    """Occupancy grid (nz, nx) int32 of rows, -1 for empty, cells of ``cell`` metres from (x0, z0)."""
+    """Cell list over (nz, nx) cells of ``cell`` metres from (x0, z0), ordered tile by tile.
+
+    tile : m, side of the tiles resolved in parallel (grown when a step's
+        reach needs more, so tiles of one colour never interact).
+    sidestep : rad, turns tried for a refused step (right, then left).
+    angles : rad, directions the steering compares, from the planned one
+        (first, 0) towards the right (> 0) and left (< 0); ``sides``: the
+        ways a blocked agent may step aside.
+    max_neighbours : neighbours the steering weighs per agent, the nearest
+        cells' first (a cap on its scratch and its cost).
+    free_time : s of walking straight ahead that, free, keep a planned
+        direction without comparing others.
+    """
 
     x0: float
     z0: float
     cell: float
     nz: int
     nx: int
-    sidestep: np.ndarray = field(default_factory=lambda: np.radians([35.0, 70.0]))
-    look_ahead: bool = False
-    tile: float = 8.0  # m; tiles of one colour are resolved in parallel, a tile apart
-    cells: np.ndarray = field(init=False, repr=False)
-    held: np.ndarray = field(init=False, repr=False)  # (capacity,) flat cells written, for clearing
-    order: np.ndarray = field(init=False, repr=False)
-    done: np.ndarray = field(init=False, repr=False)
+    sidestep: np.ndarray = field(default_factory=lambda: np.radians([30.0, 60.0, 90.0]))
+    angles: np.ndarray = field(default_factory=lambda: np.radians([0, 20, -20, 40, -40, 60, -60, 90, -90]))
+    sides: np.ndarray = field(default_factory=lambda: np.radians([90, -90, 135, -135, 180, 45, -45]))
+    tile: float = 8.0
+    max_neighbours: int = 16
+    free_time: float = 1.5
     cancelled: int = 0
+    starts: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.cell) and self.cell > 0) or self.nz < 1 or self.nx < 1:
             raise InvalidValueError(f"collision grid needs cell > 0 and a positive size, got {self.cell}, "
                                     f"{self.nz} x {self.nx}")
-        self.cells = np.full((self.nz, self.nx), -1, np.int32)
-        self.held = np.full(0, -1, np.int64)
-        self.order = np.empty(0, np.int64)  # scratch of the sweep, grown with the store
-        self.done = np.empty(0, np.uint8)
         if not self.tile >= 4.0:
             raise InvalidValueError(f"collision tiles must be at least 4 m (agents interact over ~2 m), got {self.tile}")
-        self.tiles = (max(1, math.ceil(self.nz * self.cell / self.tile)), max(1, math.ceil(self.nx * self.cell / self.tile)))
-        self.starts = np.zeros(4 * self.tiles[0] * self.tiles[1] + 1, np.int64)
         self.sidestep = np.asarray(self.sidestep, np.float64).reshape(-1)
+        self.angles = np.asarray(self.angles, np.float64).reshape(-1)
+        self.sides = np.asarray(self.sides, np.float64).reshape(-1)
+        if self.angles.size == 0 or self.angles[0] != 0.0 or not (np.abs(self.angles) <= np.pi).all():
+            raise InvalidValueError(f"steering angles must start with 0 and lie in -pi..pi, got {self.angles}")
+        self.keys = np.empty(0, np.int64)
+        self.order = np.empty(0, np.int64)
+        self.done = np.empty(0, np.uint8)
+        self._layout(self.tile)
+
+    def _layout(self, tile: float) -> None:
+        """Tiles of ``cpt`` cells a side, ranked by colour then row-major index."""
+        self.cpt = max(1, math.ceil(tile / self.cell))
+        self.tile = self.cpt * self.cell
+        self.ntz, self.ntx = math.ceil(self.nz / self.cpt), math.ceil(self.nx / self.cpt)
+        ti, tj = np.divmod(np.arange(self.ntz * self.ntx), self.ntx)
+        colour = (ti % 2) * 2 + tj % 2
+        by_colour = np.argsort(colour, kind="stable")
+        self.tile_rank = np.empty(len(by_colour), np.int64)
+        self.tile_rank[by_colour] = np.arange(len(by_colour))
+        self.colour_starts = np.searchsorted(colour[by_colour], np.arange(5)).astype(np.int64)
+        self.starts = np.zeros(self.ntz * self.ntx * self.cpt * self.cpt + 1, np.int64)
+        self.keymap = np.empty(self.nz * self.nx, np.int64)
+        cell_keys(self.nz, self.nx, self.cpt, self.ntx, self.tile_rank, self.keymap)
+
+    def fit(self, capacity: int, reach: float) -> None:
+        """Scratch for ``capacity`` rows; tiles wider than ``reach`` (the farthest one agent looks)."""
+        if self.order.size < capacity:
+            self.keys = np.empty(capacity, np.int64)
+            self.order = np.empty(capacity, np.int64)
+            self.done = np.empty(capacity, np.uint8)
+        if not reach < self.tile:
+            self._layout(math.ceil(reach) + 1.0)
+
+    @property
+    def layout(self) -> tuple:
+        """The cell-list arguments the kernels take: x0, z0, 1 / cell, nz, nx, the cells' keys."""
+        return self.x0, self.z0, 1.0 / self.cell, self.nz, self.nx, self.keymap
 
     @classmethod
     def covering(cls, hm: Heightmap, cell: float, **options) -> CollisionGrid:
@@ -71,30 +137,44 @@ class CollisionGrid:
 
 
 class InterCollision(System):
-    """Refuse or deflect planned steps that would run agents into each other."""
+    """Steer planned steps around neighbours, then keep only steps that overlap nobody and no wall."""
 
     phase = Phase.SIMULATE
     after = (HeightmapAvoidance,)
-    reads = ("position", "step", "heading", "radius")
-    writes = ("step", "heading")
-    needs = (Heightmap, NavigationSettings)
+    reads = ("position", "step", "radius", "velocity", optional("goal"))
+    writes = ("step",)
+    needs = (Walls, NavigationSettings)
     needs_mut = (CollisionGrid,)
+
+    _no_field = (np.zeros(0, np.int32), np.zeros((0, 1, 1), np.float32), 0.0, 0.0, 1.0)
 
     def run_if(self) -> bool:
         return self.world.agents.count > 0
 
+    def _field(self) -> tuple:
+        """Goals and walking distances the steering scores directions by (none without goals)."""
+        if not (self.world.has(FlowField) and "goal" in self.world.agents):
+            return self._no_field
+        field = self.world.resource(FlowField)
+        return self.world.agents["goal"], field.distance, field.x0, field.z0, 1.0 / field.cell
+
     def run(self, dt: float) -> None:
         agents, grid = self.world.agents, self.world.resource(CollisionGrid)
-        hm, s = self.world.resource(Heightmap), self.world.resource(NavigationSettings)
-        inv = 1.0 / grid.cell
-        if grid.held.size < agents.count:  # grow with the store; old entries still get cleared
-            grid.held = np.concatenate([grid.held, np.full(agents.capacity - grid.held.size, -1, np.int64)])
-            grid.order = np.empty(agents.capacity, np.int64)
-            grid.done = np.empty(agents.capacity, np.uint8)
-        position = agents["position"]
-        order, done = grid.order[: agents.count], grid.done[: agents.count]
-        register(position, grid.cells, grid.held, grid.x0, grid.z0, inv, 1.0 / grid.tile, *grid.tiles, order,
-                 grid.starts)
-        grid.cancelled = resolve(position, agents["step"], agents["heading"], agents["radius"], grid.cells,
-                                 grid.held, order, grid.starts, done, grid.x0, grid.z0, inv, hm.heights, hm.x0, hm.z0, 1.0 / hm.cell, s.max_step,
-                                 grid.sidestep, self.world.frame % 2 == 1, grid.look_ahead)
+        walls, s = self.world.resource(Walls), self.world.resource(NavigationSettings)
+        dt = s.clamp_dt(dt)
+        position, step, radius = agents["position"], agents["step"], agents["radius"]
+        n = agents.count
+        r_max = float(radius.max())
+        grid.fit(agents.capacity, 0.0)
+        keys, order, done = grid.keys[:n], grid.order[:n], grid.done[:n]
+        register(position, *grid.layout, keys, grid.starts, order)
+        if dt > 0.0:
+            steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, dt, s.sight,
+                  s.headway, s.repulsion, s.passing, grid.angles, grid.sides, *walls.grid[:8],
+                  max(walls.reach - r_max, 0.0), *self._field(), grid.max_neighbours, grid.free_time)
+        reach = 2.0 * r_max + 2.0 * longest(step, np.array([0, 2])) + 1e-3
+        if not reach < grid.tile:
+            grid.fit(agents.capacity, reach)
+            register(position, *grid.layout, keys, grid.starts, order)
+        grid.cancelled = resolve(position, step, radius, done, order, grid.starts, *grid.layout, grid.cpt ** 2,
+                                 grid.colour_starts, reach, *walls.grid, grid.sidestep, self.world.frame % 2 == 1)

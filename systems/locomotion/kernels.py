@@ -11,31 +11,37 @@ from engine.city.heightmap import height_at
 
 
 @nb.njit(cache=True, parallel=True)
-def walk(position, step, moved, anim_phase, heights, x0, z0, inv_cell, inv_cycles, template, max_step):
-    """position += step, y from the map, moved = |step|, phase += moved / cycle (mod 1).
+def walk(position, step, moved, velocity, anim_phase, heights, x0, z0, inv_cell, inv_cycles, template, max_step,
+         dt, smoothing):
+    """position += step (in float32), y from the map, moved = |step|, velocity eased towards step / dt,
+    phase += moved / cycle.
 
-    position, step (n, 3) float32; moved, anim_phase (n,) float32.
-    ``inv_cycles`` (T,) float64 is 1 / (metres per animation cycle) of each
-    template, 0 for no walk cycle; ``template`` (n,) int32 picks an agent's
-    (empty, or a row outside 0..T-1: the first).
-    A step whose float32 end lands more than ``max_step`` above or below
-    the start (rounding can move a point planned in float64 across a cell
-    edge) is cancelled, so no agent ever ends inside a building.
+    position, step (n, 3) float32; moved, anim_phase (n,) float32; velocity
+    (n, 2) float32, moved towards step / dt by min(1, dt / ``smoothing``)
+    of the difference (an average over about ``smoothing`` s, so an agent
+    jostling on the spot reads as standing; unchanged for dt = 0). ``inv_cycles`` (T,)
+    float64 is 1 / (metres per animation cycle) of each template, 0 for no
+    walk cycle; ``template`` (n,) int32 picks an agent's (empty, or a row
+    outside 0..T-1: the first). The walls were tested before (the steps
+    are clear of them); the height is the heightmap's where it is within
+    ``max_step`` of the agent's (a step or platform climbed), else kept
+    (a heightmap cell whose centre lies in a building while the agent
+    stands outside it, beside the wall).
     """
     for r in nb.prange(position.shape[0]):
         dx, dz = step[r, 0], step[r, 2]
         x, z = position[r, 0] + dx, position[r, 2] + dz
-        h0 = height_at(heights, x0, z0, inv_cell, np.float64(position[r, 0]), np.float64(position[r, 2]))
         h = height_at(heights, x0, z0, inv_cell, np.float64(x), np.float64(z))
-        if not abs(h - h0) <= max_step:
-            dx, dz = np.float32(0.0), np.float32(0.0)
-            step[r, 0], step[r, 2] = dx, dz
-            x, z, h = position[r, 0], position[r, 2], h0
         position[r, 0], position[r, 2] = x, z
-        if math.isfinite(h):
+        if abs(h - np.float64(position[r, 1])) <= max_step:  # inf and NaN keep the height
             position[r, 1] = h
         d = np.float32(math.sqrt(np.float64(dx) * dx + np.float64(dz) * dz))
         moved[r] = d
+        if dt > 0.0:
+            w = min(1.0, dt / smoothing)
+            vx, vz = np.float64(velocity[r, 0]), np.float64(velocity[r, 1])
+            velocity[r, 0] = np.float32(vx + w * (dx / dt - vx))
+            velocity[r, 1] = np.float32(vz + w * (dz / dt - vz))
         t = template[r] if r < template.shape[0] else 0
         if t < 0 or t >= inv_cycles.shape[0]:
             t = 0

@@ -1,8 +1,9 @@
 """Locomotion: integrate the accepted steps and animate by distance walked.
 
 Each agent moves by its ``step`` (per-agent speeds were applied when the
-step was planned), takes its height from the heightmap (so it climbs
-steps and platforms), records the distance walked, and advances its walk
+step was planned, and the walls and neighbours tested), takes its height
+from the heightmap where that is a climbable step away (so it climbs
+steps and platforms), records the distance walked and its velocity, and advances its walk
 cycle by that distance over its template's cycle length (Gait: one for the
 crowd, or one per template), so feet do not slide whatever the speed.
 """
@@ -47,7 +48,7 @@ class Locomotion(System):
     phase = Phase.SIMULATE
     after = (InterCollision,)
     reads = ("position", "step", "anim_phase", optional("template"))
-    writes = ("position", "step", "moved", "anim_phase")
+    writes = ("position", "moved", "velocity", "anim_phase")
     needs = (Heightmap, Gait, NavigationSettings)
 
     _none = np.zeros(0, np.int32)
@@ -58,5 +59,8 @@ class Locomotion(System):
     def run(self, dt: float) -> None:
         agents, hm, gait = self.world.agents, self.world.resource(Heightmap), self.world.resource(Gait)
         template = agents["template"] if gait.per_template and "template" in agents else self._none
-        walk(agents["position"], agents["step"], agents["moved"], agents["anim_phase"], hm.heights, hm.x0, hm.z0,
-             1.0 / hm.cell, gait.inverse_cycles(), template, self.world.resource(NavigationSettings).max_step)
+        settings = self.world.resource(NavigationSettings)
+        dt = settings.clamp_dt(dt)
+        walk(agents["position"], agents["step"], agents["moved"], agents["velocity"], agents["anim_phase"],
+             hm.heights, hm.x0, hm.z0, 1.0 / hm.cell, gait.inverse_cycles(), template, settings.max_step, dt,
+             settings.smoothing)
