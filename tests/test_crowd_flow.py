@@ -91,8 +91,8 @@ def test_agents_larger_than_a_grid_cell_never_overlap():
 
 
 def test_a_thousand_agents_spawned_in_one_spot_spread_out():
-    """Stated: overlapping pairs never rise and fall below 10% of the start within 15 s (measured: 8% at 15 s,
-    2% at 60 s; the last pairs part slowly, held in by the crowd around them, which must never overlap)."""
+    """Stated: overlapping pairs never rise and fall below 10% of the start within 15 s (not to 0: the last
+    pairs part slowly, held in by the crowd around them, which must never overlap)."""
     world, plugin = walled_world([box(60, 60, 61, 61)], [-40, -40, 70, 70], (50.0, -30.0), capacity=1000)
     plugin.place(world, np.zeros((1000, 3)), radius=0.3)
     metrics = CrowdMetrics(world)
@@ -172,7 +172,7 @@ def long_run(city, n, steps, seed=0):
 
 # the default city at the default density (240 m a side per 10,000 agents), CI-sized
 LONG_RUN_AGENTS = 3000
-STUCK_BOUND = 0.30  # the acceptance asks 0.02, not met: measured 0.19 at 100 s here (README, navigation)
+STUCK_BOUND = 0.30  # the acceptance asks 0.02, not met (benchmarks.navigation measures it: README, Measured)
 
 
 def test_long_run_in_the_default_city_keeps_moving_and_stays_valid():

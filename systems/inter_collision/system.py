@@ -41,6 +41,9 @@ from systems.inter_collision.kernels import cell_keys, register, resolve, steer
 from systems.navigation_settings import NavigationSettings
 
 
+XZ = np.array([0, 2])  # the step's horizontal columns
+
+
 @nb.njit(cache=True)
 def longest(values, columns):
     """Largest Euclidean norm over ``columns`` of the rows of ``values`` (n, k) (0 when empty)."""
@@ -172,7 +175,7 @@ class InterCollision(System):
             steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, dt, s.sight,
                   s.headway, s.repulsion, s.passing, grid.angles, grid.sides, *walls.grid[:8],
                   max(walls.reach - r_max, 0.0), *self._field(), grid.max_neighbours, grid.free_time)
-        reach = 2.0 * r_max + 2.0 * longest(step, np.array([0, 2])) + 1e-3
+        reach = 2.0 * r_max + 2.0 * longest(step, XZ) + 1e-3
         if not reach < grid.tile:
             grid.fit(agents.capacity, reach)
             register(position, *grid.layout, keys, grid.starts, order)
