@@ -2,13 +2,14 @@
 
 For each agent count the default city is scaled so the density stays the
 same (240 m a side per 10,000 agents), agents of radius 0.3 m, speeds
-N(1.3, 0.15) m/s, 8 goals, dt 1/30 s. Our SIMULATE phase (goals -> wall
-avoidance -> inter-collision grid -> locomotion) runs to each checkpoint
+N(1.3, 0.15) m/s, 8 goals, dt 1/30 s. Our SIMULATE phase (congestion ->
+goals -> wall avoidance -> inter-collision grid -> locomotion) runs to each checkpoint
 (default 1, 20, 60, 100 s of simulated time); ORCA (``pyrvo``, optional:
 ``pip install -e .[bench]``; neighbour distance 2 m, 10 neighbours, time
 horizons 2 s / 1 s) starts from the same positions with the same goals,
 the same per-agent arrival distances and the same flow fields for its
-preferred velocity, the footprints taller than a step and the map's edges
+preferred velocity (rerouted round its own crowd on our schedule,
+:mod:`systems.congestion`), the footprints taller than a step and the map's edges
 as obstacles. Metrics (:mod:`systems.navigation_metrics`, independent of
 either simulator's own geometry): centres inside the exact footprint
 polygons, discs more than 2 cm past a wall, overlapping pairs, minimum
@@ -16,7 +17,7 @@ separation over the sum of radii, stuck (moved less than 10% of the
 preferred distance over the last 2 s) and progress (walking distance
 gained over the last 2 s over the distance walkable). After the last
 checkpoint, our SIMULATE time per step is the mean over a further run of
-steps (steady state, whole spatial-sort periods), with the thread count
+steps (steady state, whole spatial-sort and rerouting periods), with the thread count
 stated; ORCA's is its ``do_step`` alone over the whole run, on one thread.
 
     python -m benchmarks.navigation [--counts 10000 100000] [--seconds 1 20 60 100] [--orca-max 100000]
@@ -42,6 +43,7 @@ from engine import World  # noqa: E402
 from engine.city.heightmap import Heightmap  # noqa: E402
 from engine.city.model import City  # noqa: E402
 from engine.city.procedural import make_city  # noqa: E402
+from systems.congestion import RerouteSchedule, congestion_factor  # noqa: E402
 from systems.goals import FlowField  # noqa: E402
 from systems.goals.reference import arrival_distances  # noqa: E402
 from systems.navigation import NavigationPlugin  # noqa: E402
@@ -62,6 +64,13 @@ def build(n: int, seed: int = 0) -> World:
     plugin.spawn(world, n)
     world.finalize()
     return world
+
+
+def timed_steps(world: World, n: int) -> int:
+    """Steps the speed is averaged over: whole periods of the spatial sort (16 steps) and of the rerouting (every
+    goal's field once), and at least about 2M agent-steps."""
+    period = math.lcm(16, max(1, round(world.resource(NavigationSettings).reroute / DT)))
+    return period * max(1, math.ceil(2e6 / n / period))
 
 
 def checkpoints(seconds: list[float]) -> list[tuple[int, int]]:
@@ -108,18 +117,26 @@ def orca_walls(world: World) -> list[np.ndarray]:
 
 
 def run_orca(world: World, start: CrowdState, seconds: list[float], seed: int) -> tuple[list[dict], float]:
-    """ORCA from ``start`` along our flow fields with our goal rule; metrics at each checkpoint, and ms per step."""
+    """ORCA from ``start`` along our flow fields with our goal rule and our rerouting round crowds (from ORCA's
+    own crowd, on the same schedule); metrics at each checkpoint, and ms per step (``do_step`` alone)."""
     field, settings = world.resource(FlowField), world.resource(NavigationSettings)
     orca = Orca(DT, start.xz, start.radius, start.speed * 1.0, orca_walls(world))
     metrics = CrowdMetrics(world)
     rng = np.random.default_rng(seed)
     goal, pos, speed = start.goal.copy(), start.xz.copy(), start.speed
     nz, nx = field.heading.shape[1:]
+    field.recompute(np.arange(field.count))  # the static fields we started from, then rerouted as ours are
+    schedule = RerouteSchedule(field.count, settings.reroute, numba.get_num_threads())
+    position3 = np.zeros((len(pos), 3), np.float32)
     rows, k = [], 0
     for mark, end in checkpoints(seconds):
         while k < end:
             if k == mark:
                 metrics.mark(CrowdState(start.ids, pos, goal.copy(), start.radius, speed, k * DT))
+            due = schedule.due(DT) if settings.congestion > 0 else ()
+            if len(due):
+                position3[:, 0], position3[:, 2] = pos[:, 0], pos[:, 1]
+                field.recompute(due, congestion_factor(position3, field, settings.congestion))
             distance = arrival_distances(start.ids, goal, settings.arrival, settings.arrival_spread)
             gx, gz = field.goals_xz[goal, 0], field.goals_xz[goal, 1]
             arrived = (pos[:, 0] - gx) ** 2 + (pos[:, 1] - gz) ** 2 < distance ** 2
@@ -211,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         world = build(n)
         setup = time.perf_counter() - started
         start = CrowdState.of(world)  # before our rows are re-sorted
-        ours, timing = run_ours(world, args.seconds, timed=16 * max(1, int(2e6 // n // 16)))
+        ours, timing = run_ours(world, args.seconds, timed=timed_steps(world, n))
         for m in ours:
             report.add(**metrics_row("ours", n, timing["simulate_ms"], m), threads=threads, setup_s=setup)
             print(row("ours", n, timing["simulate_ms"], m))

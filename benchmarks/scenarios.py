@@ -54,6 +54,7 @@ from benchmarks.baselines import JuPedSim, Orca, available  # noqa: E402
 from benchmarks.protocol import Report, arguments  # noqa: E402
 from engine import World  # noqa: E402
 from engine.city.model import City  # noqa: E402
+from systems.congestion import weidmann_speed  # noqa: E402
 from systems.goals import FlowField  # noqa: E402
 from systems.navigation import NavigationPlugin  # noqa: E402
 from systems.navigation_settings import NavigationSettings  # noqa: E402
@@ -63,13 +64,12 @@ SPEED = (1.34, 0.1)
 DT = 1 / 30
 DT_JUPEDSIM = 0.01
 RECORD_HZ = 10
-WEIDMANN = (1.34, 1.913, 5.4)  # v0 m/s, gamma /m^2, rho_max /m^2
 METHODS = ("ours", "orca", "jupedsim")
 
 
 def weidmann(rho: np.ndarray) -> np.ndarray:
-    v0, gamma, rho_max = WEIDMANN
-    return v0 * (1.0 - np.exp(-gamma * (1.0 / np.asarray(rho, np.float64) - 1.0 / rho_max)))
+    """Weidmann's walking speed at density rho with v0 = 1.34 m/s (the reference the ring is compared with)."""
+    return weidmann_speed(rho, 1.34)
 
 
 # -- scenario geometry ------------------------------------------------------------------------

@@ -7,7 +7,8 @@ top-down on the GPU, the thesis' way), the walkable mask, the walls
 ``goals`` destinations (their paths kept off walls where there is room:
 steps within ``wall_keep`` m of a wall cost up to ``1 + wall_cost`` times
 more) and the inter-collision grid, and adds the systems in their order:
-SpatialSort (rows in city order, every 16 steps) -> Goals ->
+SpatialSort (rows in city order, every 16 steps) -> Congestion (routes
+round crowds) -> Goals ->
 HeightmapAvoidance -> InterCollision -> Locomotion. ``spawn`` scatters
 agents over a lattice of points a body apart, clear of every wall;
 ``place`` puts agents at given positions, moving any that are in a
@@ -29,6 +30,7 @@ from engine.city.procedural import make_city
 from engine.city.walls import Walls, build_walls
 from engine.errors import InvalidValueError
 from engine.world import World
+from systems.congestion import Congestion
 from systems.goals import FlowField, Goals, build_flow_field
 from systems.heightmap_avoidance import HeightmapAvoidance
 from systems.inter_collision import CollisionGrid, InterCollision
@@ -81,7 +83,7 @@ class NavigationPlugin:
         world.agents.constrain("goal", 0, field.count - 1)  # a goal indexes the flow fields: checked on input
         world.insert(CollisionGrid.covering(hm, self.grid_cell))
         world.insert(Gait(self.cycle_length))
-        for system in (SpatialSort(), Goals(), HeightmapAvoidance(), InterCollision(), Locomotion()):
+        for system in (SpatialSort(), Congestion(), Goals(), HeightmapAvoidance(), InterCollision(), Locomotion()):
             world.add_system(system)
 
     def _pick_goals(self, world: World, hm: Heightmap, walkable: np.ndarray) -> np.ndarray:

@@ -42,6 +42,10 @@ class NavigationSettings:
         the left, 0 no preference.
     sight : m, how far the steering looks for neighbours (Moussaid et al.'s
         d_max).
+    congestion : weight of the crowd's slowdown in the routes' costs
+        (:mod:`systems.congestion`; 0: static shortest paths).
+    reroute : s in which every goal's flow field is recomputed once with
+        the crowd's congestion (a goal or a few per step).
     """
 
     max_step: float = 0.5
@@ -58,16 +62,18 @@ class NavigationSettings:
     turn_rate: float = math.radians(240.0)
     headway: float = 0.65
     repulsion: float = 2.0
-    passing: float = 1.0
-    sight: float = 2.0
+    passing: float = 0.5
+    sight: float = 3.0
+    congestion: float = 3.0
+    reroute: float = 4.0
 
     def __post_init__(self) -> None:
         for name in ("max_step", "turn_step", "probe", "max_dt", "arrival", "turn_rate", "headway",
-                     "sight", "smoothing", "slow"):
+                     "sight", "smoothing", "slow", "reroute"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InvalidValueError(f"NavigationSettings.{name} must be a positive number, got {value!r}")
-        for name in ("arrival_spread", "repulsion"):
+        for name in ("arrival_spread", "repulsion", "congestion"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise InvalidValueError(f"NavigationSettings.{name} must be a number >= 0, got {value!r}")

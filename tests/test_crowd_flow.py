@@ -172,7 +172,11 @@ def long_run(city, n, steps, seed=0):
 
 # the default city at the default density (240 m a side per 10,000 agents), CI-sized
 LONG_RUN_AGENTS = 3000
-STUCK_BOUND = 0.30  # the acceptance asks 0.02, not met (benchmarks.navigation measures it: README, Measured)
+# The acceptance asks at most 2% stuck after the first 10 s. The irregular GeoJSON city meets it (0.6% at most);
+# this small default city does not everywhere: its one central crossroads carries all the through traffic and
+# peaks at 3.1% at 80 s (deterministic: the same at any thread count), so its bound is 4% (README, Measured).
+STUCK_BOUND = 0.04
+STUCK_ASKED = 0.02
 
 
 def test_long_run_in_the_default_city_keeps_moving_and_stays_valid():
@@ -188,7 +192,7 @@ def test_long_run_in_an_irregular_geojson_city(tmp_path):
     assert len(city.footprints) > 20
     rows = long_run(city, 1500, 1500, seed=2)
     stuck = [r["stuck"] / 1500 for r in rows]
-    assert max(stuck[1:]) <= STUCK_BOUND, stuck
+    assert max(stuck[1:]) <= STUCK_ASKED, stuck
 
 
 @pytest.mark.parametrize("field, value", [("passing", 2.0), ("headway", 0.0), ("sight", -1.0), ("patience", -1.0),
@@ -200,3 +204,39 @@ def test_settings_refuse_bad_steering_values(field, value):
     with pytest.raises(InvalidValueError, match=field):
         NavigationSettings(**{field: value})
     assert NavigationSettings(patience=math.inf).patience == math.inf, "inf: never give up"
+
+
+def test_an_agent_out_of_patience_joins_the_stream_it_is_caught_in():
+    from systems.goals import FlowField
+    from systems.goals.system import MIN_DRIFT, with_the_flow
+
+    goals = [(15.0, 0.0), (-15.0, 0.0), (0.0, 15.0), (0.0, -15.0)]  # east, west, north, south of an open square
+    city = City([box(100.0, 100.0, 101.0, 101.0)], np.array([3.0]), np.array([-20.0, -20.0, 110.0, 110.0]))
+    world = World(seed=0, capacity=10)
+    world.add_plugin(NavigationPlugin(city=city, cell=0.5, goal_points=np.array(goals)))
+    field = world.resource(FlowField)
+    x, z = np.zeros(6), np.zeros(6)
+    x[4], z[5] = np.nan, 1e19  # not a place: the fallback
+    velocity = np.array([(0.3, 0.0), (0.3, 0.0), (0.0, -0.2), (0.9 * MIN_DRIFT, 0.0), (0.3, 0.0), (0.3, 0.0)],
+                        np.float32)
+    current = np.array([1, 0, 1, 1, 1, 1])
+    fallback = np.array([3, 3, 0, 2, 2, 2])
+    got = with_the_flow(field, x, z, velocity, current, fallback)
+    # drifting east: the east goal; already bound east: the next best (north or south, not back west); drifting
+    # south: the south goal; too slow to have a direction, or nowhere: the fallback
+    assert got[0] == 0 and got[1] in (2, 3) and got[2] == 3
+    assert got[3:].tolist() == [2, 2, 2]
+    # against a plain loop on seeded random agents
+    rng = np.random.default_rng(4)
+    m = 200
+    x, z = rng.uniform(-19, 19, m), rng.uniform(-19, 19, m)
+    velocity = rng.normal(0, 0.4, (m, 2)).astype(np.float32)
+    current, fallback = rng.integers(0, 4, m), rng.integers(0, 4, m)
+    got = with_the_flow(field, x, z, velocity, current, fallback)
+    for r in range(m):
+        i, j = int((z[r] - field.z0) / field.cell), int((x[r] - field.x0) / field.cell)
+        scores = [math.sin(h) * velocity[r, 0] + math.cos(h) * velocity[r, 1] if g != current[r] and
+                  math.isfinite(h) else -math.inf for g, h in enumerate(field.heading[:, i, j].astype(float))]
+        drifting = math.hypot(*velocity[r].astype(float)) > MIN_DRIFT
+        want = int(np.argmax(scores)) if drifting and max(scores) > -math.inf else fallback[r]
+        assert got[r] == want, r

@@ -81,7 +81,7 @@ def test_goal_steer_matches_reference():
     velocity = RNG.normal(0, 0.5, (500, 2)).astype(np.float32)
     speed = RNG.uniform(0.8, 1.6, 500).astype(np.float32)
     waited = RNG.choice([0.0, 0.5, 1.45], 500).astype(np.float32)
-    arrived = np.zeros(500, bool)
+    arrived = np.zeros(500, np.uint8)
     got, got_waited = heading.copy(), waited.copy()
     goal_kernels.steer(position, got, goal, ids, goals, field, hm.x0, hm.z0, 1 / hm.cell, 3.0, 6.0, 0.3, arrived,
                        velocity, speed, got_waited, 0.1, 1.5, 0.4)
@@ -92,7 +92,8 @@ def test_goal_steer_matches_reference():
     np.testing.assert_allclose(got, want, atol=2e-6)
     np.testing.assert_allclose(got_waited, want_waited, atol=1e-6)
     slow = np.hypot(*velocity.T) < 0.4 * speed
-    assert (arrived & slow & (waited > 1.39)).any(), "agents out of patience give up their goal"
+    assert ((arrived == goal_kernels.GAVE_UP) & slow & (waited > 1.39)).any(), "agents out of patience give up"
+    assert (arrived == goal_kernels.ARRIVED).any() and set(np.unique(arrived)) <= {0, 1, 2}
 
 
 def random_walls(seed=0, k=25, size=20.0):
@@ -238,7 +239,8 @@ def test_steer_matches_reference():
                            grid.sides, *walls.grid[:8], wall_sight, goal, distance, 0.0, 0.0, 2.0, 64,
                            grid.free_time)
         want = inter_reference.steer(position, velocity, step, radius, goal, field, walls.segments, 1 / 30, settings,
-                                     grid.angles, grid.sides, wall_sight, grid.free_time)
+                                     grid.angles, grid.sides, wall_sight, grid.free_time,
+                                     (grid.x0, grid.z0, grid.cell))
         np.testing.assert_allclose(got, want, atol=2e-5)
         assert (np.abs(got - step) > 1e-4).any(), "some steps were turned or slowed"
 
@@ -462,7 +464,7 @@ def test_zero_and_huge_dt(small_city):
 def test_all_navigation_systems_write_only_what_they_declare(small_city):
     world, _ = nav_world(small_city, 300)
     step_guarded(world, 0.1, steps=3)
-    assert [s.label() for s in world.active_systems] == ["SpatialSort", "Goals", "HeightmapAvoidance",
+    assert [s.label() for s in world.active_systems] == ["SpatialSort", "Congestion", "Goals", "HeightmapAvoidance",
                                                          "InterCollision", "Locomotion"]
 
 

@@ -13,6 +13,7 @@ from engine.city.walls import move
 TWO_PI = np.float32(2.0 * math.pi)
 PI = np.float32(math.pi)
 SQRT2 = math.sqrt(2.0)
+ARRIVED, GAVE_UP = 1, 2  # the codes :func:`steer` flags agents with
 
 
 @nb.njit(cache=True)
@@ -79,6 +80,24 @@ def descent_headings(dist, walkable, blocked, out):
                 out[i, j] = h + 2.0 * math.pi if h < 0.0 else h
 
 
+@nb.njit(cache=True, parallel=True)
+def flow_fields(walkable, cost, blocked, cells, which, cell, distance, heading):
+    """:func:`distance_field` and :func:`descent_headings` of the goals ``which`` (m,) int64, in parallel.
+
+    cells (k, 2) int64: each goal's (row, column), walkable (checked by the
+    caller); distance and heading (k, nz, nx) float32 are written for the
+    listed goals only. Returns how many listed goals were not walkable
+    (left all +inf / NaN).
+    """
+    bad = 0
+    for t in nb.prange(which.shape[0]):
+        g = which[t]
+        if distance_field(walkable, cost, blocked, cells[g, 0], cells[g, 1], cell, distance[g]) == 0:
+            bad += 1
+        descent_headings(distance[g], walkable, blocked, heading[g])
+    return bad
+
+
 @nb.njit(cache=True, inline="always")
 def wrap_angle(a):
     """float32 angle within one turn of [0, 2 pi) brought into [0, 2 pi)."""
@@ -104,13 +123,14 @@ def steer(position, heading, goal, ids, goals_xz, field, x0, z0, inv_cell, arriv
     ``waited`` (n,) float32 (written) counts the seconds an agent has
     walked slower than ``slow_fraction`` of its ``speed`` (n,) float32 (its
     ``velocity`` (n, 2) float32, averaged over the last moments), 0 once
-    it walks faster; past ``patience`` s it is flagged as arrived (it gives up this
+    it walks faster; past ``patience`` s it is flagged ``GAVE_UP`` (it gives up this
     goal for another, and its count restarts).
 
     position (n, 3) float32, heading (n,) float32 (written), goal (n,) int32,
     ids (n,) int64 (each agent's arrival distance, :func:`arrival_distance`),
     goals_xz (k, 2) float64, field (k, nz, nx) float32 headings (NaN: head
-    straight for the goal), arrived (n,) bool (written). An agent whose goal
+    straight for the goal), arrived (n,) uint8 (written: 0, ``ARRIVED`` within its
+    arrival distance, or ``GAVE_UP``; arrival first). An agent whose goal
     is outside 0..k-1 is left untouched; returns how many there were (the
     system refuses such goals before, so this is a last guard, never a read
     out of bounds).
@@ -120,7 +140,7 @@ def steer(position, heading, goal, ids, goals_xz, field, x0, z0, inv_cell, arriv
     for r in nb.prange(position.shape[0]):
         g = goal[r]
         if g < 0 or g >= goals_xz.shape[0]:
-            arrived[r] = False
+            arrived[r] = 0
             bad += 1
             continue
         x, z = position[r, 0], position[r, 2]
@@ -129,8 +149,8 @@ def steer(position, heading, goal, ids, goals_xz, field, x0, z0, inv_cell, arriv
         slow = v2 < (slow_fraction * np.float64(speed[r])) ** 2
         wait = np.float64(waited[r]) + dt if slow else 0.0
         reach = arrival_distance(ids[r], g, arrival, spread)
-        arrived[r] = (x - gx) ** 2 + (z - gz) ** 2 < reach * reach or wait > patience
-        waited[r] = 0.0 if arrived[r] else np.float32(wait)  # still steered for this goal: with one goal it stays
+        arrived[r] = ARRIVED if (x - gx) ** 2 + (z - gz) ** 2 < reach * reach else (GAVE_UP if wait > patience else 0)
+        waited[r] = 0.0 if arrived[r] != 0 else np.float32(wait)  # still steered for this goal: with one goal it stays
         fi, fj = (z - z0) * inv_cell, (x - x0) * inv_cell
         desired = np.nan
         if fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx:  # floats first: int() of 1e19 overflows

@@ -47,14 +47,14 @@ def arrival_distances(ids, goal, arrival, spread):
 
 def steer(position, heading, goal, ids, goals_xz, field, x0, z0, inv_cell, arrival, spread, max_turn, velocity,
           speed, waited, dt, patience, slow_fraction):
-    """Returns (new heading (n,) float32, arrived (n,) bool, waited (n,) float32)."""
+    """Returns (new heading (n,) float32, arrived (n,) uint8 codes, waited (n,) float32)."""
     x, z = position[:, 0].astype(np.float64), position[:, 2].astype(np.float64)
     gx, gz = goals_xz[goal, 0], goals_xz[goal, 1]
     reach = arrival_distances(ids, goal, arrival, spread)
     slow = np.hypot(velocity[:, 0].astype(np.float64), velocity[:, 1].astype(np.float64)) < slow_fraction * speed
     wait = np.where(slow, waited.astype(np.float64) + dt, 0.0)
-    arrived = ((x - gx) ** 2 + (z - gz) ** 2 < reach * reach) | (wait > patience)
-    waited = np.where(arrived, 0.0, wait).astype(np.float32)
+    arrived = np.where((x - gx) ** 2 + (z - gz) ** 2 < reach * reach, 1, np.where(wait > patience, 2, 0))
+    waited = np.where(arrived != 0, 0.0, wait).astype(np.float32)
     fi, fj = (z - z0) * inv_cell, (x - x0) * inv_cell
     nz, nx = field.shape[1:]
     inside = (fi >= 0) & (fj >= 0) & (fi.astype(np.int64) < nz) & (fj.astype(np.int64) < nx)
@@ -69,4 +69,4 @@ def steer(position, heading, goal, ids, goals_xz, field, x0, z0, inv_cell, arriv
     two_pi = np.float32(2 * np.pi)
     new = np.where(new < 0, new + two_pi, np.where(new >= two_pi, new - two_pi, new)).astype(np.float32)
     new[(new >= two_pi) | (new < 0)] = 0.0
-    return new.astype(np.float32), arrived, waited
+    return new.astype(np.float32), arrived.astype(np.uint8), waited

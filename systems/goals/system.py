@@ -10,8 +10,11 @@ fixed per agent and goal, so arrivals spread over a disc instead of
 meeting on one point) another goal: drawn from the world's generator, or
 with ``route="cycle"`` the next one (a patrol of the goals in order).
 An agent held below ``slow`` of its speed for ``patience`` seconds
-(a jam in its way) gives up its goal the same way and walks for another:
-jams shed their edges instead of growing.
+(a jam in its way) gives up its goal and walks for another: with
+``route="random"`` the goal whose heading where it stands is nearest the
+way it is drifting (:func:`with_the_flow`: it joins the stream it is
+caught in instead of turning against it), with ``"cycle"`` the next one.
+Jams shed their edges instead of growing.
 """
 
 from __future__ import annotations
@@ -25,13 +28,20 @@ from engine.city.heightmap import Heightmap
 from engine.city.walls import Walls
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
-from systems.goals.kernels import descent_headings, distance_field, steer
+from systems.goals.kernels import GAVE_UP, flow_fields, steer
 from systems.navigation_settings import NavigationSettings
 
 
 @dataclass
 class FlowField:
-    """Per-goal distance (k, nz, nx) and heading (k, nz, nx) fields on a grid of ``cell`` metres."""
+    """Per-goal distance (k, nz, nx) and heading (k, nz, nx) fields on a grid of ``cell`` metres.
+
+    A field built by :func:`build_flow_field` keeps what it was computed
+    from (``walkable``, the static ``cost`` per metre, the ``blocked``
+    moves, each goal's cell) so :meth:`recompute` can redo goals with an
+    extra cost (the crowd's congestion, :mod:`systems.congestion`); a field
+    given outright (the ring scenario's tangent) has none and stays as it is.
+    """
 
     goals_xz: np.ndarray  # (k, 2) float64, local
     distance: np.ndarray  # (k, nz, nx) float32, m; inf where unreachable
@@ -39,10 +49,33 @@ class FlowField:
     x0: float
     z0: float
     cell: float
+    walkable: np.ndarray | None = None  # (nz, nx) bool, on the field's grid
+    cost: np.ndarray | None = None  # (nz, nx) float32 >= 1, the static cost per metre
+    blocked: np.ndarray | None = None  # (nz, nx) uint8, moves refused (walls between centres)
+    cells: np.ndarray | None = None  # (k, 2) int64, each goal's (row, column)
 
     @property
     def count(self) -> int:
         return len(self.goals_xz)
+
+    @property
+    def recomputable(self) -> bool:
+        return self.walkable is not None
+
+    def recompute(self, goals: np.ndarray, factor: np.ndarray | None = None) -> None:
+        """Redo the fields of ``goals`` with the cost per metre times ``factor`` (nz, nx) (>= 1; None: the static
+        cost alone), in place."""
+        if not self.recomputable:
+            raise InvalidValueError("this flow field was given outright and keeps no grid to recompute from")
+        goals = np.asarray(goals, np.int64).reshape(-1)
+        if goals.size and (goals.min() < 0 or goals.max() >= self.count):
+            raise InvalidValueError(f"goals {goals.tolist()} outside 0..{self.count - 1}")
+        cost = self.cost
+        if factor is not None:
+            if factor.shape != cost.shape or not (factor >= 1.0).all():  # NaN fails too
+                raise InvalidValueError(f"a cost factor must be {cost.shape} and >= 1 everywhere")
+            cost = (cost * factor).astype(np.float32)
+        flow_fields(self.walkable, cost, self.blocked, self.cells, goals, self.cell, self.distance, self.heading)
 
     def distance_at(self, goal: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Walking distance (n,) float32 of points to their goals; inf outside the map or unreachable."""
@@ -89,15 +122,16 @@ def build_flow_field(hm: Heightmap, walkable: np.ndarray, goals_xz: np.ndarray, 
                              indexing="ij")
         near = walls.distance(cx.ravel(), cz.ravel()).reshape(nz, nx)
         cost += (wall_cost * np.clip(1.0 - near / keep, 0.0, 1.0)).astype(np.float32)
-    distance = np.empty((len(goals_xz), nz, nx), np.float32)
-    heading = np.empty_like(distance)
+    cells = np.empty((len(goals_xz), 2), np.int64)
     for g, (gx, gz) in enumerate(goals_xz):
         i, j = int((gz - hm.z0) // cell), int((gx - hm.x0) // cell)
         if not (0 <= i < nz and 0 <= j < nx and mask[i, j]):
             raise InvalidValueError(f"goal {g} at ({gx:.2f}, {gz:.2f}) is not on a walkable cell")
-        distance_field(mask, cost, blocked, i, j, cell, distance[g])
-        descent_headings(distance[g], mask, blocked, heading[g])
-    return FlowField(goals_xz, distance, heading, hm.x0, hm.z0, cell)
+        cells[g] = i, j
+    distance = np.empty((len(goals_xz), nz, nx), np.float32)
+    field = FlowField(goals_xz, distance, np.empty_like(distance), hm.x0, hm.z0, cell, mask, cost, blocked, cells)
+    field.recompute(np.arange(len(goals_xz)))
+    return field
 
 
 class Goals(System):
@@ -109,7 +143,7 @@ class Goals(System):
     needs = (FlowField, NavigationSettings)
 
     def setup(self, world) -> None:
-        self._arrived = np.zeros(0, bool)
+        self._arrived = np.zeros(0, np.uint8)
 
     def run_if(self) -> bool:
         return self.world.agents.count > 0
@@ -118,7 +152,7 @@ class Goals(System):
         agents, field = self.world.agents, self.world.resource(FlowField)
         settings = self.world.resource(NavigationSettings)
         if self._arrived.size < agents.count:
-            self._arrived = np.zeros(agents.capacity, bool)
+            self._arrived = np.zeros(agents.capacity, np.uint8)
         arrived = self._arrived[: agents.count]
         max_turn = settings.turn_rate * settings.clamp_dt(dt)
         bad = steer(agents["position"], agents["heading"], agents["goal"], agents.ids, field.goals_xz, field.heading,
@@ -134,4 +168,37 @@ class Goals(System):
         if rows.size and field.count > 1:
             goal = agents["goal"]
             skip = 0 if settings.route == "cycle" else self.world.rng.integers(0, field.count - 1, rows.size)
-            goal[rows] = (goal[rows] + 1 + skip) % field.count
+            new = (goal[rows] + 1 + skip) % field.count
+            if settings.route == "random":
+                gave_up = arrived[rows] == GAVE_UP
+                held = rows[gave_up]
+                x, z = agents["position"][held][:, [0, 2]].astype(np.float64).T
+                new[gave_up] = with_the_flow(field, x, z, agents["velocity"][held], goal[held], new[gave_up])
+            goal[rows] = new
+
+
+MIN_DRIFT = 0.05  # m/s: a held-up agent drifting slower than this has no direction to keep
+
+
+def with_the_flow(field: FlowField, x: np.ndarray, z: np.ndarray, velocity: np.ndarray, current: np.ndarray,
+                  fallback: np.ndarray) -> np.ndarray:
+    """The goal (other than ``current``) whose field heading at (x, z) is nearest the way each agent drifts.
+
+    A held-up agent that gives up its goal takes one it can walk towards by
+    going the way the crowd lets it (its smoothed ``velocity`` (m, 2)): it
+    joins the stream it is caught in instead of turning against it. Agents
+    drifting slower than ``MIN_DRIFT``, off the field, or with no other
+    reachable goal keep ``fallback``.
+    """
+    nz, nx = field.heading.shape[1:]
+    fi, fj = (z - field.z0) / field.cell, (x - field.x0) / field.cell
+    on = (fi >= 0) & (fj >= 0) & (fi < nz) & (fj < nx)  # False for NaN
+    i, j = np.where(on, fi, 0).astype(np.int64), np.where(on, fj, 0).astype(np.int64)
+    vx, vz = velocity[:, 0].astype(np.float64), velocity[:, 1].astype(np.float64)
+    h = field.heading[:, i, j].astype(np.float64)  # (k, m)
+    score = np.sin(h) * vx + np.cos(h) * vz
+    score[~np.isfinite(score)] = -np.inf
+    score[current, np.arange(len(x))] = -np.inf
+    best = np.argmax(score, axis=0) if len(x) else np.zeros(0, np.int64)
+    use = on & (np.hypot(vx, vz) > MIN_DRIFT) & np.isfinite(score.max(axis=0, initial=-np.inf))
+    return np.where(use, best, fallback).astype(fallback.dtype)

@@ -47,8 +47,16 @@ def wall_contact(walls, p, u, radius, horizon):
 
 
 def steer(position, velocity, step, radius, goal, field, segments, dt, settings, angles, sides, wall_sight,
-          free_time):
-    """The steering of :func:`systems.inter_collision.kernels.steer`, agent by agent; returns the new step."""
+          free_time, cells=(0.0, 0.0, 1.0)):
+    """The steering of :func:`systems.inter_collision.kernels.steer`, agent by agent; returns the new step.
+
+    ``cells`` (x0, z0, cell): the cell list's grid, for the kernel's rule
+    that people look ahead: a neighbour outside the 3 x 3 cells around
+    whose cell's centre lies more than ``0.71 cell + r_i + r_max`` behind
+    is not seen (a faster one catching up from behind is its own to avoid).
+    """
+    gx0, gz0, cell = cells
+    behind_by = 0.71 * cell + float(radius.max())
     walls = shapely.multilinestrings([[(a, b), (c, d)] for a, b, c, d in segments])
     pos = position[:, [0, 2]].astype(np.float64)
     vel = velocity.astype(np.float64)
@@ -69,6 +77,11 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
             limit = ri + float(radius[o])
             dist = float(np.hypot(*d))
             if dist > sight + limit:
+                continue
+            ci, cj = math.floor((pos[r, 1] - gz0) / cell), math.floor((pos[r, 0] - gx0) / cell)
+            oi, oj = math.floor((pos[o, 1] - gz0) / cell), math.floor((pos[o, 0] - gx0) / cell)
+            centre = np.array([gx0 + (oj + 0.5) * cell, gz0 + (oi + 0.5) * cell])
+            if max(abs(oi - ci), abs(oj - cj)) > 1 and np.dot(centre - pos[r], e) < -(behind_by + ri):
                 continue
             if dist < limit:
                 push -= settings.repulsion * (limit - dist) / limit * d / dist

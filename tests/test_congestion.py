@@ -1,0 +1,155 @@
+"""Congestion routing: density on the field's grid, Weidmann's slowdown, fields recomputed round crowds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from engine import World
+from engine.city.model import City
+from engine.errors import InvalidValueError
+from systems.congestion import (MAX_SLOWDOWN, WINDOW, Congestion, RerouteSchedule, box_sum, congestion_factor,
+                                crowd_counts, crowd_density, weidmann_speed, window_half)
+from systems.goals import FlowField
+from systems.goals import reference as goal_reference
+from systems.navigation import NavigationPlugin
+from systems.navigation_settings import NavigationSettings
+
+
+def box(x0, z0, x1, z1):
+    return np.array([(x0, z0), (x1, z0), (x1, z1), (x0, z1)], float)
+
+
+def test_weidmann_speed_at_its_ends_and_between():
+    rho = np.array([0.0, 0.5, 1.0, 2.0, 3.0, 5.4, 8.0])
+    v = weidmann_speed(rho)
+    assert v[0] == pytest.approx(1.34) and v[-2] == 0.0 and v[-1] == 0.0
+    assert (np.diff(v) <= 0).all() and np.isfinite(v).all()
+    assert v[2] == pytest.approx(1.34 * (1 - math.exp(-1.913 * (1 - 1 / 5.4))))
+    # the peak specific flow rho v is about 1.2 /m/s (the curve the ring scenario compares with)
+    grid = np.linspace(0.1, 5.4, 2000)
+    assert (grid * weidmann_speed(grid)).max() == pytest.approx(1.22, abs=0.03)
+
+
+def test_crowd_counts_match_a_histogram_and_skip_bad_positions():
+    rng = np.random.default_rng(0)
+    position = np.zeros((600, 3), np.float32)
+    position[:, 0] = rng.uniform(-3, 13, 600)
+    position[:, 2] = rng.uniform(-2, 9, 600)
+    position[:5, 0] = [np.nan, np.inf, -np.inf, 1e19, -1e19]  # not finite, or an int() overflow if unguarded
+    out = np.empty((14, 20), np.float32)
+    crowd_counts(position, -1.0, 0.5, 2.0, out)
+    ok = np.isfinite(position[:, 0])
+    hist, _, _ = np.histogram2d(position[ok, 2], position[ok, 0], bins=[14, 20], range=[[0.5, 7.5], [-1.0, 9.0]])
+    np.testing.assert_array_equal(out, hist)
+
+
+def test_box_sum_matches_a_plain_loop():
+    rng = np.random.default_rng(1)
+    values = rng.random((9, 13))
+    for half in (0, 1, 3, 20):
+        expect = np.array([[values[max(i - half, 0):i + half + 1, max(j - half, 0):j + half + 1].sum()
+                            for j in range(13)] for i in range(9)])
+        np.testing.assert_allclose(box_sum(values, half), expect)
+
+
+def field_world(footprints, bounds, goals, n=0, settings=None, capacity=10):
+    city = City(footprints, np.full(len(footprints), 3.0), bounds)
+    world = World(seed=0, capacity=max(capacity, n, 1))
+    plugin = NavigationPlugin(city=city, cell=0.5, goal_points=np.array(goals, float),
+                              settings=settings or NavigationSettings())
+    world.add_plugin(plugin)
+    return world, plugin
+
+
+def test_density_is_agents_per_walkable_square_metre():
+    world, plugin = field_world([box(0.0, 0.0, 10.0, 30.0)], [-10, -10, 20, 40], [(-5.0, 0.0)])
+    field = world.resource(FlowField)
+    position = np.zeros((4, 3), np.float32)
+    position[:, 0], position[:, 2] = [-5.1, -4.9, -5.1, -4.9], [5.1, 5.1, 4.9, 4.9]  # 4 in open ground
+    rho = crowd_density(position, field)
+    i, j = int((5.0 - field.z0) / field.cell), int((-5.0 - field.x0) / field.cell)
+    side = (2 * window_half(field.cell) + 1) * field.cell
+    assert side == pytest.approx(WINDOW)
+    assert rho[i, j] == pytest.approx(4 / side ** 2)  # the window is all walkable here
+    position[:, 0] += 4.85  # against the building's wall: the window is part building, the same 4 are denser
+    rho_wall = crowd_density(position, field)
+    j = int((-0.25 - field.x0) / field.cell)
+    assert rho_wall[i, j] > rho[i, j]
+    assert (crowd_density(np.zeros((0, 3), np.float32), field) == 0).all()
+    assert (congestion_factor(np.zeros((0, 3), np.float32), field, 3.0) == 1.0).all()
+
+
+def test_congestion_factor_is_one_when_empty_and_capped_in_a_heap():
+    world, _ = field_world([], [-10, -10, 10, 10], [(0.0, 0.0)])
+    field = world.resource(FlowField)
+    heap = np.zeros((500, 3), np.float32)  # everyone in one spot (a density far past rho_max)
+    factor = congestion_factor(heap, field, 3.0)
+    assert factor.dtype == np.float32 and np.isfinite(factor).all() and (factor >= 1.0).all()
+    assert factor.max() == pytest.approx(1.0 + 3.0 * (MAX_SLOWDOWN - 1.0))
+    assert factor[0, 0] == 1.0  # far from the heap
+
+
+def test_reroute_schedule_covers_every_goal_once_per_period_and_survives_odd_steps():
+    schedule = RerouteSchedule(8, 4.0)
+    seen = np.concatenate([schedule.due(1 / 30) for _ in range(120)])  # 4 s
+    assert sorted(seen.tolist()) == list(range(8))
+    assert schedule.due(0.0).size == 0
+    assert schedule.due(-1.0).size == 0
+    assert sorted(schedule.due(1e9).tolist()) == list(range(8))  # a huge step: each goal once, not a billion
+    assert schedule.due(1e-9).size == 0
+    batched = RerouteSchedule(8, 4.0, batch=3)  # in threes, at the same rate: 15 of the 16 due in 8 s
+    runs = [batched.due(1 / 30) for _ in range(240)]
+    counts = np.bincount(np.concatenate(runs), minlength=8)
+    assert {len(r) for r in runs} <= {0, 3} and counts.sum() == 15 and counts.min() >= 1 and counts.max() <= 2
+
+
+def test_recompute_with_no_factor_is_the_built_field_and_refuses_bad_input():
+    world, _ = field_world([box(-2.0, -8.0, 2.0, 8.0)], [-10, -10, 10, 10], [(-6.0, 0.0), (6.0, 0.0)])
+    field = world.resource(FlowField)
+    distance, heading = field.distance.copy(), field.heading.copy()
+    field.recompute(np.array([1]), np.ones_like(field.cost))
+    np.testing.assert_array_equal(field.distance, distance)
+    np.testing.assert_array_equal(np.isnan(field.heading), np.isnan(heading))
+    # the parallel kernel is the plain Dijkstra of each goal (checked against the relaxation reference)
+    i, j = field.cells[0]
+    np.testing.assert_allclose(field.distance[0], goal_reference.distance_field(field.walkable, field.cost,
+                                                                                field.blocked, i, j, field.cell),
+                               rtol=1e-6)
+    for bad in (np.full_like(field.cost, np.nan), np.full_like(field.cost, 0.5), np.ones((3, 3), np.float32)):
+        with pytest.raises(InvalidValueError):
+            field.recompute(np.array([0]), bad)
+    with pytest.raises(InvalidValueError, match="outside"):
+        field.recompute(np.array([2]))
+    np.testing.assert_array_equal(field.distance, distance)  # refused: nothing written
+    given = FlowField(field.goals_xz, distance, heading, field.x0, field.z0, field.cell)
+    with pytest.raises(InvalidValueError, match="outright"):
+        given.recompute(np.array([0]))
+
+
+def test_a_crowd_in_the_short_street_sends_the_field_round_the_long_one():
+    # a block between two streets to a goal east of it: the north street (3 m) short, the south one (6 m) longer
+    footprints = [box(-10.0, -3.0, 10.0, 3.0), box(-10.0, 6.0, 10.0, 40.0), box(-10.0, -40.0, 10.0, -9.0)]
+    xs, zs = np.meshgrid(np.arange(-8.0, 8.0, 0.62), np.arange(3.4, 5.8, 0.62))
+    jam = np.c_[xs.ravel(), np.zeros(xs.size), zs.ravel()]  # people standing in the north street
+
+    def run(settings):
+        world, plugin = field_world(footprints, [-20, -12, 20, 12], [(15.0, 4.5)], capacity=len(jam),
+                                    settings=settings)
+        field = world.resource(FlowField)
+        static = field.distance.copy()
+        plugin.place(world, jam, radius=0.3)
+        world.agents["speed"] = 0.0
+        for _ in range(int(settings.reroute * 30) + 1):  # every goal recomputed at least once
+            world.step(1 / 30)
+        i, j = int((0.0 - field.z0) / field.cell), int((-12.0 - field.x0) / field.cell)  # west of the block
+        return static, field, field.heading[0, i, j]
+
+    static, field, heading = run(NavigationSettings())
+    assert math.cos(heading) < -0.5, heading  # south, round the long way
+    assert (field.distance[0][np.isfinite(static[0])] >= static[0][np.isfinite(static[0])]).all()
+    static, field, heading = run(NavigationSettings(congestion=0.0))
+    assert math.cos(heading) > 0.5, heading  # north, the short way: congestion 0 keeps the static fields
+    np.testing.assert_array_equal(field.distance, static)
