@@ -172,9 +172,9 @@ def long_run(city, n, steps, seed=0):
 
 # the default city at the default density (240 m a side per 10,000 agents), CI-sized
 LONG_RUN_AGENTS = 3000
-# The acceptance asks at most 2% stuck after the first 10 s. The irregular GeoJSON city meets it (0.6% at most);
-# this small default city does not everywhere: its one central crossroads carries all the through traffic and
-# peaks at 3.1% at 80 s (deterministic: the same at any thread count), so its bound is 4% (README, Measured).
+# The acceptance asks at most 2% stuck after the first 10 s. The irregular GeoJSON city meets it; this small
+# default city does not everywhere: its one central crossroads carries all the through traffic and stuck rises past
+# 2% around 80 s, so its bound is 4% (the runs are deterministic; README, what is missing).
 STUCK_BOUND = 0.04
 STUCK_ASKED = 0.02
 
