@@ -80,7 +80,7 @@ class JuPedSim:
         self.jps = jps
         self.sim = jps.Simulation(model=jps.CollisionFreeSpeedModel(), geometry=area, dt=dt)
         self.radius, self.time_gap = float(radius), float(time_gap)
-        self.seconds = 0.0
+        self.seconds = self.cpu_seconds = 0.0
         self.steps = 0
 
     def journey(self, waypoints: list[tuple[float, float]], distance: float = 1.0, exit_polygon=None) -> tuple:
@@ -107,10 +107,16 @@ class JuPedSim:
         return ids
 
     def step(self) -> None:
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         self.sim.iterate()
         self.seconds += time.perf_counter() - start
+        self.cpu_seconds += time.process_time() - cpu
         self.steps += 1
+
+    @property
+    def cores(self) -> float:
+        """CPU time over wall time of its steps: the cores it kept busy (about 1: it runs on one thread)."""
+        return self.cpu_seconds / self.seconds if self.seconds > 0 else 0.0
 
     def positions(self) -> tuple[np.ndarray, np.ndarray]:
         """(ids (n,) int64, positions (n, 2) float64) of the agents still in the simulation."""

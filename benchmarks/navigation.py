@@ -10,7 +10,10 @@ horizons 2 s / 1 s) starts from the same positions with the same goals,
 the same per-agent arrival distances and the same flow fields for its
 preferred velocity (rerouted round its own crowd on our schedule,
 :mod:`systems.congestion`), the footprints taller than a step and the map's edges
-as obstacles. Metrics (:mod:`systems.navigation_metrics`, independent of
+as obstacles. JuPedSim's collision-free speed model (``jupedsim``, optional, up
+to ``--jupedsim-max`` agents; radius 0.3 m, time gap 1 s, our dt) walks the
+map less those footprints towards the same goals by its own routing (not
+rerouted round crowds), with the same arrival rule. Metrics (:mod:`systems.navigation_metrics`, independent of
 either simulator's own geometry): centres inside the exact footprint
 polygons, discs more than 2 cm past a wall, overlapping pairs, minimum
 separation over the sum of radii, stuck (moved less than 10% of the
@@ -18,10 +21,11 @@ preferred distance over the last 2 s) and progress (walking distance
 gained over the last 2 s over the distance walkable). After the last
 checkpoint, our SIMULATE time per step is the mean over a further run of
 steps (steady state, whole spatial-sort and rerouting periods), with the thread count
-stated; ORCA's is its ``do_step`` alone over the whole run, on one thread.
+stated; ORCA's is its ``do_step`` alone over the whole run, on one thread,
+JuPedSim's its ``iterate`` alone, with the cores it kept busy (CPU over wall time).
 
-    python -m benchmarks.navigation [--counts 10000 100000] [--seconds 1 20 60 100] [--orca-max 100000]
-                                    [--json PATH] [--quick]
+    python -m benchmarks.navigation [--counts 10000 100000] [--seconds 1 20 60 100] [--orca-max 10000]
+                                    [--jupedsim-max 10000] [--json PATH] [--quick]
     python -m benchmarks.navigation --contention    # 5,000 agents alone and beside a busy-loop process
 """
 
@@ -37,7 +41,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.baselines import Orca, available  # noqa: E402
+from benchmarks.baselines import JuPedSim, Orca, available  # noqa: E402
 from benchmarks.protocol import Report, arguments  # noqa: E402
 from engine import World  # noqa: E402
 from engine.city.heightmap import Heightmap  # noqa: E402
@@ -116,6 +120,76 @@ def orca_walls(world: World) -> list[np.ndarray]:
     return walls
 
 
+def next_goals(ids: np.ndarray, goal: np.ndarray, xz: np.ndarray, field: FlowField, settings: NavigationSettings,
+               rng: np.random.Generator) -> np.ndarray:
+    """Our arrival rule for a baseline: agents within their own arrival distance of their goal draw another goal
+    (``goal`` is changed in place); returns the rows that arrived."""
+    distance = arrival_distances(ids, goal, settings.arrival, settings.arrival_spread)
+    gx, gz = field.goals_xz[goal, 0], field.goals_xz[goal, 1]
+    arrived = (xz[:, 0] - gx) ** 2 + (xz[:, 1] - gz) ** 2 < distance ** 2
+    goal[arrived] = (goal[arrived] + 1 + rng.integers(0, field.count - 1, arrived.sum())) % field.count
+    return np.flatnonzero(arrived)
+
+
+def walkable_area(world: World):
+    """The map's rectangle less the footprints taller than a step (shapely), as JuPedSim walks it: its largest
+    connected part."""
+    import shapely
+
+    city, hm = world.resource(City), world.resource(Heightmap)
+    step = world.resource(NavigationSettings).max_step
+    box = shapely.box(hm.x0, hm.z0, hm.x0 + hm.shape[1] * hm.cell, hm.z0 + hm.shape[0] * hm.cell)
+    blocks = shapely.union_all([shapely.Polygon(ring) for ring, h in zip(city.footprints, city.heights) if h > step])
+    free = box.difference(blocks)
+    if free.geom_type == "MultiPolygon":
+        free = max(free.geoms, key=lambda g: g.area)
+    return free
+
+
+def run_jupedsim(world: World, start: CrowdState, seconds: list[float], seed: int) -> tuple[list[dict], float, float]:
+    """JuPedSim's collision-free speed model from ``start`` at our dt, towards the same goals by its own routing
+    (shortest paths on its navigation mesh of :func:`walkable_area`, not rerouted round crowds), with our arrival
+    rule (a waypoint journey per goal, switched when an agent arrives); metrics at each checkpoint, and ms per
+    step (``iterate`` alone) and the cores it kept busy. Agents outside the area's largest part are left out (none in the default city)."""
+    import shapely
+
+    field, settings = world.resource(FlowField), world.resource(NavigationSettings)
+    area = walkable_area(world)
+    keep = shapely.contains_xy(area, start.xz[:, 0], start.xz[:, 1])
+    radius = float(np.max(start.radius))
+    sim = JuPedSim(DT, area, radius)
+    journeys = [sim.journey([tuple(field.goals_xz[g])], distance=0.5) for g in range(field.count)]
+    rows, goal, speed = np.flatnonzero(keep), start.goal.copy()[keep], start.speed[keep]
+    ids = start.ids[rows]
+    handles = np.empty(len(rows), np.int64)
+    for g in range(field.count):
+        mine = np.flatnonzero(goal == g)
+        handles[mine] = sim.add(start.xz[rows[mine]], speed[mine], journeys[g])
+    place = np.empty(int(handles.max()) + 1 if len(handles) else 0, np.int64)
+    place[handles] = np.arange(len(handles))
+    metrics, rng = CrowdMetrics(world), np.random.default_rng(seed)
+    radii = np.full(len(rows), radius)
+
+    def state(k: int) -> CrowdState:
+        got, xz = sim.positions()
+        pos = np.empty((len(rows), 2))
+        pos[place[got]] = xz
+        return CrowdState(ids, pos, goal.copy(), radii, speed, k * DT)
+
+    out, k = [], 0
+    for mark, end in checkpoints(seconds):
+        while k < end:
+            now = state(k)
+            if k == mark:
+                metrics.mark(now)
+            for r in next_goals(ids, goal, now.xz, field, settings, rng):
+                sim.sim.switch_agent_journey(int(handles[r]), *journeys[goal[r]])
+            sim.step()
+            k += 1
+        out.append({"t_s": k * DT, **metrics(state(k))})
+    return out, sim.step_ms, sim.cores
+
+
 def run_orca(world: World, start: CrowdState, seconds: list[float], seed: int) -> tuple[list[dict], float]:
     """ORCA from ``start`` along our flow fields with our goal rule and our rerouting round crowds (from ORCA's
     own crowd, on the same schedule); metrics at each checkpoint, and ms per step (``do_step`` alone)."""
@@ -137,10 +211,7 @@ def run_orca(world: World, start: CrowdState, seconds: list[float], seed: int) -
             if len(due):
                 position3[:, 0], position3[:, 2] = pos[:, 0], pos[:, 1]
                 field.recompute(due, congestion_factor(position3, field, settings.congestion))
-            distance = arrival_distances(start.ids, goal, settings.arrival, settings.arrival_spread)
-            gx, gz = field.goals_xz[goal, 0], field.goals_xz[goal, 1]
-            arrived = (pos[:, 0] - gx) ** 2 + (pos[:, 1] - gz) ** 2 < distance ** 2
-            goal[arrived] = (goal[arrived] + 1 + rng.integers(0, field.count - 1, arrived.sum())) % field.count
+            next_goals(start.ids, goal, pos, field, settings, rng)
             i = np.clip(((pos[:, 1] - field.z0) / field.cell).astype(int), 0, nz - 1)
             j = np.clip(((pos[:, 0] - field.x0) / field.cell).astype(int), 0, nx - 1)
             heading = field.heading[goal, i, j].astype(np.float64)
@@ -197,7 +268,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--counts", type=int, nargs="+", default=[10_000, 100_000])
     parser.add_argument("--seconds", type=float, nargs="+", default=[1.0, 20.0, 60.0, 100.0],
                         help="checkpoints, s of simulated time")
-    parser.add_argument("--orca-max", type=int, default=100_000, help="largest count ORCA is run at")
+    parser.add_argument("--orca-max", type=int, default=10_000,
+                        help="largest count ORCA is run at (100,000 takes it over 25 minutes)")
+    parser.add_argument("--jupedsim-max", type=int, default=10_000, help="largest count JuPedSim is run at")
     parser.add_argument("--contention", action="store_true",
                         help="only time 5,000 agents alone and beside a busy-loop process")
     args = parser.parse_args(argv)
@@ -215,9 +288,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.counts, args.seconds = [2000], [1.0, 4.0]
     report = Report("benchmarks.navigation")
-    have_orca = available("pyrvo")
-    if not have_orca:
-        print("pyrvo is not installed (pip install -e .[bench]): ORCA rows are left out")
+    have_orca, have_jupedsim = available("pyrvo"), available("jupedsim")
+    for name, have in (("pyrvo", have_orca), ("jupedsim", have_jupedsim)):
+        if not have:
+            print(f"{name} is not installed (pip install -e .[bench]): its rows are left out")
     threads = numba.get_num_threads()
     print(f"dt = {DT:.4f} s, density 10,000 agents per 240 m x 240 m city; ours on {threads} thread(s) "
           f"({numba.threading_layer() if hasattr(numba, 'threading_layer') else ''}), ORCA on 1")
@@ -242,6 +316,13 @@ def main(argv: list[str] | None = None) -> int:
                 print(row("orca", n, orca_ms, m))
             print(f"       ours is {orca_ms / timing['simulate_ms']:.1f}x faster per agent-step ({threads} thread(s) "
                   "against 1)")
+        if have_jupedsim and n <= args.jupedsim_max:
+            jps, jps_ms, cores = run_jupedsim(world, start, args.seconds, seed=1)
+            for m in jps:
+                report.add(**metrics_row("jps", n, jps_ms, m), cores=cores, ours_speedup=jps_ms / timing["simulate_ms"])
+                print(row("jps", n, jps_ms, m))
+            print(f"       ours is {jps_ms / timing['simulate_ms']:.1f}x faster per agent-step ({threads} thread(s) "
+                  f"against JuPedSim keeping {cores:.2f} cores busy)")
         world.close()
     report.write(args.json)
     return 0

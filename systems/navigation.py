@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from components.motion import RADIUS, SPEED
-from components.navigation import ANIM_PHASE, GOAL, MOVED, STEP, VELOCITY, WAITED
+from components.navigation import ANIM_PHASE, GOAL, MOVED, STEERING, STEP, VELOCITY, WAITED
 from engine.city.heightmap import Heightmap, clearance, geometry_heightmap, nearest_walkable, walkable_mask
 from engine.city.model import City
 from engine.city.procedural import make_city
@@ -66,7 +66,7 @@ class NavigationPlugin:
     def build(self, world: World) -> None:
         city = self.city if self.city is not None else make_city(seed=world.seed)
         self.city = city
-        world.declare(SPEED, RADIUS, GOAL, STEP, MOVED, VELOCITY, WAITED, ANIM_PHASE)
+        world.declare(SPEED, RADIUS, GOAL, STEP, MOVED, VELOCITY, WAITED, STEERING, ANIM_PHASE)
         hm = (self.heightmap if isinstance(self.heightmap, Heightmap)
               else geometry_heightmap(city, self.cell, self.heightmap))
         walkable = walkable_mask(hm, self.settings.max_step)

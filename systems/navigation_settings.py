@@ -46,6 +46,13 @@ class NavigationSettings:
         (:mod:`systems.congestion`; 0: static shortest paths).
     reroute : s in which every goal's flow field is recomputed once with
         the crowd's congestion (a goal or a few per step).
+    resteer : steps between an agent's looks round its neighbours: in
+        between it keeps its last turn from the planned direction and its
+        last speed (capped by the plan's); 1: every step. Only free
+        walkers keep a look (at full speed, neither pushed apart nor
+        blocked): an agent slowed by the crowd looks again at the next step.
+        The step resolution runs every step whatever this is, so no pair
+        overlaps.
     """
 
     max_step: float = 0.5
@@ -66,6 +73,7 @@ class NavigationSettings:
     sight: float = 3.0
     congestion: float = 3.0
     reroute: float = 4.0
+    resteer: int = 2
 
     def __post_init__(self) -> None:
         for name in ("max_step", "turn_step", "probe", "max_dt", "arrival", "turn_rate", "headway",
@@ -83,6 +91,8 @@ class NavigationSettings:
             raise InvalidValueError(f"NavigationSettings.route must be 'random' or 'cycle', got {self.route!r}")
         if not (isinstance(self.passing, (int, float)) and -1.0 <= self.passing <= 1.0):
             raise InvalidValueError(f"NavigationSettings.passing must be in -1..1, got {self.passing!r}")
+        if not isinstance(self.resteer, int) or not 1 <= self.resteer <= 8:
+            raise InvalidValueError(f"NavigationSettings.resteer must be an integer in 1..8, got {self.resteer!r}")
         if not isinstance(self.look_ahead, int) or not 1 <= self.look_ahead <= 8:
             raise InvalidValueError(f"NavigationSettings.look_ahead must be an integer in 1..8, got {self.look_ahead!r}")
         if self.turn_step > math.pi:

@@ -197,7 +197,7 @@ def test_long_run_in_an_irregular_geojson_city(tmp_path):
 
 @pytest.mark.parametrize("field, value", [("passing", 2.0), ("headway", 0.0), ("sight", -1.0), ("patience", -1.0),
                                           ("patience", math.nan), ("slow", math.inf), ("route", "home"),
-                                          ("arrival_spread", -1.0)])
+                                          ("arrival_spread", -1.0), ("resteer", 0), ("resteer", 1.5)])
 def test_settings_refuse_bad_steering_values(field, value):
     from engine import InvalidValueError
 

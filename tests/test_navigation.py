@@ -232,17 +232,26 @@ def test_steer_matches_reference():
 
         keys, order = np.empty(n, np.int64), np.empty(n, np.int64)
         grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
-        got = step.copy()
         wall_sight = walls.reach - float(radius.max())
-        grid_kernels.steer(position, velocity, got, radius, float(radius.max()), order, grid.starts, *grid.layout,
-                           1 / 30, settings.sight, settings.headway, settings.repulsion, settings.passing, grid.angles,
-                           grid.sides, *walls.grid[:8], wall_sight, goal, distance, 0.0, 0.0, 2.0, 64,
-                           grid.free_time)
-        want = inter_reference.steer(position, velocity, step, radius, goal, field, walls.segments, 1 / 30, settings,
-                                     grid.angles, grid.sides, wall_sight, grid.free_time,
-                                     (grid.x0, grid.z0, grid.cell))
-        np.testing.assert_allclose(got, want, atol=2e-5)
-        assert (np.abs(got - step) > 1e-4).any(), "some steps were turned or slowed"
+        ids = np.arange(n, dtype=np.int64) + 1000
+        steering = np.zeros((n, 3), np.float32)
+        kept = None
+        planned = step.copy()
+        for phase in (0, 1):  # every other agent looks round; then the others, the first half keeping its look
+            got = planned.copy()
+            grid_kernels.steer(position, velocity, got, radius, float(radius.max()), order, grid.starts,
+                               *grid.layout, 1 / 30, settings.sight, settings.headway, settings.repulsion,
+                               settings.passing, grid.angles, grid.sides, *walls.grid[:8], wall_sight, goal, distance,
+                               0.0, 0.0, 2.0, 64, grid.free_time, steering, ids, 2, phase)
+            want, kept = inter_reference.steer(position, velocity, planned, radius, goal, field, walls.segments,
+                                               1 / 30, settings, grid.angles, grid.sides, wall_sight, grid.free_time,
+                                               (grid.x0, grid.z0, grid.cell), kept, ids, 2, phase)
+            np.testing.assert_allclose(got, want, atol=2e-5)
+            np.testing.assert_allclose(steering, kept, atol=2e-5)
+            assert (np.abs(got - planned) > 1e-4).any(), "some steps were turned or slowed"
+            planned[:, [0, 2]] = planned[:, [2, 0]] * [1, -1]  # new plans (turned a quarter): the kept turn applies
+        looked = (ids % 2 == 0) & (np.abs(step[:, [0, 2]]).sum(axis=1) > 0)
+        assert (steering[looked, :2] != 0).any(axis=1).mean() > 0.5, "most choices are kept (calm ones)"
 
 
 def test_resolve_matches_reference_and_leaves_no_overlap():
@@ -509,7 +518,7 @@ def test_long_run_10k_agents_stays_valid_and_deterministic():
     for _ in range(2):
         world, _ = nav_world(city, 10_000, seed=11)
         hm, walk = world.resource(Heightmap), world.resource(Walkable).mask
-        for _ in range(2000):
+        for _ in range(1200):  # 40 s (the long runs in the city: tests/test_crowd_flow.py)
             world.step(1 / 30)
             p = world.agents["position"]
             i, j = hm.cell_of(p[:, 0], p[:, 2])

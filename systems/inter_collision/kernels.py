@@ -165,7 +165,7 @@ def _free_along(scratch, count, ux, uz, v0, horizon, moving):
 @nb.njit(cache=True, parallel=True)
 def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv, nz, nx, keymap, dt,
           sight, headway, repulsion, passing, angles, sides, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
-          wnx, wall_sight, goal, distance, fx0, fz0, finv, max_neighbours, free_time):
+          wnx, wall_sight, goal, distance, fx0, fz0, finv, max_neighbours, free_time, steering, ids, every, phase):
     """Choose each agent's direction and speed among its neighbours (reads start positions; writes ``step``).
 
     After the heuristic of Moussaid, Helbing and Theraulaz (2011): agent i,
@@ -201,6 +201,16 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     rest of the cells within sight (not those wholly behind), up to
     ``max_neighbours`` (so in a crowd the nearest ones).
 
+    ``steering`` (m, 3) float32 holds each row's last choice (cos and sin
+    of its turn from the planned direction, its speed; written here; m = 0:
+    none kept). With ``every`` > 1 an agent looks round only on the steps
+    where (id + ``phase``) % ``every`` is 0: on the others it turns its
+    fresh plan by its last turn at its last speed (at most the plan's), and
+    costs next to nothing. Only a free walker's choice is kept (full
+    speed, not pushed apart, not blocked); the others' are zeros, so an
+    agent slowed by the crowd looks again at the next step.
+    ``ids`` (n,) int64: the rows' agent ids.
+
     position (n, 3) float32, velocity (n, 2) float32 (m/s, x z), step (n, 3)
     float32, radius (n,) float32, r_max its largest; order/starts from
     :func:`register`.
@@ -216,9 +226,17 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             length = math.sqrt(sx * sx + sz * sz)
             if length == 0.0:
                 continue
-            x, z, ri = np.float64(position[r, 0]), np.float64(position[r, 2]), np.float64(radius[r])
             ex, ez = sx / length, sz / length
             v0 = length / dt
+            kept = r < steering.shape[0] and (steering[r, 0] != 0.0 or steering[r, 1] != 0.0)
+            if kept and every > 1 and (ids[r] + phase) % every != 0:  # the last look's turn and speed
+                ca, sa = np.float64(steering[r, 0]), np.float64(steering[r, 1])
+                speed = min(v0, np.float64(steering[r, 2]))
+                step[r, 0] = np.float32(speed * dt * (ex * ca - ez * sa))
+                step[r, 2] = np.float32(speed * dt * (ez * ca + ex * sa))
+                continue
+            plan_x, plan_z = ex, ez
+            x, z, ri = np.float64(position[r, 0]), np.float64(position[r, 2]), np.float64(radius[r])
             count = 0
             px, pz = 0.0, 0.0
             ci = clamped_index((z - gz0) * inv, nz)
@@ -294,7 +312,8 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                     score = sight * sight + f * f - 2.0 * sight * f * ca
                 if score < best_score:
                     best_score, best_f, best_x, best_z = score, f, ux, uz
-            if best_f < 0.05 * sight:  # blocked ahead: step aside into the freest way, right first, at half pace
+            blocked = best_f < 0.05 * sight
+            if blocked:  # blocked ahead: step aside into the freest way, right first, at half pace
                 v0 *= 0.5
                 for a in range(sides.shape[0]):
                     ca, sa = cos_s[a], sin_s[a]
@@ -307,6 +326,11 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             gap = min(best_f, _free_along(scratch, count, best_x, best_z, 1.0, sight, False))  # a time gap to
             speed = min(v0, gap / headway)  # where the neighbours are now, moving or not
             step[r, 0], step[r, 2] = np.float32(speed * dt * best_x), np.float32(speed * dt * best_z)
+            if r < steering.shape[0]:
+                calm = not blocked and px == 0.0 and pz == 0.0 and speed >= v0  # free walking
+                steering[r, 0] = np.float32(plan_x * best_x + plan_z * best_z) if calm else 0.0
+                steering[r, 1] = np.float32(plan_x * best_z - plan_z * best_x) if calm else 0.0
+                steering[r, 2] = np.float32(speed)
 
 
 @nb.njit(cache=True, inline="always")

@@ -47,8 +47,9 @@ def wall_contact(walls, p, u, radius, horizon):
 
 
 def steer(position, velocity, step, radius, goal, field, segments, dt, settings, angles, sides, wall_sight,
-          free_time, cells=(0.0, 0.0, 1.0)):
-    """The steering of :func:`systems.inter_collision.kernels.steer`, agent by agent; returns the new step.
+          free_time, cells=(0.0, 0.0, 1.0), steering=None, ids=None, every=1, phase=0):
+    """The steering of :func:`systems.inter_collision.kernels.steer`, agent by agent; returns the new step and
+    the new ``steering`` (n, 3) (the kept choices; ``steering`` None: none kept before).
 
     ``cells`` (x0, z0, cell): the cell list's grid, for the kernel's rule
     that people look ahead: a neighbour outside the 3 x 3 cells around
@@ -61,6 +62,8 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
     pos = position[:, [0, 2]].astype(np.float64)
     vel = velocity.astype(np.float64)
     out = step.copy()
+    kept = np.zeros((len(pos), 3), np.float32) if steering is None else steering
+    chosen = kept.copy()
     sight, passing = settings.sight, settings.passing
     for r in range(len(pos)):
         s = step[r, [0, 2]].astype(np.float64)
@@ -68,6 +71,13 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
         if length == 0.0:
             continue
         e, v0, ri = s / length, length / dt, float(radius[r])
+        c, sn, last = (float(v) for v in kept[r])
+        if every > 1 and (c != 0.0 or sn != 0.0) and (ids[r] + phase) % every != 0:
+            u = e * c + np.array([-e[1], e[0]]) * sn
+            speed = min(v0, last)
+            out[r, 0], out[r, 2] = np.float32(speed * dt * u[0]), np.float32(speed * dt * u[1])
+            continue
+        plan = e
         push = np.zeros(2)
         near = []
         for o in range(len(pos)):
@@ -109,7 +119,8 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
             if score < best[0]:
                 best = (score, f, u)
         _, f, u = best
-        if f < 0.05 * sight:
+        blocked = f < 0.05 * sight
+        if blocked:
             v0 *= 0.5
             for angle in sides:
                 w_ = e * math.cos(angle) + np.array([-e[1], e[0]]) * math.sin(angle)
@@ -123,7 +134,9 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
             gap = min(gap, contact_distance(d, u, np.zeros(2), limit, 1.0, sight))
         speed = min(v0, gap / settings.headway)
         out[r, 0], out[r, 2] = np.float32(speed * dt * u[0]), np.float32(speed * dt * u[1])
-    return out
+        calm = not blocked and not push.any() and speed >= v0
+        chosen[r] = (plan @ u, plan[0] * u[1] - plan[1] * u[0], speed) if calm else (0.0, 0.0, speed)
+    return out, chosen
 
 
 def resolve(position, step, radius, segments, sidestep, order):

@@ -11,7 +11,9 @@ longest step need (so any radius works). Two passes:
    ``anticipation`` seconds at their current velocities (oncoming ones
    passed on the right, so counter-flows form lanes), and slowed to the
    free gap ahead over ``headway`` seconds (the collision-free speed
-   model: followers yield instead of pushing);
+   model: followers yield instead of pushing); an agent looks round every
+   ``NavigationSettings.resteer`` steps and keeps its last turn and speed
+   in between (the ``steering`` column);
 2. **resolve** (one agent at a time inside 8 m tiles, the tiles of one of
    four colours in parallel): a step is kept only if the body's swept
    disc stays clear of the walls and of every neighbour (as it stands now,
@@ -145,7 +147,7 @@ class InterCollision(System):
     phase = Phase.SIMULATE
     after = (HeightmapAvoidance,)
     reads = ("position", "step", "radius", "velocity", optional("goal"))
-    writes = ("step",)
+    writes = ("step", "steering")
     needs = (Walls, NavigationSettings)
     needs_mut = (CollisionGrid,)
 
@@ -174,7 +176,8 @@ class InterCollision(System):
         if dt > 0.0:
             steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, dt, s.sight,
                   s.headway, s.repulsion, s.passing, grid.angles, grid.sides, *walls.grid[:8],
-                  max(walls.reach - r_max, 0.0), *self._field(), grid.max_neighbours, grid.free_time)
+                  max(walls.reach - r_max, 0.0), *self._field(), grid.max_neighbours, grid.free_time,
+                  agents["steering"], agents.ids, s.resteer, self.world.frame)
         reach = 2.0 * r_max + 2.0 * longest(step, XZ) + 1e-3
         if not reach < grid.tile:
             grid.fit(agents.capacity, reach)
