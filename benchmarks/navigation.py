@@ -11,10 +11,11 @@ the same per-agent arrival distances and the same flow fields for its
 preferred velocity (rerouted round its own crowd on our schedule,
 :mod:`systems.congestion`), the footprints taller than a step and the map's edges
 as obstacles. JuPedSim's collision-free speed model (``jupedsim``, optional, up
-to ``--jupedsim-max`` agents; radius 0.3 m, time gap 1 s, our dt) walks the
+to ``--jupedsim-max`` agents; radius 0.3 m, time gap 1 s, dt ``--jupedsim-dt``) walks the
 map less those footprints towards the same goals by its own routing (not
-rerouted round crowds), with the same arrival rule. Metrics (:mod:`systems.navigation_metrics`, independent of
-either simulator's own geometry): centres inside the exact footprint
+rerouted round crowds), with the same arrival rule; its time per step is per
+1/30 s of simulated time at any ``--jupedsim-dt``. Metrics
+(:mod:`systems.navigation_metrics`, independent of either simulator's own geometry): centres inside the exact footprint
 polygons, discs more than 2 cm past a wall, overlapping pairs, minimum
 separation over the sum of radii, stuck (moved less than 10% of the
 preferred distance over the last 2 s) and progress (walking distance
@@ -25,7 +26,8 @@ stated; ORCA's is its ``do_step`` alone over the whole run, on one thread,
 JuPedSim's its ``iterate`` alone, with the cores it kept busy (CPU over wall time).
 
     python -m benchmarks.navigation [--counts 10000 100000] [--seconds 1 20 60 100] [--orca-max 10000]
-                                    [--jupedsim-max 10000] [--json PATH] [--quick]
+                                    [--jupedsim-max 10000] [--jupedsim-dt 0.01] [--json PATH]
+                                    [--quick]
     python -m benchmarks.navigation --contention    # 5,000 agents alone and beside a busy-loop process
 """
 
@@ -77,12 +79,12 @@ def timed_steps(world: World, n: int) -> int:
     return period * max(1, math.ceil(2e6 / n / period))
 
 
-def checkpoints(seconds: list[float]) -> list[tuple[int, int]]:
-    """(mark step, measure step) of each checkpoint: the window's start and its end."""
+def checkpoints(seconds: list[float], dt: float = DT) -> list[tuple[int, int]]:
+    """(mark step, measure step) of each checkpoint at steps of ``dt``: the window's start and its end."""
     out = []
     for t in seconds:
-        end = round(t / DT)
-        out.append((max(end - round(WINDOW / DT), 0), end))
+        end = round(t / dt)
+        out.append((max(end - round(WINDOW / dt), 0), end))
     return out
 
 
@@ -146,18 +148,19 @@ def walkable_area(world: World):
     return free
 
 
-def run_jupedsim(world: World, start: CrowdState, seconds: list[float], seed: int) -> tuple[list[dict], float, float]:
-    """JuPedSim's collision-free speed model from ``start`` at our dt, towards the same goals by its own routing
+def run_jupedsim(world: World, start: CrowdState, seconds: list[float], seed: int,
+                 dt: float = DT) -> tuple[list[dict], float, float]:
+    """JuPedSim's collision-free speed model from ``start`` at steps of ``dt``, towards the same goals by its own routing
     (shortest paths on its navigation mesh of :func:`walkable_area`, not rerouted round crowds), with our arrival
-    rule (a waypoint journey per goal, switched when an agent arrives); metrics at each checkpoint, and ms per
-    step (``iterate`` alone) and the cores it kept busy. Agents outside the area's largest part are left out (none in the default city)."""
+    rule (a waypoint journey per goal, switched when an agent arrives); metrics at each checkpoint, ms per
+    our step of simulated time (``iterate`` alone, times the iterations in one) and the cores it kept busy. Agents outside the area's largest part are left out (none in the default city)."""
     import shapely
 
     field, settings = world.resource(FlowField), world.resource(NavigationSettings)
     area = walkable_area(world)
     keep = shapely.contains_xy(area, start.xz[:, 0], start.xz[:, 1])
     radius = float(np.max(start.radius))
-    sim = JuPedSim(DT, area, radius)
+    sim = JuPedSim(dt, area, radius)
     journeys = [sim.journey([tuple(field.goals_xz[g])], distance=0.5) for g in range(field.count)]
     rows, goal, speed = np.flatnonzero(keep), start.goal.copy()[keep], start.speed[keep]
     ids = start.ids[rows]
@@ -174,10 +177,10 @@ def run_jupedsim(world: World, start: CrowdState, seconds: list[float], seed: in
         got, xz = sim.positions()
         pos = np.empty((len(rows), 2))
         pos[place[got]] = xz
-        return CrowdState(ids, pos, goal.copy(), radii, speed, k * DT)
+        return CrowdState(ids, pos, goal.copy(), radii, speed, k * dt)
 
     out, k = [], 0
-    for mark, end in checkpoints(seconds):
+    for mark, end in checkpoints(seconds, dt):
         while k < end:
             now = state(k)
             if k == mark:
@@ -186,8 +189,8 @@ def run_jupedsim(world: World, start: CrowdState, seconds: list[float], seed: in
                 sim.sim.switch_agent_journey(int(handles[r]), *journeys[goal[r]])
             sim.step()
             k += 1
-        out.append({"t_s": k * DT, **metrics(state(k))})
-    return out, sim.step_ms, sim.cores
+        out.append({"t_s": k * dt, **metrics(state(k))})
+    return out, sim.step_ms * DT / dt, sim.cores
 
 
 def run_orca(world: World, start: CrowdState, seconds: list[float], seed: int) -> tuple[list[dict], float]:
@@ -271,9 +274,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--orca-max", type=int, default=10_000,
                         help="largest count ORCA is run at (100,000 takes it over 25 minutes)")
     parser.add_argument("--jupedsim-max", type=int, default=10_000, help="largest count JuPedSim is run at")
+    parser.add_argument("--jupedsim-dt", type=float, default=DT,
+                        help="JuPedSim's time step, s (default ours; its own default is 0.01)")
     parser.add_argument("--contention", action="store_true",
                         help="only time 5,000 agents alone and beside a busy-loop process")
     args = parser.parse_args(argv)
+    if not (math.isfinite(args.jupedsim_dt) and 0 < args.jupedsim_dt <= 0.25):
+        parser.error(f"--jupedsim-dt must be in (0, 0.25] s, got {args.jupedsim_dt}")
     if args.contention:
         import os
 
@@ -317,9 +324,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"       ours is {orca_ms / timing['simulate_ms']:.1f}x faster per agent-step ({threads} thread(s) "
                   "against 1)")
         if have_jupedsim and n <= args.jupedsim_max:
-            jps, jps_ms, cores = run_jupedsim(world, start, args.seconds, seed=1)
+            jps, jps_ms, cores = run_jupedsim(world, start, args.seconds, seed=1, dt=args.jupedsim_dt)
             for m in jps:
-                report.add(**metrics_row("jps", n, jps_ms, m), cores=cores, ours_speedup=jps_ms / timing["simulate_ms"])
+                report.add(**metrics_row("jps", n, jps_ms, m), cores=cores, dt_s=args.jupedsim_dt,
+                           ours_speedup=jps_ms / timing["simulate_ms"])
                 print(row("jps", n, jps_ms, m))
             print(f"       ours is {jps_ms / timing['simulate_ms']:.1f}x faster per agent-step ({threads} thread(s) "
                   f"against JuPedSim keeping {cores:.2f} cores busy)")
