@@ -52,7 +52,10 @@ class NavigationSettings:
         walkers keep a look (at full speed, neither pushed apart nor
         blocked): an agent slowed by the crowd looks again at the next step.
         The step resolution runs every step whatever this is, so no pair
-        overlaps.
+        overlaps. 2 saves steering where people walk freely and gains as
+        much along the way in the city, but cut the flow through a 0.9 m
+        door to a third in the bottleneck scenario (README, Measured), so
+        the default is 1.
     """
 
     max_step: float = 0.5
@@ -73,7 +76,7 @@ class NavigationSettings:
     sight: float = 3.0
     congestion: float = 3.0
     reroute: float = 4.0
-    resteer: int = 2
+    resteer: int = 1
 
     def __post_init__(self) -> None:
         for name in ("max_step", "turn_step", "probe", "max_dt", "arrival", "turn_rate", "headway",

@@ -100,3 +100,13 @@ def test_the_scenarios_benchmark_measures_our_crowd_with_pedpy(tmp_path):
     (counter,) = [r for r in rows if r["scenario"] == "counterflow"]
     assert 0 <= counter["lane_order"] <= 1 and counter["bidirectional_flow"] > 0
     assert len(list(tmp_path.glob("scenario_*.png"))) == 3
+
+
+def test_the_scenarios_benchmark_refuses_unknown_or_mistyped_settings(capsys):
+    from benchmarks import scenarios
+
+    for item, says in (("warp=2", "has no 'warp'"), ("resteer=1.5", "resteer takes int values"),
+                       ("sight=far", "sight takes float values")):
+        with pytest.raises(SystemExit):
+            scenarios.main(["--quick", "--methods", "ours", "--set", item])
+        assert says in capsys.readouterr().err
