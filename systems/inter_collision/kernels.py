@@ -209,7 +209,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     costs next to nothing. Only a free walker's choice is kept (full
     speed, not pushed apart, not blocked); the others' are zeros, so an
     agent slowed by the crowd looks again at the next step.
-    ``ids`` (n,) int64: the rows' agent ids.
+    ``ids`` (n,) int64: the rows' agent ids (rows beyond it always look).
 
     position (n, 3) float32, velocity (n, 2) float32 (m/s, x z), step (n, 3)
     float32, radius (n,) float32, r_max its largest; order/starts from
@@ -228,7 +228,8 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                 continue
             ex, ez = sx / length, sz / length
             v0 = length / dt
-            kept = r < steering.shape[0] and (steering[r, 0] != 0.0 or steering[r, 1] != 0.0)
+            kept = (r < steering.shape[0] and r < ids.shape[0]
+                    and (steering[r, 0] != 0.0 or steering[r, 1] != 0.0))
             if kept and every > 1 and (ids[r] + phase) % every != 0:  # the last look's turn and speed
                 ca, sa = np.float64(steering[r, 0]), np.float64(steering[r, 1])
                 speed = min(v0, np.float64(steering[r, 2]))

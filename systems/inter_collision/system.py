@@ -11,9 +11,10 @@ longest step need (so any radius works). Two passes:
    ``anticipation`` seconds at their current velocities (oncoming ones
    passed on the right, so counter-flows form lanes), and slowed to the
    free gap ahead over ``headway`` seconds (the collision-free speed
-   model: followers yield instead of pushing); an agent looks round every
-   ``NavigationSettings.resteer`` steps and keeps its last turn and speed
-   in between (the ``steering`` column);
+   model: followers yield instead of pushing); with
+   ``NavigationSettings.resteer`` > 1 (not the default) a free walker
+   looks round only every so many steps and keeps its last turn and
+   speed in between (the ``steering`` column);
 2. **resolve** (one agent at a time inside 8 m tiles, the tiles of one of
    four colours in parallel): a step is kept only if the body's swept
    disc stays clear of the walls and of every neighbour (as it stands now,
