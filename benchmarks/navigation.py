@@ -10,12 +10,13 @@ horizons 2 s / 1 s) starts from the same positions with the same goals,
 the same per-agent arrival distances and the same flow fields for its
 preferred velocity (rerouted round its own crowd on our schedule,
 :mod:`systems.congestion`), the footprints taller than a step and the map's edges
-as obstacles. JuPedSim's collision-free speed model (``jupedsim``, optional, up
-to ``--jupedsim-max`` agents; radius 0.3 m, time gap 1 s, dt ``--jupedsim-dt``) walks the
-map less those footprints towards the same goals by its own routing (not
-rerouted round crowds), with the same arrival rule; its time per step is per
-1/30 s of simulated time at any ``--jupedsim-dt``. Metrics
-(:mod:`systems.navigation_metrics`, independent of either simulator's own geometry): centres inside the exact footprint
+as obstacles. JuPedSim's collision-free speed model (``jupedsim``, optional,
+up to ``--jupedsim-max`` agents; radius 0.3 m, time gap 1 s, dt
+``--jupedsim-dt``) walks the map less those footprints towards the same
+goals by its own routing (not rerouted round crowds), with the same arrival
+rule; its time per step is per 1/30 s of simulated time at any
+``--jupedsim-dt``. Metrics (:mod:`systems.navigation_metrics`, independent
+of either simulator's own geometry): centres inside the exact footprint
 polygons, discs more than 2 cm past a wall, overlapping pairs, minimum
 separation over the sum of radii, stuck (moved less than 10% of the
 preferred distance over the last 2 s) and progress (walking distance
@@ -108,11 +109,16 @@ def run_ours(world: World, seconds: list[float], timed: int) -> tuple[list[dict]
                   "per_system": per_system}
 
 
+def tall_footprints(world: World) -> list[np.ndarray]:
+    """The city's footprint rings taller than a step: the walls the baselines walk round."""
+    city, step = world.resource(City), world.resource(NavigationSettings).max_step
+    return [ring for ring, h in zip(city.footprints, city.heights) if h > step]
+
+
 def orca_walls(world: World) -> list[np.ndarray]:
     """The footprints taller than a step, and four thin slabs just outside the map's edges."""
-    city, hm = world.resource(City), world.resource(Heightmap)
-    step = world.resource(NavigationSettings).max_step
-    walls = [ring for ring, h in zip(city.footprints, city.heights) if h > step]
+    hm = world.resource(Heightmap)
+    walls = tall_footprints(world)
     x0, z0 = hm.x0, hm.z0
     x1, z1 = x0 + hm.shape[1] * hm.cell, z0 + hm.shape[0] * hm.cell
     t = 1.0
@@ -138,10 +144,9 @@ def walkable_area(world: World):
     connected part."""
     import shapely
 
-    city, hm = world.resource(City), world.resource(Heightmap)
-    step = world.resource(NavigationSettings).max_step
+    hm = world.resource(Heightmap)
     box = shapely.box(hm.x0, hm.z0, hm.x0 + hm.shape[1] * hm.cell, hm.z0 + hm.shape[0] * hm.cell)
-    blocks = shapely.union_all([shapely.Polygon(ring) for ring, h in zip(city.footprints, city.heights) if h > step])
+    blocks = shapely.union_all([shapely.Polygon(ring) for ring in tall_footprints(world)])
     free = box.difference(blocks)
     if free.geom_type == "MultiPolygon":
         free = max(free.geoms, key=lambda g: g.area)
@@ -150,10 +155,12 @@ def walkable_area(world: World):
 
 def run_jupedsim(world: World, start: CrowdState, seconds: list[float], seed: int,
                  dt: float = DT) -> tuple[list[dict], float, float]:
-    """JuPedSim's collision-free speed model from ``start`` at steps of ``dt``, towards the same goals by its own routing
-    (shortest paths on its navigation mesh of :func:`walkable_area`, not rerouted round crowds), with our arrival
-    rule (a waypoint journey per goal, switched when an agent arrives); metrics at each checkpoint, ms per
-    our step of simulated time (``iterate`` alone, times the iterations in one) and the cores it kept busy. Agents outside the area's largest part are left out (none in the default city)."""
+    """JuPedSim's collision-free speed model from ``start`` at steps of ``dt``, towards the same goals by its own
+    routing (shortest paths on its navigation mesh of :func:`walkable_area`, not rerouted round crowds), with our
+    arrival rule (a waypoint journey per goal, switched when an agent arrives); metrics at each checkpoint, ms per
+    our step of simulated time (``iterate`` alone, times the iterations in one) and the cores it kept busy.
+
+    Agents outside the area's largest part are left out (none in the default city)."""
     import shapely
 
     field, settings = world.resource(FlowField), world.resource(NavigationSettings)
