@@ -43,7 +43,10 @@ class NavigationSettings:
     sight : m, how far the steering looks for neighbours (Moussaid et al.'s
         d_max).
     congestion : weight of the crowd's slowdown in the routes' costs
-        (:mod:`systems.congestion`; 0: static shortest paths).
+        (:mod:`systems.congestion`; 0: static shortest paths). 9 (it was
+        3) also spreads a crowd queueing for one door along its wall, so
+        the 0.7 m door of the bottleneck scenario stopped clogging and the
+        small CI city keeps under 2% stuck (README, Measured).
     reroute : s in which every goal's flow field is recomputed once with
         the crowd's congestion (a goal or a few per step).
     resteer : steps between an agent's looks round its neighbours: in
@@ -74,7 +77,7 @@ class NavigationSettings:
     repulsion: float = 2.0
     passing: float = 0.5
     sight: float = 3.0
-    congestion: float = 3.0
+    congestion: float = 9.0
     reroute: float = 4.0
     resteer: int = 1
 

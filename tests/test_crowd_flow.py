@@ -170,12 +170,9 @@ def long_run(city, n, steps, seed=0):
     return rows
 
 
-# the default city at the default density (240 m a side per 10,000 agents), CI-sized
+# the default city at the default density (240 m a side per 10,000 agents), CI-sized; the acceptance asks at most
+# 2% stuck after the first 10 s (the runs are deterministic)
 LONG_RUN_AGENTS = 3000
-# The acceptance asks at most 2% stuck after the first 10 s. The irregular GeoJSON city meets it; this small
-# default city does not everywhere: its one central crossroads carries all the through traffic and stuck rises past
-# 2% around 80 s, so its bound is 4% (the runs are deterministic; README, what is missing).
-STUCK_BOUND = 0.04
 STUCK_ASKED = 0.02
 
 
@@ -183,7 +180,7 @@ def test_long_run_in_the_default_city_keeps_moving_and_stays_valid():
     n = LONG_RUN_AGENTS
     rows = long_run(make_city(seed=0, size=240.0 * math.sqrt(n / 10_000)), n, 3000)
     stuck = [r["stuck"] / n for r in rows]
-    assert max(stuck[1:]) <= STUCK_BOUND, stuck  # every checkpoint after the first 10 s
+    assert max(stuck[1:]) <= STUCK_ASKED, stuck  # every checkpoint after the first 10 s
     assert min(r["mean_progress"] for r in rows) > 0.4, rows
 
 
