@@ -254,6 +254,24 @@ def test_steer_matches_reference():
         assert (steering[looked, :2] != 0).any(axis=1).mean() > 0.5, "most choices are kept (calm ones)"
 
 
+
+def test_the_cells_ahead_of_an_agent_are_one_run_found_as_the_per_cell_test_finds_them():
+    """The steering takes a grid row's cells not wholly behind the agent as one run, found by bisection; it must
+    pick exactly the cells the per-cell test picks, for any heading (straight along the row, across it, and
+    exactly at the row's normal, where the test is the same for every cell), far from the origin too."""
+    rng = np.random.default_rng(7)
+    headings = np.concatenate([rng.uniform(-math.pi, math.pi, 400), [0.0, math.pi / 2, -math.pi / 2, math.pi]])
+    for h in headings:
+        ex, ez = math.sin(h), math.cos(h)
+        cell, gx0 = rng.choice([0.5, 1.0, 2.0]), rng.choice([0.0, -1.0e5 - 0.3])
+        lo = int(rng.integers(0, 20))
+        hi = lo + int(rng.integers(0, 17))
+        x = gx0 + rng.uniform(lo - 2, hi + 3) * cell
+        rz, least = rng.uniform(-4, 4) * abs(ez), -rng.uniform(0.5, 2.0)
+        want = [j for j in range(lo, hi + 1) if not (((j + 0.5) * cell + gx0 - x) * ex + rz < least)]
+        a, b = grid_kernels._ahead_run(lo, hi, cell, gx0, x, ex, rz, least)
+        assert list(range(a, b + 1)) == want, (h, lo, hi)
+
 def test_resolve_matches_reference_and_leaves_no_overlap():
     for reverse in (False, True):
         walls, position, step, _, radius = steer_scene(5, n=200)

@@ -162,6 +162,100 @@ def _free_along(scratch, count, ux, uz, v0, horizon, moving):
     return f
 
 
+@nb.njit(cache=True, inline="always")
+def _ahead_run(lo, hi, cell, gx0, x, ex, rz, least):
+    """The cells lo..hi of a grid row whose centres lie at least ``least`` ahead along e (``rz``: the row's
+    part of that dot product): a run, since the test is monotone in the column; (lo, hi) with lo > hi: none.
+    Found by bisection on the very expression a per-cell test evaluates, so it selects the same cells."""
+    a = not (((lo + 0.5) * cell + gx0 - x) * ex + rz < least)
+    b = not (((hi + 0.5) * cell + gx0 - x) * ex + rz < least)
+    if a and b:
+        return lo, hi
+    if not a and not b:
+        return hi + 1, hi
+    first, last = lo, hi  # the boundary is between them: a run at the end that passes
+    while last - first > 1:
+        mid = (first + last) // 2
+        if (not (((mid + 0.5) * cell + gx0 - x) * ex + rz < least)) == b:
+            last = mid
+        else:
+            first = mid
+    return (last, hi) if b else (lo, first)
+
+
+@nb.njit(cache=True, inline="always")
+def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, position, radius, velocity, order, k0, k1, scratch, count,
+            max_neighbours, px, pz):
+    """Take the rows order[k0:k1] within sight into ``scratch`` (up to ``max_neighbours``) and add the push apart
+    of those overlapping agent ``r`` to (px, pz); returns (count, px, pz)."""
+    for k in range(k0, k1):
+        o = order[k]
+        if o == r:
+            continue
+        dx, dz = np.float64(position[o, 0]) - x, np.float64(position[o, 2]) - z
+        d2 = dx * dx + dz * dz
+        limit = ri + np.float64(radius[o])
+        if d2 > (sight + limit) ** 2:
+            continue
+        if d2 < limit * limit:  # overlapping (spawned in one spot): push apart
+            d = math.sqrt(d2)
+            if d < 1e-9:
+                a = _pair_angle(r, o)
+                ux, uz = math.sin(a), math.cos(a)
+            else:
+                ux, uz = dx / d, dz / d
+            push = repulsion * (limit - d) / limit
+            px -= push * ux
+            pz -= push * uz
+        if count < max_neighbours:
+            wx, wz = np.float64(velocity[o, 0]), np.float64(velocity[o, 1])
+            if wx * ex + wz * ez < 0.0:  # oncoming: judged further to its left (not when close)
+                shift = passing * min(max(math.sqrt(d2) / limit - 1.0, 0.0), 1.0) * limit
+                dx += shift * ez
+                dz -= shift * ex
+            scratch[N_X, count], scratch[N_Z, count] = dx, dz
+            scratch[N_C, count] = dx * dx + dz * dz - limit * limit
+            scratch[N_DW, count] = dx * wx + dz * wz
+            scratch[N_W2, count] = wx * wx + wz * wz
+            scratch[N_WX, count], scratch[N_WZ, count] = wx, wz
+            count += 1
+    return count, px, pz
+
+
+@nb.njit(cache=True, inline="always")
+def _free_along_many(scratch, count, ex, ez, cosines, sines, first, v0, horizon, dirs):
+    """:func:`_free_along` (moving) for e turned by each angle ``first`` on, in one pass over the neighbours.
+
+    Writes dirs[0, a], dirs[1, a] (the unit direction, e turned towards its
+    right by the angle of cosine and sine a) and dirs[2, a] (how far it is
+    free), bit for bit what :func:`_free_along` gives one direction at a
+    time: a neighbour already closer than the sum of radii and approached
+    makes 0 (every other value is positive, so the minimum stays 0).
+    """
+    m = cosines.shape[0]
+    for a in range(first, m):
+        dirs[0, a] = ex * cosines[a] - ez * sines[a]
+        dirs[1, a] = ez * cosines[a] + ex * sines[a]
+        dirs[2, a] = horizon
+    vv = v0 * v0
+    for k in range(count):
+        X, Z, c = scratch[N_X, k], scratch[N_Z, k], scratch[N_C, k]
+        dw, w2, wx, wz = scratch[N_DW, k], scratch[N_W2, k], scratch[N_WX, k], scratch[N_WZ, k]
+        for a in range(first, m):
+            ux, uz = dirs[0, a], dirs[1, a]
+            b = dw - v0 * (X * ux + Z * uz)
+            if c <= 0.0:
+                if b < 0.0:
+                    dirs[2, a] = 0.0
+                continue
+            q = w2 - 2.0 * v0 * (wx * ux + wz * uz) + vv
+            if b >= 0.0 or q <= 0.0:
+                continue
+            disc = b * b - q * c
+            if disc >= 0.0:
+                dirs[2, a] = min(dirs[2, a], v0 * (-b - math.sqrt(disc)) / q)
+
+
 @nb.njit(cache=True, parallel=True)
 def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv, nz, nx, keymap, dt,
           sight, headway, repulsion, passing, angles, sides, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
@@ -221,6 +315,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     cos_s, sin_s = np.cos(sides), np.sin(sides)
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
         scratch = np.empty((7, max_neighbours))  # once per block of rows, not per agent
+        dirs = np.empty((4, max(angles.shape[0], sides.shape[0])))  # per direction: u, free, field there
         for r in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
             sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
             length = math.sqrt(sx * sx + sz * sz)
@@ -249,79 +344,65 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                 if near == 1 and (count >= max_neighbours or rings <= 1):
                     break
                 for i in range(max(ci - reach, 0), min(ci + reach + 1, nz)):
-                    for j in range(max(cj - reach, 0), min(cj + reach + 1, nx)):
+                    lo, hi = max(cj - reach, 0), min(cj + reach, nx - 1)
+                    if near == 1:  # the cells not wholly behind: a run of the row (the test is monotone in j)
+                        rz = ((i + 0.5) * cell + gz0 - z) * ez
+                        lo, hi = _ahead_run(lo, hi, cell, gx0, x, ex, rz, -behind)
+                    j = lo
+                    while j <= hi:
                         if near == 1 and abs(i - ci) <= 1 and abs(j - cj) <= 1:
-                            continue
-                        ahead = ((j + 0.5) * cell + gx0 - x) * ex + ((i + 0.5) * cell + gz0 - z) * ez
-                        if near == 1 and ahead < -behind:
+                            j = cj + 2  # the 3 x 3 are done
                             continue
                         key = keymap[i * nx + j]
-                        for k in range(starts[key], starts[key + 1]):
-                            o = order[k]
-                            if o == r:
-                                continue
-                            dx, dz = np.float64(position[o, 0]) - x, np.float64(position[o, 2]) - z
-                            d2 = dx * dx + dz * dz
-                            limit = ri + np.float64(radius[o])
-                            if d2 > (sight + limit) ** 2:
-                                continue
-                            if d2 < limit * limit:  # overlapping (spawned in one spot): push apart
-                                d = math.sqrt(d2)
-                                if d < 1e-9:
-                                    a = _pair_angle(r, o)
-                                    ux, uz = math.sin(a), math.cos(a)
-                                else:
-                                    ux, uz = dx / d, dz / d
-                                push = repulsion * (limit - d) / limit
-                                px -= push * ux
-                                pz -= push * uz
-                            if count < max_neighbours:
-                                wx, wz = np.float64(velocity[o, 0]), np.float64(velocity[o, 1])
-                                if wx * ex + wz * ez < 0.0:  # oncoming: judged further to its left (not when close)
-                                    shift = passing * min(max(math.sqrt(d2) / limit - 1.0, 0.0), 1.0) * limit
-                                    dx += shift * ez
-                                    dz -= shift * ex
-                                scratch[N_X, count], scratch[N_Z, count] = dx, dz
-                                scratch[N_C, count] = dx * dx + dz * dz - limit * limit
-                                scratch[N_DW, count] = dx * wx + dz * wz
-                                scratch[N_W2, count] = wx * wx + wz * wz
-                                scratch[N_WX, count], scratch[N_WZ, count] = wx, wz
-                                count += 1
+                        end = j  # then the cells after it whose keys follow on (the rest of its tile's row)
+                        while (end < hi and keymap[i * nx + end + 1] == key + end + 1 - j
+                               and not (near == 1 and abs(i - ci) <= 1 and abs(end + 1 - cj) <= 1)):
+                            end += 1
+                        count, px, pz = _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, position, radius,
+                                                velocity, order, starts[key], starts[key + end - j + 1], scratch,
+                                                count, max_neighbours, px, pz)
+                        j = end + 1
             if px != 0.0 or pz != 0.0:
                 ex, ez = ex + px, ez + pz
                 norm = math.sqrt(ex * ex + ez * ez)
                 if norm > 1e-12:
                     ex, ez = ex / norm, ez / norm
             g = goal[r] if r < goal.shape[0] else -1
-            here = math.nan  # read once needed: a field lookup misses the cache
             best_score, best_f, best_x, best_z = math.inf, 0.0, ex, ez
-            for a in range(angles.shape[0]):
-                ca, sa = cos_a[a], sin_a[a]
-                ux, uz = ex * ca - ez * sa, ez * ca + ex * sa  # e rotated towards its right (-ez, ex)
-                f = wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, ux, uz, ri,
-                                 wall_sight)
-                f = min(sight if f >= wall_sight else f, _free_along(scratch, count, ux, uz, v0, sight, True))
-                if a == 0 and f >= min(sight, v0 * free_time) and px == 0.0 and pz == 0.0:
-                    best_f = f
-                    break  # the way ahead is free for ``free_time`` s: keep the plan
-                if a == 0:
-                    here = _distance_at(distance, g, fx0, fz0, finv, x, z)
-                if math.isfinite(here):  # progress along the goal's field, a little less for turning
-                    there = _distance_at(distance, g, fx0, fz0, finv, x + f * ux, z + f * uz)
-                    score = there - here + 0.05 * abs(angles[a]) * f if math.isfinite(there) else math.inf
-                else:  # no field here: Moussaid's distance to the point ``sight`` ahead
-                    score = sight * sight + f * f - 2.0 * sight * f * ca
-                if score < best_score:
-                    best_score, best_f, best_x, best_z = score, f, ux, uz
+            f = wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, ex, ez, ri,
+                             wall_sight)
+            f = min(sight if f >= wall_sight else f, _free_along(scratch, count, ex, ez, v0, sight, True))
+            if f >= min(sight, v0 * free_time) and px == 0.0 and pz == 0.0:
+                best_f = f  # the way ahead is free for ``free_time`` s: keep the plan
+            else:  # compare the directions: how far each is free, then (loads in one run) the field there
+                _free_along_many(scratch, count, ex, ez, cos_a, sin_a, 1, v0, sight, dirs)
+                dirs[0, 0], dirs[1, 0], dirs[2, 0] = ex, ez, f
+                for a in range(1, angles.shape[0]):
+                    f = wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs[0, a],
+                                     dirs[1, a], ri, wall_sight)
+                    dirs[2, a] = min(sight if f >= wall_sight else f, dirs[2, a])
+                here = _distance_at(distance, g, fx0, fz0, finv, x, z)
+                for a in range(angles.shape[0] if math.isfinite(here) else 0):
+                    dirs[3, a] = _distance_at(distance, g, fx0, fz0, finv, x + dirs[2, a] * dirs[0, a],
+                                              z + dirs[2, a] * dirs[1, a])
+                for a in range(angles.shape[0]):
+                    ux, uz, f = dirs[0, a], dirs[1, a], dirs[2, a]
+                    if math.isfinite(here):  # progress along the goal's field, a little less for turning
+                        there = dirs[3, a]
+                        score = there - here + 0.05 * abs(angles[a]) * f if math.isfinite(there) else math.inf
+                    else:  # no field here: Moussaid's distance to the point ``sight`` ahead
+                        score = sight * sight + f * f - 2.0 * sight * f * cos_a[a]
+                    if score < best_score:
+                        best_score, best_f, best_x, best_z = score, f, ux, uz
             blocked = best_f < 0.05 * sight
             if blocked:  # blocked ahead: step aside into the freest way, right first, at half pace
                 v0 *= 0.5
+                _free_along_many(scratch, count, ex, ez, cos_s, sin_s, 0, v0, sight, dirs)
                 for a in range(sides.shape[0]):
-                    ca, sa = cos_s[a], sin_s[a]
-                    ux, uz = ex * ca - ez * sa, ez * ca + ex * sa
+                    ux, uz = dirs[0, a], dirs[1, a]
                     f = wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, ux, uz, ri,
                                      wall_sight)
-                    f = min(f, _free_along(scratch, count, ux, uz, v0, sight, True))
+                    f = min(f, dirs[2, a])
                     if f > best_f + 0.01:
                         best_f, best_x, best_z = f, ux, uz
             gap = min(best_f, _free_along(scratch, count, best_x, best_z, 1.0, sight, False))  # a time gap to
