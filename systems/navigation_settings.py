@@ -44,9 +44,9 @@ class NavigationSettings:
         d_max).
     congestion : weight of the crowd's slowdown in the routes' costs
         (:mod:`systems.congestion`; 0: static shortest paths). 9 (it was
-        3) also spreads a crowd queueing for one door along its wall, so
-        the 0.7 m door of the bottleneck scenario stopped clogging and the
-        small CI city keeps under 2% stuck (README, Measured).
+        3) also thins a crowd queueing for one door, so the 0.7 m door of
+        the bottleneck scenario stopped clogging, and the small CI city
+        keeps under 2% stuck (README, Measured).
     reroute : s in which every goal's flow field is recomputed once with
         the crowd's congestion (a goal or a few per step).
     resteer : steps between an agent's looks round its neighbours: in
