@@ -254,7 +254,6 @@ def test_steer_matches_reference():
         assert (steering[looked, :2] != 0).any(axis=1).mean() > 0.5, "most choices are kept (calm ones)"
 
 
-
 def test_the_cells_ahead_of_an_agent_are_one_run_found_as_the_per_cell_test_finds_them():
     """The steering takes a grid row's cells not wholly behind the agent as one run, found by bisection; it must
     pick exactly the cells the per-cell test picks, for any heading (straight along the row, across it, and
