@@ -56,9 +56,9 @@ class NavigationSettings:
         blocked): an agent slowed by the crowd looks again at the next step.
         The step resolution runs every step whatever this is, so no pair
         overlaps. 2 saves steering where people walk freely and gains as
-        much along the way in the city, but cut the flow through a 0.9 m
-        door to a third in the bottleneck scenario (README, Measured), so
-        the default is 1.
+        much along the way in the city, but (with ``congestion`` 3 then)
+        cut the flow through a 0.9 m door to a third in the bottleneck
+        scenario (README, Measured), so the default is 1.
     """
 
     max_step: float = 0.5
