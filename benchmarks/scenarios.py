@@ -27,12 +27,17 @@ crossings of a measurement line):
   specific flow J/b is the slope of PedPy's N(t) at the opening between
   the 20th and 80th percentiles of the passages (measured crowds: 1.2 ..
   1.9 /m/s, linear in b);
-- **counterflow**: a 30 m x 4 m corridor, 100 agents entering from each
-  end; the lane order parameter Phi(t) = mean over agents in the middle
-  10 m of ((same - opposite) / (same + opposite))^2, counting the others
-  within 4 m along and 0.3 m across the corridor (0: mixed, 1: lanes),
-  and the bidirectional specific flow rho * v in the middle 6 m against
-  the unidirectional one the ring gave at the same density.
+- **counterflow**: a 29 m x 4 m corridor, 40 agents (1.05 /m^2) or 100
+  (2.6 /m^2) starting in each end's 9.5 m, all walking for the other end
+  (ours and ORCA straight along the corridor, JuPedSim to an exit polygon
+  there) and leaving it; the lane order parameter Phi(t) = mean over
+  agents in the middle 10 m of ((same - opposite) / (same + opposite))^2,
+  counting the others within 4 m along and 0.3 m across the corridor (0:
+  mixed, 1: lanes), beside the same for the same positions with the two
+  groups shuffled (what no lanes give at that density), the
+  bidirectional specific flow rho * v in the middle 6 m against the
+  unidirectional one the ring gave at the same density, and how many got
+  through in 60 s.
 
     python -m benchmarks.scenarios [--quick] [--json PATH] [--plots DIR]
 """
@@ -54,6 +59,7 @@ from benchmarks.baselines import JuPedSim, Orca, available  # noqa: E402
 from benchmarks.protocol import Report, arguments  # noqa: E402
 from engine import World  # noqa: E402
 from engine.city.model import City  # noqa: E402
+from engine.errors import InvalidValueError  # noqa: E402
 from systems.congestion import weidmann_speed  # noqa: E402
 from systems.goals import FlowField  # noqa: E402
 from systems.navigation import NavigationPlugin  # noqa: E402
@@ -64,6 +70,9 @@ SPEED = (1.34, 0.1)
 DT = 1 / 30
 DT_JUPEDSIM = 0.01
 RECORD_HZ = 10
+LEAVE = 1.0  # m: a leaving scenario's goals lie at least this far beyond its exits
+ARRIVAL = (1.5, 0.5)  # m: arrival round the ring (all three); ours where agents leave (under LEAVE: none arrive)
+COUNTERFLOW_SIDES = (40, 100)  # agents per side: 1.05 and 2.6 /m^2 where they start
 METHODS = ("ours", "orca", "jupedsim")
 
 
@@ -79,7 +88,12 @@ class Scenario:
 
     Goals are points: agents head for ``goal_points[first_goal]``; with
     ``loop`` they go on to the next point (in order, round) on arrival,
-    else they leave the scene once x is outside ``exit_x``.
+    else they leave the scene once x is outside ``exit_x``, and every goal
+    lies at least ``LEAVE`` m beyond an exit, so nobody arrives (and turns
+    for another goal) before it leaves. With ``ends`` a goal stands for its
+    end of a corridor: ours and ORCA head straight along x for it, not for
+    its point (which from a corridor's edge would funnel everyone onto
+    its centre line).
     """
 
     name: str
@@ -92,9 +106,16 @@ class Scenario:
     loop: bool
     seconds: float
     exit_x: tuple[float, float] = (-math.inf, math.inf)
+    ends: bool = False
     area: object = field(init=False)
 
     def __post_init__(self) -> None:
+        if not self.loop:
+            gx = self.goal_points[:, 0]
+            past = np.maximum(self.exit_x[0] - gx, gx - self.exit_x[1])
+            if not (past >= LEAVE).all():
+                raise InvalidValueError(f"scenario {self.name}: goals {self.goal_points.tolist()} must lie {LEAVE} m or more "
+                                 f"beyond an exit {self.exit_x}")
         box = shapely.box(*self.bounds)
         free = box.difference(shapely.union_all([shapely.Polygon(w) for w in self.walls])) if self.walls else box
         parts = list(free.geoms) if hasattr(free, "geoms") else [free]
@@ -179,9 +200,11 @@ def bottleneck(width: float, seed: int, n: int = 120) -> Scenario:
 
 
 def counterflow(seed: int, per_side: int = 100, seconds: float = 60.0) -> Scenario:
-    """A 32 m x 4 m corridor; ``per_side`` agents start in each end's 9.5 m and walk to the other end."""
-    scn = Scenario("counterflow", [], (-16.0, -2.0, 16.0, 2.0), np.zeros((0, 2)), np.zeros(0),
-                   np.array([(15.5, 0.0), (-15.5, 0.0)]), np.zeros(0, int), False, seconds, exit_x=(-14.5, 14.5))
+    """A 32 m x 4 m corridor left at |x| > 14.5; ``per_side`` agents start in each end's 9.5 m and walk to the
+    other end."""
+    scn = Scenario(f"counterflow {per_side}", [], (-16.0, -2.0, 16.0, 2.0), np.zeros((0, 2)), np.zeros(0),
+                   np.array([(15.5, 0.0), (-15.5, 0.0)]), np.zeros(0, int), False, seconds, exit_x=(-14.5, 14.5),
+                   ends=True)
     scn.place(np.random.default_rng(seed), [per_side, per_side],
               [shapely.box(-14.5, -2.0, -5.0, 2.0), shapely.box(5.0, -2.0, 14.5, 2.0)])
     return scn
@@ -223,19 +246,32 @@ def ring_field(goal_points: np.ndarray, x0: float, z0: float, cell: float, shape
     return FlowField(goal_points, distance, np.broadcast_to(heading, distance.shape).astype(np.float32), x0, z0, cell)
 
 
+def ends_field(goal_points: np.ndarray, x0: float, z0: float, cell: float, shape: tuple[int, int]) -> FlowField:
+    """Straight along x for each goal's end of the corridor (heading +x or -x, distance the x still to go), as
+    walkers told to cross to the other end walk: for the end, not for a point on it."""
+    nz, nx = shape
+    cx = np.broadcast_to(x0 + (np.arange(nx) + 0.5) * cell, (nz, nx))
+    distance = np.stack([np.abs(gx - cx) for gx in goal_points[:, 0]]).astype(np.float32)
+    heading = np.stack([np.where(gx > cx, 0.5 * np.pi, 1.5 * np.pi)  # +x is atan2(1, 0), -x atan2(-1, 0)
+                        for gx in goal_points[:, 0]]).astype(np.float32)
+    return FlowField(goal_points, distance, heading, x0, z0, cell)
+
+
 def scenario_field(scn: Scenario, world: World) -> FlowField:
-    """The flow field agents steer by: the ring's tangent, else the plugin's (shortest paths to the goals)."""
+    """The flow field agents steer by: the ring's tangent, the corridor's ends, else the plugin's (shortest paths
+    to the goals)."""
     field = world.resource(FlowField)
-    if scn.loop:
-        field = ring_field(scn.goal_points, field.x0, field.z0, field.cell, field.distance.shape[1:])
+    if scn.loop or scn.ends:
+        field = (ring_field if scn.loop else ends_field)(scn.goal_points, field.x0, field.z0, field.cell,
+                                                        field.distance.shape[1:])
         world.insert(field)
     return field
 
 
 def run_ours(scn: Scenario) -> Run:
-    """Our shipped SIMULATE systems on the scenario (arrival 1.5 m, goals in order, ``OURS`` overrides)."""
-    settings = NavigationSettings(**{"arrival": 1.5, "arrival_spread": 0.0, "route": "cycle", "patience": math.inf,
-                                     **OURS})
+    """Our shipped SIMULATE systems on the scenario (arrival ``ARRIVAL``, goals in order, ``OURS`` overrides)."""
+    settings = NavigationSettings(**{"arrival": ARRIVAL[0] if scn.loop else ARRIVAL[1], "arrival_spread": 0.0,
+                                     "route": "cycle", "patience": math.inf, **OURS})
     world = World(seed=0, capacity=max(len(scn.start), 1))
     plugin = NavigationPlugin(city=city_of(scn), cell=0.1, goal_points=scn.goal_points, settings=settings)
     world.add_plugin(plugin)
@@ -289,7 +325,7 @@ def run_orca(scn: Scenario) -> Run:
             break
         if scn.loop:
             gx, gz = scn.goal_points[goal].T
-            arrived = (pos[:, 0] - gx) ** 2 + (pos[:, 1] - gz) ** 2 < 1.5 ** 2
+            arrived = (pos[:, 0] - gx) ** 2 + (pos[:, 1] - gz) ** 2 < ARRIVAL[0] ** 2
             goal[arrived] = (goal[arrived] + 1) % len(scn.goal_points)
         h = field_heading(field, goal, pos).astype(np.float64)
         v = np.where(alive, speed, 0.0)[:, None] * np.stack([np.sin(h), np.cos(h)], axis=1)
@@ -310,7 +346,7 @@ def run_jupedsim(scn: Scenario) -> Run:
             a0 = math.atan2(scn.goal_points[g, 1], scn.goal_points[g, 0])
             mid = float(np.hypot(*scn.goal_points[g]))
             order = [(mid * math.cos(a0 + a), mid * math.sin(a0 + a)) for a in np.radians(np.arange(0.0, 360.0, 30.0))]
-            journeys[g] = sim.journey(order, distance=1.5)
+            journeys[g] = sim.journey(order, distance=ARRIVAL[0])
         else:
             gx = scn.goal_points[g, 0]
             lo, hi = (scn.exit_x[1], x1) if gx > scn.exit_x[1] else (x0, scn.exit_x[0])
@@ -413,13 +449,18 @@ def lane_order(ids: np.ndarray, xz: np.ndarray, group: np.ndarray, middle: float
 
 
 def measure_counterflow(run: Run, scn: Scenario, fd: dict) -> dict:
+    """Phi(t), and for the busy frames (density >= 0.5 in the middle 6 m) mean Phi, Phi of the same positions with
+    the groups shuffled (seeded), density and flow; ``passed``: the agents that left the corridor."""
     times = np.arange(len(run.frames)) / RECORD_HZ
     phi = np.array([lane_order(ids, xz, scn.first_goal) for ids, xz in run.frames])
+    shuffled = np.random.default_rng(0).permutation(scn.first_goal)
+    mixed = np.array([lane_order(ids, xz, shuffled) for ids, xz in run.frames])
+    passed = run.agents - len(run.frames[-1][0])
     frames, rho, v = voronoi_density_speed(run, scn, shapely.box(-3.0, -2.0, 3.0, 2.0), 0.0)
     busy = rho >= 0.5
     if not busy.any():
-        return {"phi": phi, "t": times, "phi_busy": math.nan, "density": math.nan, "flow": math.nan,
-                "flow_uni": math.nan}
+        return {"phi": phi, "t": times, "phi_busy": math.nan, "phi_mixed": math.nan, "density": math.nan,
+                "flow": math.nan, "flow_uni": math.nan, "passed": passed}
     rho_b, flow_b = float(np.mean(rho[busy])), float(np.mean(rho[busy] * v[busy]))
     uni = math.nan
     if fd:
@@ -427,7 +468,8 @@ def measure_counterflow(run: Run, scn: Scenario, fd: dict) -> dict:
         uni = float(np.interp(rho_b, d, [k * fd[k] for k in d]))
     window = (times >= frames[busy][0] / RECORD_HZ) & (times <= frames[busy][-1] / RECORD_HZ)
     return {"phi": phi, "t": times, "phi_busy": float(np.nanmean(phi[window])),
-            "density": rho_b, "flow": flow_b, "flow_uni": uni}
+            "phi_mixed": float(np.nanmean(mixed[window])), "density": rho_b, "flow": flow_b, "flow_uni": uni,
+            "passed": passed}
 
 
 # -- the benchmark ------------------------------------------------------------------------------
@@ -461,11 +503,14 @@ def plot(results: dict, out: Path) -> list[Path]:
     ax.legend()
     written.append(out / "scenario_bottleneck.png")
     fig.savefig(written[-1], dpi=120, bbox_inches="tight")
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for method, m in results["counterflow"].items():
-        ax.plot(m["t"], m["phi"], color=colours[method], label=method)
-    ax.set(xlabel="time (s)", ylabel="lane order parameter", title="counterflow corridor", ylim=(0, 1))
-    ax.legend()
+    sides = sorted(results["counterflow"])
+    fig, axes = plt.subplots(1, len(sides), figsize=(6 * len(sides), 4), squeeze=False)
+    for ax, per_side in zip(axes[0], sides):
+        for method, m in results["counterflow"][per_side].items():
+            ax.plot(m["t"], m["phi"], color=colours[method], label=method)
+        ax.set(xlabel="time (s)", ylabel="lane order parameter", ylim=(0, 1),
+               title=f"counterflow corridor, {per_side} a side")
+        ax.legend()
     written.append(out / "scenario_counterflow.png")
     fig.savefig(written[-1], dpi=120, bbox_inches="tight")
     plt.close("all")
@@ -493,9 +538,9 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--set {item}: {name} takes {kind.__name__} values")
     if OURS:
         print(f"our settings changed: {OURS}")
-    densities, widths, ring_s, warm, bottleneck_n, per_side = (
-        ([1.0, 2.0], [0.9, 1.5], 20.0, 8.0, 60, 40) if args.quick
-        else ([0.5, 1.0, 1.5, 2.0, 2.5, 3.0], [0.7, 0.9, 1.2, 1.5, 1.8], 50.0, 20.0, 120, 100))
+    densities, widths, ring_s, warm, bottleneck_n, sides = (
+        ([1.0, 2.0], [0.9, 1.5], 20.0, 8.0, 60, COUNTERFLOW_SIDES[:1]) if args.quick
+        else ([0.5, 1.0, 1.5, 2.0, 2.5, 3.0], [0.7, 0.9, 1.2, 1.5, 1.8], 50.0, 20.0, 120, COUNTERFLOW_SIDES))
     if not available("pedpy"):
         print("pedpy is not installed (pip install -e .[bench]): the scenarios cannot be measured")
         return 1
@@ -549,19 +594,26 @@ def main(argv: list[str] | None = None) -> int:
         for p in points:
             report.add(scenario="bottleneck", method=method, width_m=p["width"], passed=p["passed"],
                        flow_per_s=p["flow"], specific_flow=p["specific_flow"], r2=r2, step_ms=p["step_ms"])
-    print("\n-- counterflow corridor (reference: lanes form; bidirectional flow below unidirectional)")
-    print(f"{'method':<9} {'Phi busy':>9} {'Phi end':>8} {'density':>8} {'J bi':>6} {'J uni':>6} {'ms/step':>8}")
-    for method in methods:
-        scn = counterflow(args.seed, per_side)
-        run = RUNNERS[method](scn)
-        fd = {p["density"]: p["speed"] for p in results["ring"].get(method, [])}
-        m = measure_counterflow(run, scn, fd)
-        results["counterflow"][method] = m
-        end = m["phi"][np.isfinite(m["phi"])]
-        print(f"{method:<9} {m['phi_busy']:>9.2f} {end[-1] if end.size else math.nan:>8.2f} {m['density']:>8.2f} "
-              f"{m['flow']:>6.2f} {m['flow_uni']:>6.2f} {run.step_ms:>8.2f}")
-        report.add(scenario="counterflow", method=method, lane_order=m["phi_busy"], density=m["density"],
-                   bidirectional_flow=m["flow"], unidirectional_flow=m["flow_uni"], step_ms=run.step_ms)
+    print("\n-- counterflow corridor (reference: lanes form, Phi above Phi mixed; bidirectional flow below "
+          "unidirectional)")
+    print(f"{'method':<9} {'a side':>6} {'Phi busy':>9} {'mixed':>6} {'Phi end':>8} {'density':>8} {'J bi':>6} "
+          f"{'J uni':>6} {'passed':>7} {'ms/step':>8}")
+    for per_side in sides:
+        results["counterflow"][per_side] = {}
+        for method in methods:
+            scn = counterflow(args.seed, per_side)
+            run = RUNNERS[method](scn)
+            fd = {p["density"]: p["speed"] for p in results["ring"].get(method, [])}
+            m = measure_counterflow(run, scn, fd)
+            results["counterflow"][per_side][method] = m
+            end = m["phi"][np.isfinite(m["phi"])]
+            print(f"{method:<9} {per_side:>6} {m['phi_busy']:>9.2f} {m['phi_mixed']:>6.2f} "
+                  f"{end[-1] if end.size else math.nan:>8.2f} {m['density']:>8.2f} {m['flow']:>6.2f} "
+                  f"{m['flow_uni']:>6.2f} {m['passed']:>3}/{run.agents:<3} {run.step_ms:>8.2f}")
+            report.add(scenario="counterflow", method=method, per_side=per_side, lane_order=m["phi_busy"],
+                       lane_order_mixed=m["phi_mixed"], density=m["density"], bidirectional_flow=m["flow"],
+                       unidirectional_flow=m["flow_uni"], passed=m["passed"], agents=run.agents,
+                       step_ms=run.step_ms)
     if args.plots:
         try:
             for path in plot(results, args.plots):

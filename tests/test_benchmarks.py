@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from benchmarks.protocol import Report, Timing, differs, interleaved, paired_ratio, ratio_text
+from engine.errors import InvalidValueError
 
 
 def test_interleaved_runs_variants_in_turn_and_needs_three_rounds():
@@ -86,7 +88,8 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
 
 def test_the_scenarios_benchmark_measures_our_crowd_with_pedpy(tmp_path):
     """The quick run of the standard scenarios (ours only: ORCA and JuPedSim are the bench extra's), with
-    plausible physics: slower when denser, more flow through a wider door, lanes measured."""
+    plausible physics: slower when denser, more flow through a wider door, everyone through the counterflow
+    corridor (nobody turning back at its far end) in more order than a shuffled crowd."""
     from benchmarks import scenarios
 
     path = tmp_path / "scenarios.json"
@@ -98,8 +101,26 @@ def test_the_scenarios_benchmark_measures_our_crowd_with_pedpy(tmp_path):
     doors = sorted((r for r in rows if r["scenario"] == "bottleneck"), key=lambda r: r["width_m"])
     assert len(doors) == 2 and 0 < doors[0]["flow_per_s"] < doors[1]["flow_per_s"]
     (counter,) = [r for r in rows if r["scenario"] == "counterflow"]
-    assert 0 <= counter["lane_order"] <= 1 and counter["bidirectional_flow"] > 0
+    assert 0 <= counter["lane_order_mixed"] < counter["lane_order"] <= 1 and counter["bidirectional_flow"] > 0
+    assert counter["passed"] == counter["agents"] == 80
     assert len(list(tmp_path.glob("scenario_*.png"))) == 3
+
+
+def test_a_corridor_crowd_heads_for_its_end_and_never_reaches_a_goal_before_it_leaves():
+    """The counterflow's walkers head straight along the corridor for their end (not converging on its middle),
+    and a leaving scenario whose goal is not past its exit (where an arrival would turn agents back) is refused."""
+    from benchmarks import scenarios
+
+    scn = scenarios.counterflow(seed=0, per_side=5)
+    field = scenarios.ends_field(scn.goal_points, -16.0, -2.0, 0.5, (8, 64))
+    x = -16.0 + (np.arange(64) + 0.5) * 0.5
+    east, west = np.broadcast_to(0.5 * np.pi, (8, 64)), np.broadcast_to(1.5 * np.pi, (8, 64))  # +x, -x
+    np.testing.assert_allclose(field.heading[0], np.where(x < 15.5, east, west), rtol=1e-6)
+    np.testing.assert_allclose(field.heading[1], np.where(x < -15.5, east, west), rtol=1e-6)
+    np.testing.assert_allclose(field.distance[0], np.broadcast_to(np.abs(15.5 - x), (8, 64)), rtol=1e-6)
+    with pytest.raises(InvalidValueError, match="beyond an exit"):
+        scenarios.Scenario("short", [], (-16.0, -2.0, 16.0, 2.0), np.zeros((0, 2)), np.zeros(0),
+                           np.array([(15.0, 0.0)]), np.zeros(0, int), False, 10.0, exit_x=(-14.5, 14.5))
 
 
 def test_the_scenarios_benchmark_refuses_unknown_or_mistyped_settings(capsys):
