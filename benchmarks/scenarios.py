@@ -269,7 +269,8 @@ def scenario_field(scn: Scenario, world: World) -> FlowField:
 
 
 def run_ours(scn: Scenario) -> Run:
-    """Our shipped SIMULATE systems on the scenario (arrival ``ARRIVAL``, goals in order, ``OURS`` overrides)."""
+    """Our shipped SIMULATE systems on the scenario (arrival ``ARRIVAL``, goals in order, ``OURS`` overrides);
+    the time per step leaves out the first (compilation, when the kernels are not cached)."""
     settings = NavigationSettings(**{"arrival": ARRIVAL[0] if scn.loop else ARRIVAL[1], "arrival_spread": 0.0,
                                      "route": "cycle", "patience": math.inf, **OURS})
     world = World(seed=0, capacity=max(len(scn.start), 1))
@@ -288,12 +289,12 @@ def run_ours(scn: Scenario) -> Run:
         if k == steps:
             break
         world.step(DT)
-        sim += sum(world.timings.values())
+        sim += sum(world.timings.values()) if k > 0 else 0.0  # the first step compiles the kernels when uncached
         gone = scn.gone(world.agents["position"][:, [0, 2]])
         if gone.any():
             world.despawn(world.agents.ids[gone])
     world.close()
-    return Run(frames, sim / steps, len(scn.start))
+    return Run(frames, sim / max(steps - 1, 1), len(scn.start))
 
 
 def field_heading(field: FlowField, goal: np.ndarray, xz: np.ndarray) -> np.ndarray:
