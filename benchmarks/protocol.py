@@ -119,6 +119,7 @@ class Report:
         self.command = " ".join(["python -m " + name, *sys.argv[1:]])
         self.rows: list[dict] = []
         self.started = time.perf_counter()
+        self.commit = commit()  # the code that runs, before the run writes its own tracked outputs (plots)
 
     def add(self, **row: object) -> dict:
         self.rows.append(row)
@@ -141,7 +142,7 @@ class Report:
     def write(self, path: Path | None) -> None:
         if path is None:
             return
-        document = {"command": self.command, "commit": commit(), "machine": machine(),
+        document = {"command": self.command, "commit": self.commit, "machine": machine(),
                     "seconds": time.perf_counter() - self.started, "rows": self.rows}
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         with atomic_write(path) as handle:
