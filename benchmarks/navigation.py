@@ -210,7 +210,7 @@ def run_orca(world: World, start: CrowdState, seconds: list[float], seed: int) -
     goal, pos, speed = start.goal.copy(), start.xz.copy(), start.speed
     nz, nx = field.heading.shape[1:]
     field.recompute(np.arange(field.count))  # the static fields we started from, then rerouted as ours are
-    schedule = RerouteSchedule(field.count, settings.reroute, numba.get_num_threads())
+    schedule = RerouteSchedule(field.count, settings.reroute, settings.reroute_batch)
     position3 = np.zeros((len(pos), 3), np.float32)
     rows, k = [], 0
     for mark, end in checkpoints(seconds):

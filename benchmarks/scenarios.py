@@ -73,6 +73,7 @@ RECORD_HZ = 10
 LEAVE = 1.0  # m: a leaving scenario's goals lie at least this far beyond its exits
 ARRIVAL = (1.5, 0.5)  # m: arrival round the ring (all three); ours where agents leave (under LEAVE: none arrive)
 COUNTERFLOW_SIDES = (40, 100)  # agents per side: 1.05 and 2.6 /m^2 where they start
+SNAPSHOTS = (6.0, 10.0, 20.0)  # s: the counterflow's positions drawn (scenario_counterflow_crowd.png)
 METHODS = ("ours", "orca", "jupedsim")
 
 
@@ -457,11 +458,13 @@ def measure_counterflow(run: Run, scn: Scenario, fd: dict) -> dict:
     shuffled = np.random.default_rng(0).permutation(scn.first_goal)
     mixed = np.array([lane_order(ids, xz, shuffled) for ids, xz in run.frames])
     passed = run.agents - len(run.frames[-1][0])
+    snapshots = [(t, *run.frames[round(t * RECORD_HZ)]) for t in SNAPSHOTS if round(t * RECORD_HZ) < len(run.frames)]
+    snapshots = [(t, xz, scn.first_goal[ids]) for t, ids, xz in snapshots]
     frames, rho, v = voronoi_density_speed(run, scn, shapely.box(-3.0, -2.0, 3.0, 2.0), 0.0)
     busy = rho >= 0.5
     if not busy.any():
         return {"phi": phi, "t": times, "phi_busy": math.nan, "phi_mixed": math.nan, "density": math.nan,
-                "flow": math.nan, "flow_uni": math.nan, "passed": passed}
+                "flow": math.nan, "flow_uni": math.nan, "passed": passed, "snapshots": snapshots}
     rho_b, flow_b = float(np.mean(rho[busy])), float(np.mean(rho[busy] * v[busy]))
     uni = math.nan
     if fd:
@@ -470,12 +473,13 @@ def measure_counterflow(run: Run, scn: Scenario, fd: dict) -> dict:
     window = (times >= frames[busy][0] / RECORD_HZ) & (times <= frames[busy][-1] / RECORD_HZ)
     return {"phi": phi, "t": times, "phi_busy": float(np.nanmean(phi[window])),
             "phi_mixed": float(np.nanmean(mixed[window])), "density": rho_b, "flow": flow_b, "flow_uni": uni,
-            "passed": passed}
+            "passed": passed, "snapshots": snapshots}
 
 
 # -- the benchmark ------------------------------------------------------------------------------
 def plot(results: dict, out: Path) -> list[Path]:
-    """fd.png, bottleneck.png and counterflow.png into ``out`` (matplotlib, optional)."""
+    """fd.png, bottleneck.png, counterflow.png and counterflow_crowd.png (positions at ``SNAPSHOTS``) into ``out``
+    (matplotlib, optional)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -513,6 +517,19 @@ def plot(results: dict, out: Path) -> list[Path]:
                title=f"counterflow corridor, {per_side} a side")
         ax.legend()
     written.append(out / "scenario_counterflow.png")
+    fig.savefig(written[-1], dpi=120, bbox_inches="tight")
+    rows = [(per_side, method, m) for per_side in sides for method, m in results["counterflow"][per_side].items()]
+    fig, axes = plt.subplots(len(rows), len(SNAPSHOTS), figsize=(5 * len(SNAPSHOTS), 0.9 * len(rows) + 0.6),
+                             squeeze=False)
+    for (per_side, method, m), line in zip(rows, axes):
+        for ax, (t, xz, group) in zip(line, m["snapshots"]):
+            ax.scatter(xz[:, 0], xz[:, 1], s=6, c=np.where(group == 0, "C3", "C0"))
+            ax.set(xlim=(-16, 16), ylim=(-2, 2), xticks=[], yticks=[], aspect="equal")
+            ax.set_title(f"{method}, {per_side} a side, {t:g} s", fontsize=8)
+        for ax in line[len(m["snapshots"]):]:
+            ax.axis("off")
+    fig.suptitle("counterflow corridor: red walks right, blue left", fontsize=9)
+    written.append(out / "scenario_counterflow_crowd.png")
     fig.savefig(written[-1], dpi=120, bbox_inches="tight")
     plt.close("all")
     return written

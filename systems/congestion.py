@@ -4,8 +4,8 @@ With one static flow field per goal, everyone bound for a goal takes the
 same shortest streets: where two such streams cross, a knot forms and
 keeps being fed, and over minutes the knots grow into jams. Here each
 goal's field is recomputed in turn (all of them once every
-``NavigationSettings.reroute`` s, as many at a time as there are
-threads, so no frame pays for all) with the cost of a metre raised by
+``NavigationSettings.reroute`` s, ``reroute_batch`` at a time, in
+parallel, so no frame pays for all and any thread count gives the same crowd) with the cost of a metre raised by
 how much the crowd there slows walking: the local density rho (agents
 per walkable m^2 over a square about ``WINDOW`` m a side) gives
 Weidmann's walking speed ``v(rho) = v0 (1 - exp(-gamma (1/rho -
@@ -128,7 +128,7 @@ class Congestion(System):
     def run(self, dt: float) -> None:
         field, settings = self.world.resource(FlowField), self.world.resource(NavigationSettings)
         if self._schedule is None or self._schedule.count != field.count:
-            self._schedule = RerouteSchedule(field.count, settings.reroute, nb.get_num_threads())
+            self._schedule = RerouteSchedule(field.count, settings.reroute, settings.reroute_batch)
         goals = self._schedule.due(settings.clamp_dt(dt))
         if goals.size:
             field.recompute(goals, congestion_factor(self.world.agents["position"], field, settings.congestion))

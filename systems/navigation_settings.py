@@ -47,6 +47,10 @@ class NavigationSettings:
         3) also thins a crowd queueing for one door, so the 0.7 m door of
         the bottleneck scenario stopped clogging, and the small CI city
         keeps under 2% stuck (README, Measured).
+    reroute_batch : goals whose fields are recomputed together (in
+        parallel, a thread each); a fixed number rather than the thread
+        count, so a crowd steps bit for bit the same on any number of
+        threads (2: the cores of the machine the figures come from).
     reroute : s in which every goal's flow field is recomputed once with
         the crowd's congestion (a goal or a few per step).
     resteer : steps between an agent's looks round its neighbours: in
@@ -79,6 +83,7 @@ class NavigationSettings:
     sight: float = 3.0
     congestion: float = 9.0
     reroute: float = 4.0
+    reroute_batch: int = 2
     resteer: int = 1
 
     def __post_init__(self) -> None:
@@ -99,6 +104,9 @@ class NavigationSettings:
             raise InvalidValueError(f"NavigationSettings.passing must be in -1..1, got {self.passing!r}")
         if not isinstance(self.resteer, int) or not 1 <= self.resteer <= 8:
             raise InvalidValueError(f"NavigationSettings.resteer must be an integer in 1..8, got {self.resteer!r}")
+        if not isinstance(self.reroute_batch, int) or not 1 <= self.reroute_batch <= 64:
+            raise InvalidValueError(f"NavigationSettings.reroute_batch must be an integer in 1..64, got "
+                                    f"{self.reroute_batch!r}")
         if not isinstance(self.look_ahead, int) or not 1 <= self.look_ahead <= 8:
             raise InvalidValueError(f"NavigationSettings.look_ahead must be an integer in 1..8, got {self.look_ahead!r}")
         if self.turn_step > math.pi:

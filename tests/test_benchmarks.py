@@ -103,7 +103,7 @@ def test_the_scenarios_benchmark_measures_our_crowd_with_pedpy(tmp_path):
     (counter,) = [r for r in rows if r["scenario"] == "counterflow"]
     assert 0 <= counter["lane_order_mixed"] < counter["lane_order"] <= 1 and counter["bidirectional_flow"] > 0
     assert counter["passed"] == counter["agents"] == 80
-    assert len(list(tmp_path.glob("scenario_*.png"))) == 3
+    assert len(list(tmp_path.glob("scenario_*.png"))) == 4
 
 
 def test_a_corridor_crowd_heads_for_its_end_and_never_reaches_a_goal_before_it_leaves():

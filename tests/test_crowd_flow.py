@@ -194,7 +194,8 @@ def test_long_run_in_an_irregular_geojson_city(tmp_path):
 
 @pytest.mark.parametrize("field, value", [("passing", 2.0), ("headway", 0.0), ("sight", -1.0), ("patience", -1.0),
                                           ("patience", math.nan), ("slow", math.inf), ("route", "home"),
-                                          ("arrival_spread", -1.0), ("resteer", 0), ("resteer", 1.5)])
+                                          ("arrival_spread", -1.0), ("resteer", 0), ("resteer", 1.5),
+                                          ("reroute_batch", 0), ("reroute_batch", 2.0)])
 def test_settings_refuse_bad_steering_values(field, value):
     from engine import InvalidValueError
 
@@ -237,3 +238,33 @@ def test_an_agent_out_of_patience_joins_the_stream_it_is_caught_in():
         drifting = math.hypot(*velocity[r].astype(float)) > MIN_DRIFT
         want = int(np.argmax(scores)) if drifting and max(scores) > -math.inf else fallback[r]
         assert got[r] == want, r
+
+
+def test_a_crowd_steps_bit_for_bit_the_same_on_one_thread_as_on_two():
+    """Nothing a step computes depends on the thread count (the rerouting batch is a setting, the tiles of a
+    colour never interact): 3 s of a city crowd, rerouted on the way, end on the same bits."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("this machine runs numba on one thread only")
+
+    def crowd(threads: int) -> tuple[np.ndarray, ...]:
+        numba.set_num_threads(threads)
+        try:
+            world = World(seed=4, capacity=800)
+            plugin = NavigationPlugin(city=make_city(seed=4, size=70.0))
+            world.add_plugin(plugin)
+            plugin.spawn(world, 800)
+            for _ in range(90):
+                world.step(1 / 30)
+            a = world.agents
+            rows = np.argsort(a.ids)
+            out = a.ids[rows], a["position"][rows], a["goal"][rows], a["velocity"][rows]
+            world.close()
+            return out
+        finally:
+            numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+    one, two = crowd(1), crowd(2)
+    for a, b in zip(one, two):
+        np.testing.assert_array_equal(a, b)
