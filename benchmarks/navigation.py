@@ -28,7 +28,7 @@ JuPedSim's its ``iterate`` alone, with the cores it kept busy (CPU over wall tim
 
     python -m benchmarks.navigation [--counts 10000 100000] [--seconds 1 20 60 100] [--orca-max 10000]
                                     [--jupedsim-max 10000] [--jupedsim-dt 0.01] [--json PATH]
-                                    [--quick]
+                                    [--set NAME=VALUE ...] [--quick]
     python -m benchmarks.navigation --contention    # 5,000 agents alone and beside a busy-loop process
 """
 
@@ -50,6 +50,7 @@ from engine import World  # noqa: E402
 from engine.city.heightmap import Heightmap  # noqa: E402
 from engine.city.model import City  # noqa: E402
 from engine.city.procedural import make_city  # noqa: E402
+from engine.errors import InvalidValueError  # noqa: E402
 from systems.congestion import RerouteSchedule, congestion_factor  # noqa: E402
 from systems.goals import FlowField  # noqa: E402
 from systems.goals.reference import arrival_distances  # noqa: E402
@@ -61,12 +62,14 @@ DT = 1 / 30
 WINDOW = 2.0  # s: stuck and progress are measured over the last WINDOW seconds before a checkpoint
 
 
-def build(n: int, seed: int = 0) -> World:
+def build(n: int, seed: int = 0, settings: dict | None = None) -> World:
+    """The default city scaled to ``n`` agents at the benchmark's density, spawned; ``settings``: overrides of
+    :class:`NavigationSettings`."""
     size = 240.0 * math.sqrt(n / 10_000)
     big = n > 200_000
     world = World(seed=seed, capacity=n)
     plugin = NavigationPlugin(city=make_city(seed=seed, size=size), cell=1.0 if big else 0.5,
-                              flow_factor=2 if big else 1)
+                              flow_factor=2 if big else 1, settings=NavigationSettings(**(settings or {})))
     world.add_plugin(plugin)
     plugin.spawn(world, n)
     world.finalize()
@@ -285,7 +288,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="JuPedSim's time step, s (default ours; its own default is 0.01)")
     parser.add_argument("--contention", action="store_true",
                         help="only time 5,000 agents alone and beside a busy-loop process")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="override one of our NavigationSettings, for ours and for ORCA's goals and rerouting "
+                             "(experiments; printed with the results)")
     args = parser.parse_args(argv)
+    try:
+        overrides = NavigationSettings.overrides(args.set)
+    except InvalidValueError as error:
+        parser.error(str(error))
     if not (math.isfinite(args.jupedsim_dt) and 0 < args.jupedsim_dt <= 0.25):
         parser.error(f"--jupedsim-dt must be in (0, 0.25] s, got {args.jupedsim_dt}")
     if args.contention:
@@ -307,18 +317,21 @@ def main(argv: list[str] | None = None) -> int:
         if not have:
             print(f"{name} is not installed (pip install -e .[bench]): its rows are left out")
     threads = numba.get_num_threads()
+    if overrides:
+        print(f"our settings changed: {overrides}")
     print(f"dt = {DT:.4f} s, density 10,000 agents per 240 m x 240 m city; ours on {threads} thread(s) "
           f"({numba.threading_layer() if hasattr(numba, 'threading_layer') else ''}), ORCA on 1")
     print(f"{'method':<6} {'agents':>9} {'t s':>6} {'ms/step':>10} {'ns/agent':>9} {'inside':>7} {'walls':>6} "
           f"{'overlaps':>9} {'min sep':>8} {'stuck':>7} {'progress':>9}")
     for n in args.counts:
         started = time.perf_counter()
-        world = build(n)
+        world = build(n, settings=overrides)
         setup = time.perf_counter() - started
         start = CrowdState.of(world)  # before our rows are re-sorted
         ours, timing = run_ours(world, args.seconds, timed=timed_steps(world, n))
         for m in ours:
-            report.add(**metrics_row("ours", n, timing["simulate_ms"], m), threads=threads, setup_s=setup)
+            report.add(**metrics_row("ours", n, timing["simulate_ms"], m), threads=threads, setup_s=setup,
+                       settings=overrides)
             print(row("ours", n, timing["simulate_ms"], m))
         print(f"       setup {setup:.1f} s, wall {timing['wall_ms']:.2f} ms/step: "
               + ", ".join(f"{k} {v:.2f}" for k, v in timing["per_system"].items()))

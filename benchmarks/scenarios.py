@@ -544,16 +544,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="override one of our NavigationSettings (experiments; printed with the results)")
     args = parser.parse_args(argv)
     OURS.clear()
-    defaults = NavigationSettings()
-    for item in args.set:
-        name, _, value = item.partition("=")
-        if not hasattr(defaults, name):
-            parser.error(f"--set {item}: NavigationSettings has no {name!r}")
-        kind = type(getattr(defaults, name))  # str, int or float, as the default
-        try:
-            OURS[name] = kind(value)
-        except ValueError:
-            parser.error(f"--set {item}: {name} takes {kind.__name__} values")
+    try:
+        OURS.update(NavigationSettings.overrides(args.set))
+    except InvalidValueError as error:
+        parser.error(str(error))
     if OURS:
         print(f"our settings changed: {OURS}")
     densities, widths, ring_s, warm, bottleneck_n, sides = (

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from engine.errors import InvalidValueError
 
@@ -111,6 +111,23 @@ class NavigationSettings:
             raise InvalidValueError(f"NavigationSettings.look_ahead must be an integer in 1..8, got {self.look_ahead!r}")
         if self.turn_step > math.pi:
             raise InvalidValueError("NavigationSettings.turn_step must be at most pi")
+
+    @classmethod
+    def overrides(cls, items: list[str]) -> dict:
+        """``NAME=VALUE`` strings (a command line's ``--set``) as overrides of the defaults, each of its default's
+        type (str, int or float); :class:`InvalidValueError` names an unknown name or a bad value."""
+        defaults, out = cls(), {}
+        for item in items:
+            name, _, value = item.partition("=")
+            if name not in {f.name for f in fields(cls)}:
+                raise InvalidValueError(f"--set {item}: NavigationSettings has no {name!r}")
+            kind = type(getattr(defaults, name))
+            try:
+                out[name] = kind(value)
+            except ValueError:
+                raise InvalidValueError(f"--set {item}: {name} takes {kind.__name__} values") from None
+        cls(**out)  # the values' own checks
+        return out
 
     def clamp_dt(self, dt: float) -> float:
         """The ``dt`` the navigation systems use: ``min(dt, max_dt)``."""

@@ -240,6 +240,17 @@ def test_an_agent_out_of_patience_joins_the_stream_it_is_caught_in():
         assert got[r] == want, r
 
 
+def test_settings_overrides_from_a_command_line_are_typed_and_checked():
+    from engine import InvalidValueError
+
+    assert NavigationSettings.overrides(["headway=0.3", "resteer=2", "route=cycle"]) == {
+        "headway": 0.3, "resteer": 2, "route": "cycle"}
+    for item, says in (("clamp_dt=1", "has no 'clamp_dt'"), ("headway", "headway takes float"),
+                       ("resteer=2.5", "resteer takes int"), ("headway=-1", "headway must be a positive")):
+        with pytest.raises(InvalidValueError, match=says):
+            NavigationSettings.overrides([item])
+
+
 def test_a_crowd_steps_bit_for_bit_the_same_on_one_thread_as_on_two():
     """Nothing a step computes depends on the thread count (the rerouting batch is a setting, the tiles of a
     colour never interact): 3 s of a city crowd, rerouted on the way, end on the same bits."""
