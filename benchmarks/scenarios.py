@@ -27,7 +27,7 @@ crossings of a measurement line):
   specific flow J/b is the slope of PedPy's N(t) at the opening between
   the 20th and 80th percentiles of the passages (measured crowds: 1.2 ..
   1.9 /m/s, linear in b);
-- **counterflow**: a 29 m x 4 m corridor, 40 agents (1.05 /m^2) or 100
+- **counterflow**: a 32 m x 4 m corridor left at |x| > 14.5, 40 agents (1.05 /m^2) or 100
   (2.6 /m^2) starting in each end's 9.5 m, all walking for the other end
   (ours and ORCA straight along the corridor, JuPedSim to an exit polygon
   there) and leaving it; the lane order parameter Phi(t) = mean over
@@ -115,8 +115,8 @@ class Scenario:
             gx = self.goal_points[:, 0]
             past = np.maximum(self.exit_x[0] - gx, gx - self.exit_x[1])
             if not (past >= LEAVE).all():
-                raise InvalidValueError(f"scenario {self.name}: goals {self.goal_points.tolist()} must lie {LEAVE} m or more "
-                                 f"beyond an exit {self.exit_x}")
+                raise InvalidValueError(f"scenario {self.name}: goals {self.goal_points.tolist()} must lie {LEAVE} m "
+                                        f"or more beyond an exit {self.exit_x}")
         box = shapely.box(*self.bounds)
         free = box.difference(shapely.union_all([shapely.Polygon(w) for w in self.walls])) if self.walls else box
         parts = list(free.geoms) if hasattr(free, "geoms") else [free]
@@ -537,7 +537,7 @@ def plot(results: dict, out: Path) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = arguments("standard pedestrian scenarios: ours, ORCA and JuPedSim, measured with PedPy")
-    parser.add_argument("--plots", type=Path, metavar="DIR", help="write the three PNG plots to DIR")
+    parser.add_argument("--plots", type=Path, metavar="DIR", help="write the four PNG plots to DIR")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
