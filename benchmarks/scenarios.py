@@ -452,7 +452,8 @@ def lane_order(ids: np.ndarray, xz: np.ndarray, group: np.ndarray, middle: float
 
 def measure_counterflow(run: Run, scn: Scenario, fd: dict) -> dict:
     """Phi(t), and for the busy frames (density >= 0.5 in the middle 6 m) mean Phi, Phi of the same positions with
-    the groups shuffled (seeded), density and flow; ``passed``: the agents that left the corridor."""
+    the groups shuffled (seeded), density and flow, and the ring's flow ``fd`` (density: speed) gave at that density
+    (nan outside its densities, 10% either way); ``passed``: the agents that left the corridor."""
     times = np.arange(len(run.frames)) / RECORD_HZ
     phi = np.array([lane_order(ids, xz, scn.first_goal) for ids, xz in run.frames])
     shuffled = np.random.default_rng(0).permutation(scn.first_goal)
@@ -469,7 +470,8 @@ def measure_counterflow(run: Run, scn: Scenario, fd: dict) -> dict:
     uni = math.nan
     if fd:
         d = np.array(sorted(fd))
-        uni = float(np.interp(rho_b, d, [k * fd[k] for k in d]))
+        if d[0] / 1.1 <= rho_b <= d[-1] * 1.1:  # else outside the ring's densities: not extrapolated
+            uni = float(np.interp(rho_b, d, [k * fd[k] for k in d]))
     window = (times >= frames[busy][0] / RECORD_HZ) & (times <= frames[busy][-1] / RECORD_HZ)
     return {"phi": phi, "t": times, "phi_busy": float(np.nanmean(phi[window])),
             "phi_mixed": float(np.nanmean(mixed[window])), "density": rho_b, "flow": flow_b, "flow_uni": uni,
