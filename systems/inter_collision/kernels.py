@@ -184,17 +184,18 @@ def _ahead_run(lo, hi, cell, gx0, x, ex, rz, least):
 
 
 @nb.njit(cache=True, inline="always")
-def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, position, radius, velocity, order, k0, k1, scratch, count,
+def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed, order, k0, k1, scratch, count,
             max_neighbours, px, pz):
     """Take the rows order[k0:k1] within sight into ``scratch`` (up to ``max_neighbours``) and add the push apart
-    of those overlapping agent ``r`` to (px, pz); returns (count, px, pz)."""
+    of those overlapping agent ``r`` to (px, pz); returns (count, px, pz). ``packed`` (n, 5) float32 holds each
+    listed row's x, z, radius and velocity in the cell list's order (a cell's neighbours in consecutive memory)."""
     for k in range(k0, k1):
         o = order[k]
         if o == r:
             continue
-        dx, dz = np.float64(position[o, 0]) - x, np.float64(position[o, 2]) - z
+        dx, dz = np.float64(packed[k, 0]) - x, np.float64(packed[k, 1]) - z
         d2 = dx * dx + dz * dz
-        limit = ri + np.float64(radius[o])
+        limit = ri + np.float64(packed[k, 2])
         if d2 > (sight + limit) ** 2:
             continue
         if d2 < limit * limit:  # overlapping (spawned in one spot): push apart
@@ -208,7 +209,7 @@ def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, position, radius, ve
             px -= push * ux
             pz -= push * uz
         if count < max_neighbours:
-            wx, wz = np.float64(velocity[o, 0]), np.float64(velocity[o, 1])
+            wx, wz = np.float64(packed[k, 3]), np.float64(packed[k, 4])
             if wx * ex + wz * ez < 0.0:  # oncoming: judged further to its left (not when close)
                 shift = passing * min(max(math.sqrt(d2) / limit - 1.0, 0.0), 1.0) * limit
                 dx += shift * ez
@@ -311,6 +312,11 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     """
     n = position.shape[0]
     cell = 1.0 / inv
+    packed = np.empty((n, 5), np.float32)  # what the neighbours are read for, in cell order (the same float32s)
+    for k in nb.prange(n):
+        o = order[k]
+        packed[k, 0], packed[k, 1], packed[k, 2] = position[o, 0], position[o, 2], radius[o]
+        packed[k, 3], packed[k, 4] = velocity[o, 0], velocity[o, 1]
     cos_a, sin_a = np.cos(angles), np.sin(angles)
     cos_s, sin_s = np.cos(sides), np.sin(sides)
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
@@ -358,8 +364,8 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                         while (end < hi and keymap[i * nx + end + 1] == key + end + 1 - j
                                and not (near == 1 and abs(i - ci) <= 1 and abs(end + 1 - cj) <= 1)):
                             end += 1
-                        count, px, pz = _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, position, radius,
-                                                velocity, order, starts[key], starts[key + end - j + 1], scratch,
+                        count, px, pz = _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed,
+                                                order, starts[key], starts[key + end - j + 1], scratch,
                                                 count, max_neighbours, px, pz)
                         j = end + 1
             if px != 0.0 or pz != 0.0:
