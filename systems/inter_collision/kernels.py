@@ -69,17 +69,24 @@ def _pair_angle(a, b):
 
 
 @nb.njit(cache=True, inline="always")
-def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, ux, uz, radius, horizon):
-    """How far a disc at (x, z) moves along u (unit) before touching a wall listed in its cell; ``horizon`` if not.
+def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, first, m, radius,
+                 horizon):
+    """How far a disc at (x, z) moves along each unit direction (dirs[0, a], dirs[1, a]), a in first..m-1, before
+    touching a wall listed in its cell: written to dirs[4, a], ``horizon`` if never; 0 off the wall grid, or when
+    it already touches a wall and moves into it (dirs[5] marks those as the walls are taken in turn).
 
-    Only the walls of the agent's own wall-grid cell are seen (those within
-    the grid's reach), so ``horizon`` + radius should not exceed it.
+    One pass over the cell's walls serves all the directions. Only the
+    walls of the agent's own wall-grid cell are seen (those within the
+    grid's reach), so ``horizon`` + radius should not exceed it.
     """
     fi, fj = (z - wz0) * winv, (x - wx0) * winv
     if not (fi >= 0.0 and fj >= 0.0 and fi < wnz and fj < wnx):
-        return 0.0
+        for a in range(first, m):
+            dirs[4, a] = 0.0
+        return
+    for a in range(first, m):
+        dirs[4, a], dirs[5, a] = horizon, 0.0
     c = int(fi) * wnx + int(fj)
-    best = horizon
     r2 = radius * radius
     for k in range(walls_starts[c], walls_starts[c + 1]):
         s = walls_items[k]
@@ -87,15 +94,18 @@ def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, 
         for e in range(2):  # the end caps
             cx, cz = (ax, az) if e == 0 else (bx, bz)
             px, pz = x - cx, z - cz
-            b = px * ux + pz * uz
             q = px * px + pz * pz - r2
-            if q <= 0.0:
-                if b < 0.0:
-                    return 0.0
-                continue
-            disc = b * b - q
-            if b < 0.0 and disc >= 0.0:
-                best = min(best, -b - math.sqrt(disc))
+            for a in range(first, m):
+                if dirs[5, a] != 0.0:
+                    continue
+                b = px * dirs[0, a] + pz * dirs[1, a]
+                if q <= 0.0:
+                    if b < 0.0:
+                        dirs[5, a] = 1.0
+                    continue
+                disc = b * b - q
+                if b < 0.0 and disc >= 0.0:
+                    dirs[4, a] = min(dirs[4, a], -b - math.sqrt(disc))
         sx, sz = bx - ax, bz - az
         length = math.sqrt(sx * sx + sz * sz)
         if length == 0.0:
@@ -104,18 +114,25 @@ def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, 
         nx_, nz_ = -sz, sx
         side = (x - ax) * nx_ + (z - az) * nz_  # signed distance from the wall's line
         along = (x - ax) * sx + (z - az) * sz
-        toward = ux * nx_ + uz * nz_
-        if abs(side) < radius and along >= 0.0 and along <= length:
-            if side * toward < 0.0:
-                return 0.0
-            continue
-        if side * toward >= 0.0:
-            continue
-        t = (abs(side) - radius) / abs(toward)
-        hit = along + t * (ux * sx + uz * sz)
-        if hit >= 0.0 and hit <= length:
-            best = min(best, t)
-    return best
+        touching = abs(side) < radius and along >= 0.0 and along <= length
+        for a in range(first, m):
+            if dirs[5, a] != 0.0:
+                continue
+            ux, uz = dirs[0, a], dirs[1, a]
+            toward = ux * nx_ + uz * nz_
+            if touching:
+                if side * toward < 0.0:
+                    dirs[5, a] = 1.0
+                continue
+            if side * toward >= 0.0:
+                continue
+            t = (abs(side) - radius) / abs(toward)
+            hit = along + t * (ux * sx + uz * sz)
+            if hit >= 0.0 and hit <= length:
+                dirs[4, a] = min(dirs[4, a], t)
+    for a in range(first, m):
+        if dirs[5, a] != 0.0:
+            dirs[4, a] = 0.0
 
 
 @nb.njit(cache=True, inline="always")
@@ -321,7 +338,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     cos_s, sin_s = np.cos(sides), np.sin(sides)
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
         scratch = np.empty((7, max_neighbours))  # once per block of rows, not per agent
-        dirs = np.empty((4, max(angles.shape[0], sides.shape[0])))  # per direction: u, free, field there
+        dirs = np.empty((6, max(angles.shape[0], sides.shape[0])))  # per direction: u, free, field, walls
         for r in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
             sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
             length = math.sqrt(sx * sx + sz * sz)
@@ -375,17 +392,20 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                     ex, ez = ex / norm, ez / norm
             g = goal[r] if r < goal.shape[0] else -1
             best_score, best_f, best_x, best_z = math.inf, 0.0, ex, ez
-            f = wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, ex, ez, ri,
-                             wall_sight)
+            dirs[0, 0], dirs[1, 0] = ex, ez
+            wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 0, 1, ri,
+                         wall_sight)
+            f = dirs[4, 0]
             f = min(sight if f >= wall_sight else f, _free_along(scratch, count, ex, ez, v0, sight, True))
             if f >= min(sight, v0 * free_time) and px == 0.0 and pz == 0.0:
                 best_f = f  # the way ahead is free for ``free_time`` s: keep the plan
             else:  # compare the directions: how far each is free, then (loads in one run) the field there
                 _free_along_many(scratch, count, ex, ez, cos_a, sin_a, 1, v0, sight, dirs)
                 dirs[0, 0], dirs[1, 0], dirs[2, 0] = ex, ez, f
+                wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 1,
+                                  angles.shape[0], ri, wall_sight)
                 for a in range(1, angles.shape[0]):
-                    f = wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs[0, a],
-                                     dirs[1, a], ri, wall_sight)
+                    f = dirs[4, a]
                     dirs[2, a] = min(sight if f >= wall_sight else f, dirs[2, a])
                 here = _distance_at(distance, g, fx0, fz0, finv, x, z)
                 for a in range(angles.shape[0] if math.isfinite(here) else 0):
@@ -404,11 +424,11 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             if blocked:  # blocked ahead: step aside into the freest way, right first, at half pace
                 v0 *= 0.5
                 _free_along_many(scratch, count, ex, ez, cos_s, sin_s, 0, v0, sight, dirs)
+                wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 0,
+                                  sides.shape[0], ri, wall_sight)
                 for a in range(sides.shape[0]):
                     ux, uz = dirs[0, a], dirs[1, a]
-                    f = wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, ux, uz, ri,
-                                     wall_sight)
-                    f = min(f, dirs[2, a])
+                    f = min(dirs[4, a], dirs[2, a])
                     if f > best_f + 0.01:
                         best_f, best_x, best_z = f, ux, uz
             gap = min(best_f, _free_along(scratch, count, best_x, best_z, 1.0, sight, False))  # a time gap to
