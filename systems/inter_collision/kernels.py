@@ -150,33 +150,33 @@ N_X, N_Z, N_C, N_DW, N_W2, N_WX, N_WZ = range(7)  # scratch rows: d, |d|^2 - l^2
 
 
 @nb.njit(cache=True, inline="always")
-def _free_along(scratch, count, ux, uz, v0, horizon, moving):
-    """How far I walk along u (unit) at v0 before touching a stored neighbour, ``horizon`` if never.
+def _free_along(scratch, count, ux, uz, v0, horizon):
+    """How far I walk along u (unit) before touching a stored neighbour, ``horizon`` if never: (at v0 among the
+    neighbours moving, how far along u at unit speed among them as they stand now).
 
     The neighbour at d moving at w: relative position d + (w - v0 u) t,
     contact when its length reaches the sum of radii l (from the stored
-    dot products). Already closer than l: 0 when the two approach, else
-    free. ``moving`` False: the neighbours as they stand now (w = 0).
+    dot products); standing, w = 0. Already closer than l: 0 when the two
+    approach, else free.
     """
-    f = horizon
+    moving, standing, met, met_standing = horizon, horizon, False, False
     for k in range(count):
         du = scratch[N_X, k] * ux + scratch[N_Z, k] * uz
         c = scratch[N_C, k]
-        if moving:
-            b = scratch[N_DW, k] - v0 * du
-            a = scratch[N_W2, k] - 2.0 * v0 * (scratch[N_WX, k] * ux + scratch[N_WZ, k] * uz) + v0 * v0
-        else:
-            b, a = -v0 * du, v0 * v0
-        if c <= 0.0:
-            if b < 0.0:
-                return 0.0
+        b = scratch[N_DW, k] - v0 * du
+        a = scratch[N_W2, k] - 2.0 * v0 * (scratch[N_WX, k] * ux + scratch[N_WZ, k] * uz) + v0 * v0
+        if c <= 0.0:  # closer than l already: approaching, nothing is free
+            met, met_standing = met or b < 0.0, met_standing or du > 0.0
             continue
-        if b >= 0.0 or a <= 0.0:
-            continue
-        disc = b * b - a * c
-        if disc >= 0.0:
-            f = min(f, v0 * (-b - math.sqrt(disc)) / a)
-    return f
+        if not met and b < 0.0 and a > 0.0:
+            disc = b * b - a * c
+            if disc >= 0.0:
+                moving = min(moving, v0 * (-b - math.sqrt(disc)) / a)
+        if not met_standing and du > 0.0:
+            disc = du * du - c
+            if disc >= 0.0:
+                standing = min(standing, du - math.sqrt(disc))
+    return 0.0 if met else moving, 0.0 if met_standing else standing
 
 
 @nb.njit(cache=True, inline="always")
@@ -396,7 +396,8 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 0, 1, ri,
                          wall_sight)
             f = dirs[4, 0]
-            f = min(sight if f >= wall_sight else f, _free_along(scratch, count, ex, ez, v0, sight, True))
+            moving, standing = _free_along(scratch, count, ex, ez, v0, sight)
+            f = min(sight if f >= wall_sight else f, moving)
             if f >= min(sight, v0 * free_time) and px == 0.0 and pz == 0.0:
                 best_f = f  # the way ahead is free for ``free_time`` s: keep the plan
             else:  # compare the directions: how far each is free, then (loads in one run) the field there
@@ -431,7 +432,9 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                     f = min(dirs[4, a], dirs[2, a])
                     if f > best_f + 0.01:
                         best_f, best_x, best_z = f, ux, uz
-            gap = min(best_f, _free_along(scratch, count, best_x, best_z, 1.0, sight, False))  # a time gap to
+            if best_x != ex or best_z != ez:
+                standing = _free_along(scratch, count, best_x, best_z, v0, sight)[1]
+            gap = min(best_f, standing)  # a time gap to
             speed = min(v0, gap / headway)  # where the neighbours are now, moving or not
             step[r, 0], step[r, 2] = np.float32(speed * dt * best_x), np.float32(speed * dt * best_z)
             if r < steering.shape[0]:
