@@ -251,31 +251,45 @@ def test_settings_overrides_from_a_command_line_are_typed_and_checked():
             NavigationSettings.overrides([item])
 
 
+CROWD_BITS = """
+import hashlib, sys
+import numpy as np
+from engine import World
+from engine.city.procedural import make_city
+from systems.navigation import NavigationPlugin
+world = World(seed=4, capacity=800)
+plugin = NavigationPlugin(city=make_city(seed=4, size=70.0))
+world.add_plugin(plugin)
+plugin.spawn(world, 800)
+for _ in range(90):
+    world.step(1 / 30)
+a = world.agents
+rows = np.argsort(a.ids)
+digest = hashlib.sha1()
+for column in (a.ids[rows], a["position"][rows], a["goal"][rows], a["velocity"][rows]):
+    digest.update(np.ascontiguousarray(column).tobytes())
+import numba
+print(numba.get_num_threads(), digest.hexdigest())
+"""
+
+
 def test_a_crowd_steps_bit_for_bit_the_same_on_one_thread_as_on_two():
     """Nothing a step computes depends on the thread count (the rerouting batch is a setting, the tiles of a
-    colour never interact): 3 s of a city crowd, rerouted on the way, end on the same bits."""
-    import numba
+    colour never interact): 3 s of a city crowd, rerouted on the way, end on the same bits with numba on one
+    thread and on two (each its own process, so it runs on a one-core machine too)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
 
-    if numba.config.NUMBA_NUM_THREADS < 2:
-        pytest.skip("this machine runs numba on one thread only")
-
-    def crowd(threads: int) -> tuple[np.ndarray, ...]:
-        numba.set_num_threads(threads)
-        try:
-            world = World(seed=4, capacity=800)
-            plugin = NavigationPlugin(city=make_city(seed=4, size=70.0))
-            world.add_plugin(plugin)
-            plugin.spawn(world, 800)
-            for _ in range(90):
-                world.step(1 / 30)
-            a = world.agents
-            rows = np.argsort(a.ids)
-            out = a.ids[rows], a["position"][rows], a["goal"][rows], a["velocity"][rows]
-            world.close()
-            return out
-        finally:
-            numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-
-    one, two = crowd(1), crowd(2)
-    for a, b in zip(one, two):
-        np.testing.assert_array_equal(a, b)
+    root = Path(__file__).resolve().parent.parent
+    out = {}
+    for threads in (1, 2):
+        env = {**os.environ, "NUMBA_NUM_THREADS": str(threads), "PYTHONPATH": str(root)}
+        done = subprocess.run([sys.executable, "-c", CROWD_BITS], capture_output=True, text=True, env=env, cwd=root,
+                              timeout=600)
+        assert done.returncode == 0, done.stderr
+        used, digest = done.stdout.split()
+        assert int(used) == threads
+        out[threads] = digest
+    assert out[1] == out[2]
