@@ -288,6 +288,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="JuPedSim's time step, s (default ours; its own default is 0.01)")
     parser.add_argument("--contention", action="store_true",
                         help="only time 5,000 agents alone and beside a busy-loop process")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="the city's and the crowd's seed (ORCA's and JuPedSim's tie-breaking use seed + 1)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="override one of our NavigationSettings, for ours and for ORCA's goals and rerouting "
                              "(experiments; printed with the results)")
@@ -319,24 +321,24 @@ def main(argv: list[str] | None = None) -> int:
     threads = numba.get_num_threads()
     if overrides:
         print(f"our settings changed: {overrides}")
-    print(f"dt = {DT:.4f} s, density 10,000 agents per 240 m x 240 m city; ours on {threads} thread(s) "
+    print(f"seed {args.seed}, dt = {DT:.4f} s, density 10,000 agents per 240 m x 240 m city; ours on {threads} thread(s) "
           f"({numba.threading_layer() if hasattr(numba, 'threading_layer') else ''}), ORCA on 1")
     print(f"{'method':<6} {'agents':>9} {'t s':>6} {'ms/step':>10} {'ns/agent':>9} {'inside':>7} {'walls':>6} "
           f"{'overlaps':>9} {'min sep':>8} {'stuck':>7} {'progress':>9}")
     for n in args.counts:
         started = time.perf_counter()
-        world = build(n, settings=overrides)
+        world = build(n, seed=args.seed, settings=overrides)
         setup = time.perf_counter() - started
         start = CrowdState.of(world)  # before our rows are re-sorted
         ours, timing = run_ours(world, args.seconds, timed=timed_steps(world, n))
         for m in ours:
             report.add(**metrics_row("ours", n, timing["simulate_ms"], m), threads=threads, setup_s=setup,
-                       settings=overrides)
+                       settings=overrides, seed=args.seed)
             print(row("ours", n, timing["simulate_ms"], m))
         print(f"       setup {setup:.1f} s, wall {timing['wall_ms']:.2f} ms/step: "
               + ", ".join(f"{k} {v:.2f}" for k, v in timing["per_system"].items()))
         if have_orca and n <= args.orca_max:
-            orca, orca_ms = run_orca(world, start, args.seconds, seed=1)
+            orca, orca_ms = run_orca(world, start, args.seconds, seed=args.seed + 1)
             for m in orca:
                 report.add(**metrics_row("orca", n, orca_ms, m), threads=1,
                            ours_speedup=orca_ms / timing["simulate_ms"])
@@ -344,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"       ours is {orca_ms / timing['simulate_ms']:.1f}x faster per agent-step ({threads} thread(s) "
                   "against 1)")
         if have_jupedsim and n <= args.jupedsim_max:
-            jps, jps_ms, cores = run_jupedsim(world, start, args.seconds, seed=1, dt=args.jupedsim_dt)
+            jps, jps_ms, cores = run_jupedsim(world, start, args.seconds, seed=args.seed + 1,
+                                                 dt=args.jupedsim_dt)
             for m in jps:
                 report.add(**metrics_row("jps", n, jps_ms, m), cores=cores, dt_s=args.jupedsim_dt,
                            ours_speedup=jps_ms / timing["simulate_ms"])

@@ -242,30 +242,39 @@ def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed, order, k0, k
 
 @nb.njit(cache=True, inline="always")
 def _free_along_many(scratch, count, ex, ez, cosines, sines, first, v0, horizon, dirs):
-    """:func:`_free_along` (moving) for e turned by each angle ``first`` on, in one pass over the neighbours.
+    """:func:`_free_along` for e turned by each angle ``first`` on, in one pass over the neighbours.
 
     Writes dirs[0, a], dirs[1, a] (the unit direction, e turned towards its
-    right by the angle of cosine and sine a) and dirs[2, a] (how far it is
-    free), bit for bit what :func:`_free_along` gives one direction at a
-    time: a neighbour already closer than the sum of radii and approached
-    makes 0 (every other value is positive, so the minimum stays 0).
+    right by the angle of cosine and sine a), dirs[2, a] (how far it is
+    free among the neighbours moving) and dirs[6, a] (as they stand), bit
+    for bit what :func:`_free_along` gives one direction at a time: a
+    neighbour already closer than the sum of radii and approached makes 0
+    (every other value is positive, so the minimum stays 0).
     """
     m = cosines.shape[0]
     for a in range(first, m):
         dirs[0, a] = ex * cosines[a] - ez * sines[a]
         dirs[1, a] = ez * cosines[a] + ex * sines[a]
         dirs[2, a] = horizon
+        dirs[6, a] = horizon
     vv = v0 * v0
     for k in range(count):
         X, Z, c = scratch[N_X, k], scratch[N_Z, k], scratch[N_C, k]
         dw, w2, wx, wz = scratch[N_DW, k], scratch[N_W2, k], scratch[N_WX, k], scratch[N_WZ, k]
         for a in range(first, m):
             ux, uz = dirs[0, a], dirs[1, a]
-            b = dw - v0 * (X * ux + Z * uz)
+            du = X * ux + Z * uz
+            b = dw - v0 * du
             if c <= 0.0:
                 if b < 0.0:
                     dirs[2, a] = 0.0
+                if du > 0.0:
+                    dirs[6, a] = 0.0
                 continue
+            if du > 0.0:
+                sd = du * du - c
+                if sd >= 0.0:
+                    dirs[6, a] = min(dirs[6, a], du - math.sqrt(sd))
             q = w2 - 2.0 * v0 * (wx * ux + wz * uz) + vv
             if b >= 0.0 or q <= 0.0:
                 continue
@@ -286,14 +295,19 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     each finds f, the distance it can walk before touching a neighbour (all
     within ``sight``, assumed to keep their velocities: :func:`_free_along`)
     or a wall (within ``wall_sight``:
-    :func:`wall_contact`), at most ``sight``. It takes the direction whose
-    point f ahead is nearest its goal along the goal's ``distance`` field
-    (k, nz, nx) float32 (cells of 1 / ``finv`` m from (fx0, fz0)), less
-    0.05 f per radian turned (ties: the first in ``angles``), at speed
-    min(v0, g / headway), g the free distance along it to the neighbours
-    as they stand now (the collision-free speed model's rule: a time gap
+    :func:`wall_contact`), at most ``sight``, and g, the free distance
+    along it to the neighbours as they stand now. It walks at speed
+    min(v0, g / headway) (the collision-free speed model's rule: a time gap
     to the one ahead, whatever its speed, which shapes the fundamental
-    diagram and the flow through openings). Scoring by the field rather than by a point
+    diagram and the flow through openings), so in ``free_time`` s it gets
+    h = min(f, g free_time / headway) along it. It takes the direction whose
+    point h ahead is nearest its goal along the goal's ``distance`` field
+    (k, nz, nx) float32 (cells of 1 / ``finv`` m from (fx0, fz0)), less
+    0.05 h per radian turned (ties: the first in ``angles``). Scoring by
+    how far the time gap lets one walk, not only by where one would touch
+    a neighbour, makes a walker behind a slower one overtake where there is
+    room (a slower one ahead is met late, so f alone keeps it following at
+    the slower pace: platoons). Scoring by the field rather than by a point
     ahead (Moussaid's rule, kept where the agent has no field) lets a
     crowd queueing for a corner pass it wide when that is nearly as short.
     ``goal`` (n,) int32; an empty array or a bad goal: no field. An oncoming
@@ -303,7 +317,8 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     ``repulsion`` times the overlap over the sum of radii (a pair at one
     point along a direction fixed by the pair). Steps straight ahead that
     are free for ``free_time`` s of walking (or ``sight``) are kept as
-    planned (the common case; only the speed rule applies). An agent
+    planned (the common case; only the speed rule applies) when h along
+    them is that long too (the time gap would not slow me). An agent
     that can walk less than 5% of ``sight`` in every direction within
     ``angles`` (a knot of people who all want to pass through each other)
     steps aside at half pace into the freest of the directions ``sides``
@@ -338,7 +353,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     cos_s, sin_s = np.cos(sides), np.sin(sides)
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
         scratch = np.empty((7, max_neighbours))  # once per block of rows, not per agent
-        dirs = np.empty((6, max(angles.shape[0], sides.shape[0])))  # per direction: u, free, field, walls
+        dirs = np.empty((7, max(angles.shape[0], sides.shape[0])))  # per direction: u, free, field, walls, got
         for r in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
             sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
             length = math.sqrt(sx * sx + sz * sz)
@@ -398,27 +413,30 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             f = dirs[4, 0]
             moving, standing = _free_along(scratch, count, ex, ez, v0, sight)
             f = min(sight if f >= wall_sight else f, moving)
-            if f >= min(sight, v0 * free_time) and px == 0.0 and pz == 0.0:
+            reach = free_time / headway  # the distance a standing gap lets me walk in free_time s, per metre of gap
+            if min(f, standing * reach) >= min(sight, v0 * free_time) and px == 0.0 and pz == 0.0:
                 best_f = f  # the way ahead is free for ``free_time`` s: keep the plan
             else:  # compare the directions: how far each is free, then (loads in one run) the field there
                 _free_along_many(scratch, count, ex, ez, cos_a, sin_a, 1, v0, sight, dirs)
-                dirs[0, 0], dirs[1, 0], dirs[2, 0] = ex, ez, f
+                dirs[0, 0], dirs[1, 0], dirs[2, 0], dirs[6, 0] = ex, ez, f, standing
                 wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 1,
                                   angles.shape[0], ri, wall_sight)
                 for a in range(1, angles.shape[0]):
                     f = dirs[4, a]
                     dirs[2, a] = min(sight if f >= wall_sight else f, dirs[2, a])
+                for a in range(angles.shape[0]):  # where I get along it: free, and at the time gap's pace
+                    dirs[6, a] = min(dirs[2, a], dirs[6, a] * reach)
                 here = _distance_at(distance, g, fx0, fz0, finv, x, z)
                 for a in range(angles.shape[0] if math.isfinite(here) else 0):
-                    dirs[3, a] = _distance_at(distance, g, fx0, fz0, finv, x + dirs[2, a] * dirs[0, a],
-                                              z + dirs[2, a] * dirs[1, a])
+                    dirs[3, a] = _distance_at(distance, g, fx0, fz0, finv, x + dirs[6, a] * dirs[0, a],
+                                              z + dirs[6, a] * dirs[1, a])
                 for a in range(angles.shape[0]):
-                    ux, uz, f = dirs[0, a], dirs[1, a], dirs[2, a]
+                    ux, uz, f, got = dirs[0, a], dirs[1, a], dirs[2, a], dirs[6, a]
                     if math.isfinite(here):  # progress along the goal's field, a little less for turning
                         there = dirs[3, a]
-                        score = there - here + 0.05 * abs(angles[a]) * f if math.isfinite(there) else math.inf
+                        score = there - here + 0.05 * abs(angles[a]) * got if math.isfinite(there) else math.inf
                     else:  # no field here: Moussaid's distance to the point ``sight`` ahead
-                        score = sight * sight + f * f - 2.0 * sight * f * cos_a[a]
+                        score = sight * sight + got * got - 2.0 * sight * got * cos_a[a]
                     if score < best_score:
                         best_score, best_f, best_x, best_z = score, f, ux, uz
             blocked = best_f < 0.05 * sight

@@ -103,6 +103,9 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
         if push.any():
             e = e + push
             e = e / np.hypot(*e)
+        def standing(u):  # the free distance along u among the neighbours as they stand now
+            return min([sight] + [contact_distance(d, u, np.zeros(2), limit, 1.0, sight) for d, _, limit in near])
+
         here = field(goal[r], *pos[r])
         best = (math.inf, 0.0, e)
         for k, angle in enumerate(angles):
@@ -111,11 +114,12 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
             f = sight if f >= wall_sight else f
             for d, w, limit in near:
                 f = min(f, contact_distance(d, u, w, limit, v0, sight))
-            if k == 0 and f >= min(sight, v0 * free_time) and not push.any():
+            ahead = min(f, standing(u) * free_time / settings.headway)  # as far as the time gap lets me walk
+            if k == 0 and ahead >= min(sight, v0 * free_time) and not push.any():
                 best = (0.0, f, u)
                 break
-            there = field(goal[r], *(pos[r] + f * u))
-            score = there - here + 0.05 * abs(angle) * f if math.isfinite(there) else math.inf
+            there = field(goal[r], *(pos[r] + ahead * u))
+            score = there - here + 0.05 * abs(angle) * ahead if math.isfinite(there) else math.inf
             if score < best[0]:
                 best = (score, f, u)
         _, f, u = best
@@ -129,9 +133,7 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
                     g = min(g, contact_distance(d, w_, w, limit, v0, sight))
                 if g > f + 0.01:
                     f, u = g, w_
-        gap = f
-        for d, _, limit in near:
-            gap = min(gap, contact_distance(d, u, np.zeros(2), limit, 1.0, sight))
+        gap = min(f, standing(u))
         speed = min(v0, gap / settings.headway)
         out[r, 0], out[r, 2] = np.float32(speed * dt * u[0]), np.float32(speed * dt * u[1])
         calm = not blocked and not push.any() and speed >= v0

@@ -11,7 +11,8 @@ longest step need (so any radius works). Two passes:
    ``anticipation`` seconds at their current velocities (oncoming ones
    passed on the right, so counter-flows form lanes), and slowed to the
    free gap ahead over ``headway`` seconds (the collision-free speed
-   model: followers yield instead of pushing); with
+   model: followers yield instead of pushing), and a walker slowed by
+   that gap turns to overtake where a side way lets it walk further; with
    ``NavigationSettings.resteer`` > 1 (not the default) a free walker
    looks round only every so many steps and keeps its last turn and
    speed in between (the ``steering`` column);
