@@ -321,8 +321,8 @@ def main(argv: list[str] | None = None) -> int:
     threads = numba.get_num_threads()
     if overrides:
         print(f"our settings changed: {overrides}")
-    print(f"seed {args.seed}, dt = {DT:.4f} s, density 10,000 agents per 240 m x 240 m city; ours on {threads} thread(s) "
-          f"({numba.threading_layer() if hasattr(numba, 'threading_layer') else ''}), ORCA on 1")
+    print(f"seed {args.seed}, dt = {DT:.4f} s, density 10,000 agents per 240 m x 240 m city; ours on {threads} "
+          f"thread(s) ({numba.threading_layer() if hasattr(numba, 'threading_layer') else ''}), ORCA on 1")
     print(f"{'method':<6} {'agents':>9} {'t s':>6} {'ms/step':>10} {'ns/agent':>9} {'inside':>7} {'walls':>6} "
           f"{'overlaps':>9} {'min sep':>8} {'stuck':>7} {'progress':>9}")
     for n in args.counts:

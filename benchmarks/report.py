@@ -3,6 +3,7 @@
     python -m benchmarks.report --out docs/report          # the full run (about half an hour here)
     python -m benchmarks.report --quick --out out/report   # reduced sizes, under two minutes (CI smoke test)
     python -m benchmarks.report --out docs/report --only lighting   # one benchmark again, the rest as they were
+    python -m benchmarks.report --out docs/report --rebuild         # no benchmark: tables and plots from the JSON
 
 Each benchmark runs in this process with ``--json DIR/NAME.json`` (and
 ``--quick``), its printed tables kept in ``DIR/NAME.txt``; ``DIR/REPORT.md``
@@ -42,15 +43,16 @@ BENCHMARKS = (("engine_overhead", engine_overhead), ("impostor_bake", impostor_b
 
 
 def run_all(out: Path, quick: bool, only: list[str] | None = None) -> dict[str, dict]:
-    """Run the benchmarks (``only``: just those, the others' JSON read back from ``out``)."""
+    """Run the benchmarks (``only``: just those, the others' JSON read back from ``out``; [] runs none)."""
     results = {}
-    if only:
+    if only is not None:
         missing = [str(out / f"{name}.json") for name, _ in BENCHMARKS
                    if name not in only and not (out / f"{name}.json").exists()]
         if missing:
-            raise SystemExit(f"--only {' '.join(only)}: the JSON of an earlier run is missing: {', '.join(missing)}")
+            asked = f"--only {' '.join(only)}" if only else "--rebuild"
+            raise SystemExit(f"{asked}: the JSON of an earlier run is missing: {', '.join(missing)}")
     for name, module in BENCHMARKS:
-        if only and name not in only:
+        if only is not None and name not in only:
             results[name] = json.loads((out / f"{name}.json").read_text())
             continue
         argv = ["--json", str(out / f"{name}.json")] + (["--quick"] if quick else [])
@@ -243,8 +245,8 @@ def save(fig, path: Path, plt) -> str:
 
 def write_report(results: dict[str, dict], out: Path, images: list[str], command: str, seconds: float) -> None:
     parts = [f"# Throng: speed against error\n\nCommit `{commit()}`, {machine()}; made by `{command}` in "
-             f"{seconds / 60:.1f} min (with --only, the other sections are from earlier runs: each names its "
-             f"command and commit). Every table below is a benchmark's JSON rows "
+             f"{seconds / 60:.1f} min (with --only, the other sections are from earlier runs, with --rebuild all of "
+             f"them: each names its command and commit). Every table below is a benchmark's JSON rows "
              f"({', '.join(f'`{n}.json`' for n, _ in BENCHMARKS)}, printed output in the `.txt` beside).\n"]
     for name, _ in BENCHMARKS:
         doc = results[name]
@@ -266,10 +268,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("out/report"))
     parser.add_argument("--only", nargs="+", choices=[name for name, _ in BENCHMARKS], metavar="NAME",
                         help="run just these benchmarks; the report takes the others from the JSON in --out")
+    parser.add_argument("--rebuild", action="store_true",
+                        help="run no benchmark: rebuild the tables and plots from the JSON in --out (after a "
+                             "benchmark was run on its own with --json there)")
     args = parser.parse_args(argv)
+    if args.rebuild and args.only:
+        parser.error("--rebuild runs no benchmark: leave out --only")
     args.out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    results = run_all(args.out, args.quick, args.only)
+    results = run_all(args.out, args.quick, [] if args.rebuild else args.only)
     images = plots(results, args.out)
     command = "python -m benchmarks.report " + " ".join(argv if argv is not None else sys.argv[1:])
     write_report(results, args.out, images, command, time.perf_counter() - started)

@@ -80,10 +80,21 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
     assert all((out / f"{name}.json").read_text() == text for name, text in before.items())
     again = (out / "REPORT.md").read_text()
     assert all(f"## {name}" in again for name in columns) and again.count(", commit `") == len(columns)
+    # no benchmark at all: a section follows its JSON, run on its own since, and no JSON is written
+    document = json.loads((out / "navigation.json").read_text())
+    document["commit"] = "abc1234"
+    (out / "navigation.json").write_text(json.dumps(document))
+    written = {path.name: path.stat().st_mtime_ns for path in out.glob("*.json")}
+    assert report.main(["--out", str(out), "--rebuild"]) == 0
+    rebuilt = (out / "REPORT.md").read_text()
+    assert "--rebuild" in rebuilt and "commit `abc1234`" in rebuilt and rebuilt.count(", commit `") == len(columns)
+    assert {path.name: path.stat().st_mtime_ns for path in out.glob("*.json")} == written
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(SystemExit, match="missing"):
         report.main(["--quick", "--out", str(empty), "--only", "engine_overhead"])
+    with pytest.raises(SystemExit, match="--rebuild: the JSON of an earlier run is missing"):
+        report.main(["--out", str(empty), "--rebuild"])
 
 
 def test_the_scenarios_benchmark_measures_our_crowd_with_pedpy(tmp_path):
