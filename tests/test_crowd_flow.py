@@ -90,6 +90,26 @@ def test_agents_larger_than_a_grid_cell_never_overlap():
     world.close()
 
 
+def test_a_walker_behind_a_slower_one_overtakes_it():
+    """On open ground, a walker at 1.5 m/s behind one at 0.9 m/s bound for the same goal gets past it within
+    10 s instead of following at its pace (the time gap's slowing counts when the ways are compared), and
+    both stay valid."""
+    city = City([box(100.0, 100.0, 101.0, 101.0)], np.array([3.0]), np.array([-20.0, -20.0, 110.0, 110.0]))
+    world = World(seed=0, capacity=10)
+    plugin = NavigationPlugin(city=city, cell=0.5, goal_points=np.array([(60.0, 0.0)]))
+    world.add_plugin(plugin)
+    ids = plugin.place(world, np.array([(-10.0, 0.0), (-12.0, 0.0)]), speed=(1.2, 0.0), radius=0.3)
+    rows = world.agents.rows_of(ids)
+    world.agents["speed"][rows] = [0.9, 1.5]
+    metrics = CrowdMetrics(world)
+    for _ in range(10 * 30):
+        world.step(1 / 30)
+    x = world.agents["position"][world.agents.rows_of(ids), 0]
+    assert x[1] > x[0] + 0.6, f"the fast walker is still behind: {x}"
+    assert_valid(world, metrics)
+    world.close()
+
+
 def test_a_thousand_agents_spawned_in_one_spot_spread_out():
     """Stated: overlapping pairs never rise and fall below 10% of the start within 15 s (not to 0: the last
     pairs part slowly, held in by the crowd around them, which must never overlap)."""

@@ -103,6 +103,7 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
         if push.any():
             e = e + push
             e = e / np.hypot(*e)
+
         def standing(u):  # the free distance along u among the neighbours as they stand now
             return min([sight] + [contact_distance(d, u, np.zeros(2), limit, 1.0, sight) for d, _, limit in near])
 
