@@ -10,8 +10,8 @@ Each benchmark runs in this process with ``--json DIR/NAME.json`` (and
 gathers the tables (from the JSON rows) under a header naming the commit,
 the machine and the command, with matplotlib plots (PNG) of the trades:
 image error against views per keyframe for both layouts, frame time against
-image error for the rendering variants, navigation time against overlaps
-and stuck agents, atlas memory against error for the texture levels,
+image error for the rendering variants, the crowd's stuck share and progress
+over a long navigation run, atlas memory against error for the texture levels,
 popping over an orbit, the lighting features' costs beside the error of
 the per-agent light, the shadow modes' costs beside the shadow height
 map's build time against its resolution, and the atlas formats' memory
