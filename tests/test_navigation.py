@@ -240,7 +240,7 @@ def test_steer_matches_reference():
         for phase in (0, 1):  # every other agent looks round; then the others, the first half keeping its look
             got = planned.copy()
             grid_kernels.steer(position, velocity, got, radius, float(radius.max()), order, grid.starts,
-                               *grid.layout, 1 / 30, settings.sight, settings.headway, settings.repulsion,
+                               *grid.layout, grid.cpt, 1 / 30, settings.sight, settings.headway, settings.repulsion,
                                settings.passing, grid.angles, grid.sides, *walls.grid[:8], wall_sight, goal, distance,
                                0.0, 0.0, 2.0, 64, grid.free_time, steering, ids, 2, phase)
             want, kept = inter_reference.steer(position, velocity, planned, radius, goal, field, walls.segments,

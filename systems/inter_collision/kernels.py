@@ -284,7 +284,7 @@ def _free_along_many(scratch, count, ex, ez, cosines, sines, first, v0, horizon,
 
 
 @nb.njit(cache=True, parallel=True)
-def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv, nz, nx, keymap, dt,
+def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv, nz, nx, keymap, cpt, dt,
           sight, headway, repulsion, passing, angles, sides, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
           wnx, wall_sight, goal, distance, fx0, fz0, finv, max_neighbours, free_time, steering, ids, every, phase):
     """Choose each agent's direction and speed among its neighbours (reads start positions; writes ``step``).
@@ -340,7 +340,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
 
     position (n, 3) float32, velocity (n, 2) float32 (m/s, x z), step (n, 3)
     float32, radius (n,) float32, r_max its largest; order/starts from
-    :func:`register`.
+    :func:`register`; ``cpt`` the cells a side of the grid's tiles (:func:`cell_keys`).
     """
     n = position.shape[0]
     cell = 1.0 / inv
@@ -353,7 +353,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     cos_s, sin_s = np.cos(sides), np.sin(sides)
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
         scratch = np.empty((7, max_neighbours))  # once per block of rows, not per agent
-        dirs = np.empty((7, max(angles.shape[0], sides.shape[0])))  # per direction: u, free, field, walls, got
+        dirs = np.empty((8, max(angles.shape[0], sides.shape[0])))  # per direction: u, free, field, walls, got, gap
         for r in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
             sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
             length = math.sqrt(sx * sx + sz * sz)
@@ -392,10 +392,9 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                             j = cj + 2  # the 3 x 3 are done
                             continue
                         key = keymap[i * nx + j]
-                        end = j  # then the cells after it whose keys follow on (the rest of its tile's row)
-                        while (end < hi and keymap[i * nx + end + 1] == key + end + 1 - j
-                               and not (near == 1 and abs(i - ci) <= 1 and abs(end + 1 - cj) <= 1)):
-                            end += 1
+                        end = min(hi, j - j % cpt + cpt - 1)  # and the rest of its tile's row: the keys follow on
+                        if near == 1 and abs(i - ci) <= 1 and j < cj - 1:
+                            end = min(end, cj - 2)  # up to the 3 x 3, done
                         count, px, pz = _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed,
                                                 order, starts[key], starts[key + end - j + 1], scratch,
                                                 count, max_neighbours, px, pz)
@@ -425,6 +424,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                     f = dirs[4, a]
                     dirs[2, a] = min(sight if f >= wall_sight else f, dirs[2, a])
                 for a in range(angles.shape[0]):  # where I get along it: free, and at the time gap's pace
+                    dirs[7, a] = dirs[6, a]
                     dirs[6, a] = min(dirs[2, a], dirs[6, a] * reach)
                 here = _distance_at(distance, g, fx0, fz0, finv, x, z)
                 for a in range(angles.shape[0] if math.isfinite(here) else 0):
@@ -439,6 +439,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                         score = sight * sight + got * got - 2.0 * sight * got * cos_a[a]
                     if score < best_score:
                         best_score, best_f, best_x, best_z = score, f, ux, uz
+                        standing = dirs[7, a]  # the free distance along it as they stand
             blocked = best_f < 0.05 * sight
             if blocked:  # blocked ahead: step aside into the freest way, right first, at half pace
                 v0 *= 0.5
@@ -449,9 +450,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                     ux, uz = dirs[0, a], dirs[1, a]
                     f = min(dirs[4, a], dirs[2, a])
                     if f > best_f + 0.01:
-                        best_f, best_x, best_z = f, ux, uz
-            if best_x != ex or best_z != ez:
-                standing = _free_along(scratch, count, best_x, best_z, v0, sight)[1]
+                        best_f, best_x, best_z, standing = f, ux, uz, dirs[6, a]
             gap = min(best_f, standing)  # a time gap to
             speed = min(v0, gap / headway)  # where the neighbours are now, moving or not
             step[r, 0], step[r, 2] = np.float32(speed * dt * best_x), np.float32(speed * dt * best_z)

@@ -73,7 +73,11 @@ class CollisionGrid:
     max_neighbours : neighbours the steering weighs per agent, the nearest
         cells' first (a cap on its scratch and its cost).
     free_time : s of walking straight ahead that, free, keep a planned
-        direction without comparing others.
+        direction without comparing others; also how far ahead in time the
+        compared directions are scored (how far the time gap lets one walk
+        along each in that time). 2 s: against 1.5 s, lanes in counterflow
+        and the ring's fit to Weidmann's curve come out better on three
+        seeds at the same progress in the city (README, Measured).
     """
 
     x0: float
@@ -86,7 +90,7 @@ class CollisionGrid:
     sides: np.ndarray = field(default_factory=lambda: np.radians([90, -90, 135, -135, 180, 45, -45]))
     tile: float = 8.0
     max_neighbours: int = 16
-    free_time: float = 1.5
+    free_time: float = 2.0
     cancelled: int = 0
     starts: np.ndarray = field(init=False, repr=False)
 
@@ -176,8 +180,8 @@ class InterCollision(System):
         keys, order, done = grid.keys[:n], grid.order[:n], grid.done[:n]
         register(position, *grid.layout, keys, grid.starts, order)
         if dt > 0.0:
-            steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, dt, s.sight,
-                  s.headway, s.repulsion, s.passing, grid.angles, grid.sides, *walls.grid[:8],
+            steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, grid.cpt, dt,
+                  s.sight, s.headway, s.repulsion, s.passing, grid.angles, grid.sides, *walls.grid[:8],
                   max(walls.reach - r_max, 0.0), *self._field(), grid.max_neighbours, grid.free_time,
                   agents["steering"], agents.ids, s.resteer, self.world.frame)
         reach = 2.0 * r_max + 2.0 * longest(step, XZ) + 1e-3
