@@ -77,7 +77,8 @@ class CollisionGrid:
         compared directions are scored (how far the time gap lets one walk
         along each in that time). 2 s: against 1.5 s, lanes in counterflow
         and the ring's fit to Weidmann's curve come out better on three
-        seeds at the same progress in the city (README, Measured).
+        seeds at the same progress in the city, the bottleneck's flow as
+        high (README, Measured; ``docs/report/free_time_sweep.txt``).
     """
 
     x0: float
