@@ -142,3 +142,32 @@ def test_the_scenarios_benchmark_refuses_unknown_or_mistyped_settings(capsys):
         with pytest.raises(SystemExit):
             scenarios.main(["--quick", "--methods", "ours", "--set", item])
         assert says in capsys.readouterr().err
+
+
+def test_the_steering_ab_calls_both_kernels_on_fresh_copies_of_one_captured_crowd(tmp_path):
+    """The A/B leaves the captured inputs as they were (each call steers its own copy of what steer writes: a
+    shared one would steer already steered steps), and the kernel does change some steps there, so the check
+    bites; one kernel twice gives the same steps. The command's row, against HEAD with the kernels file as
+    committed, reports identical outputs; a commit that does not exist is refused by name."""
+    import subprocess
+
+    from benchmarks import steer_ab
+    from systems.inter_collision.kernels import steer
+
+    inputs, _ = steer_ab.captured_inputs(2000, 3.0)
+    before = {key: inputs[key].copy() for key in steer_ab.WRITTEN}
+    timings, outputs = steer_ab.compare(inputs, {"a": steer, "b": steer}, rounds=3)
+    assert all(np.array_equal(inputs[key], before[key]) for key in steer_ab.WRITTEN)
+    assert not np.array_equal(outputs["a"]["step"], before["step"])
+    assert np.array_equal(outputs["a"]["step"], outputs["b"]["step"]) and len(timings["a"].samples) == 3
+
+    committed = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", steer_ab.KERNELS], cwd=steer_ab.ROOT)
+    path = tmp_path / "ab.json"
+    assert steer_ab.main(["--quick", "--json", str(path)]) == 0
+    (row,) = json.loads(path.read_text())["rows"]
+    assert row["agents"] == 2000 and row["steer_ms_rev"] > 0 and row["steer_ms_tree"] > 0
+    assert 0 < row["ratio_low"] <= row["ratio_tree_over_rev"] <= row["ratio_high"]
+    if committed.returncode == 0:
+        assert row["identical"] and row["max_step_diff_m"] == 0.0
+    with pytest.raises(SystemExit, match="no systems/inter_collision/kernels.py at 'no-such-commit'"):
+        steer_ab.main(["--quick", "--against", "no-such-commit"])

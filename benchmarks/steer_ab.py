@@ -1,0 +1,167 @@
+"""The steering kernel of this tree against the same file at another commit, on one captured crowd.
+
+Speed work on ``systems/inter_collision/kernels.py: steer`` needs A/B
+timings finer than this host's drift between runs (the same 100,000-agent
+navigation run has taken 155 and 257 ms a step within a quarter of an
+hour: ``docs/report/navigation_free_time_ab.txt``). This builds the
+default city crowd of ``benchmarks.navigation``, walks it ``--seconds``
+of simulated time, captures the inputs of the next steering call, and
+calls REV's kernel and this tree's alternately on copies of them
+(``--rounds`` rounds, :func:`benchmarks.protocol.interleaved`); the ratio
+taken within each round cancels the drift. Only the kernels file is
+taken from REV (its imports resolve in this tree). Arguments are passed
+by name, so a kernel with fewer of them (an older signature) gets its
+own; one that needs an argument this tree's does not have cannot be
+compared (an error says which). The error columns compare the two
+kernels' outputs on the same inputs: the largest difference in the steps
+(m) and whether steps and kept looks are the same bit for bit, which an
+exact change must give. REV's copy is compiled once into a cache under
+the system's temporary directory, keyed by the file's git blob; when the
+file is the same as this tree's, this tree's kernel runs for both (a
+check of the harness: the same output, a ratio of about 1).
+
+    python -m benchmarks.steer_ab [--against REV] [--agents N] [--seconds S] [--rounds R] [--json PATH] [--quick]
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import inspect
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.navigation import DT, build  # noqa: E402
+from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # noqa: E402
+
+KERNELS = "systems/inter_collision/kernels.py"
+WRITTEN = ("step", "steering")  # the arrays steer writes: fresh copies for every call
+
+
+def _git(problem: str, *args: str) -> str:
+    done = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=30)
+    if done.returncode != 0:
+        raise SystemExit(f"steer_ab: {problem} ({done.stderr.strip() or 'git ' + ' '.join(args) + ' failed'})")
+    return done.stdout
+
+
+def kernel_at(rev: str):
+    """REV's ``steer``, from its kernels file written once to a cache directory named by the file's blob (this
+    tree's own kernel when the file is the same)."""
+    blob = _git(f"no {KERNELS} at {rev!r}", "rev-parse", "--verify", "--quiet", f"{rev}:{KERNELS}").strip()
+    if blob == _git(f"cannot hash {KERNELS}", "hash-object", KERNELS).strip():
+        from systems.inter_collision.kernels import steer
+
+        return steer
+    where = Path(tempfile.gettempdir()) / "throng_steer_ab" / blob
+    path = where / "kernels_at_rev.py"
+    if not path.exists():  # written once, so numba's cache (stamped by the file's time and size) stays valid
+        where.mkdir(parents=True, exist_ok=True)
+        part = where / "kernels_at_rev.py.part"
+        part.write_text(_git(f"cannot read {KERNELS} at {rev!r}", "show", f"{rev}:{KERNELS}"))
+        part.replace(path)
+    spec = importlib.util.spec_from_file_location(f"steer_ab_{blob[:12]}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # numba's cache unpickles by module name
+    spec.loader.exec_module(module)
+    return module.steer
+
+
+def captured_inputs(agents: int, seconds: float) -> tuple[dict, int]:
+    """The default city crowd walked ``seconds``: the next steering call's inputs by name (arrays copied), and
+    the numba thread count."""
+    import numba
+
+    import systems.inter_collision.system as inter_collision
+
+    world = build(agents)
+    for _ in range(round(seconds / DT)):
+        world.step(DT)
+    real, captured = inter_collision.steer, {}
+
+    def capture(*args):
+        captured["args"] = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
+        return real(*args)
+
+    inter_collision.steer = capture
+    try:
+        world.step(DT)
+    finally:
+        inter_collision.steer = real
+    world.close()
+    names = list(inspect.signature(real.py_func).parameters)
+    return dict(zip(names, captured["args"], strict=True)), numba.get_num_threads()
+
+
+def compare(inputs: dict, kernels: dict, rounds: int) -> tuple[dict, dict[str, dict[str, np.ndarray]]]:
+    """Each kernel called (by name) on ``inputs``, once to compile or load, then interleaved ``rounds`` times,
+    every call on fresh copies of the arrays steer writes: the timings (ms) and each one's last outputs.
+    ``inputs`` is left as it was."""
+    outputs: dict[str, dict[str, np.ndarray]] = {}
+
+    def variant(name: str, kernel):
+        names = list(inspect.signature(kernel.py_func).parameters)
+
+        def run() -> float:
+            call = {key: inputs[key] for key in names}
+            for key in WRITTEN:
+                call[key] = inputs[key].copy()
+            start = time.perf_counter()
+            kernel(**call)
+            ms = (time.perf_counter() - start) * 1e3
+            outputs[name] = {key: call[key] for key in WRITTEN}
+            return ms
+        return run
+
+    runs = {name: variant(name, kernel) for name, kernel in kernels.items()}
+    for run in runs.values():
+        run()
+    return interleaved(runs, rounds=rounds), outputs
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = arguments("this tree's steering kernel against another commit's, on one captured crowd")
+    parser.add_argument("--against", default="HEAD", metavar="REV", help="the commit to compare with (HEAD)")
+    parser.add_argument("--agents", type=int, default=100_000)
+    parser.add_argument("--seconds", type=float, default=2.0, help="simulated time walked before the capture")
+    parser.add_argument("--rounds", type=int, default=15)
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.agents, args.seconds, args.rounds = 2_000, 0.5, 3
+    if args.agents < 1 or not args.seconds >= 0 or args.rounds < 3:
+        parser.error("--agents must be at least 1, --seconds at least 0 and --rounds at least 3")
+    from systems.inter_collision.kernels import steer as ours
+
+    theirs = kernel_at(args.against)
+    inputs, threads = captured_inputs(args.agents, args.seconds)
+    wanted = list(inspect.signature(theirs.py_func).parameters)
+    missing = [name for name in wanted if name not in inputs]
+    if missing:
+        raise SystemExit(f"steer_ab: the kernel at {args.against} needs {', '.join(missing)}, which this tree's "
+                         "steer does not take")
+    timings, outputs = compare(inputs, {"rev": theirs, "tree": ours}, args.rounds)
+    ratio, low, high = paired_ratio(timings["tree"], timings["rev"])
+    step_rev = outputs["rev"]["step"].astype(np.float64)
+    step_tree = outputs["tree"]["step"].astype(np.float64)
+    same = all(np.array_equal(outputs["rev"][key], outputs["tree"][key]) for key in WRITTEN)
+    report = Report("benchmarks.steer_ab")
+    report.add(agents=args.agents, walked_s=args.seconds, against=args.against, threads=threads,
+               steer_ms_rev=timings["rev"].median, steer_ms_tree=timings["tree"].median,
+               spread_rev_ms=timings["rev"].spread, spread_tree_ms=timings["tree"].spread,
+               ratio_tree_over_rev=ratio, ratio_low=low, ratio_high=high,
+               max_step_diff_m=float(np.max(np.abs(step_tree - step_rev))) if step_rev.size else 0.0,
+               identical=same)
+    report.print()
+    report.write(args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
