@@ -5,10 +5,11 @@ timings finer than this host's drift between runs (the same 100,000-agent
 navigation run has taken 155 and 257 ms a step within a quarter of an
 hour: ``docs/report/navigation_free_time_ab.txt``). This builds the
 default city crowd of ``benchmarks.navigation``, walks it ``--seconds``
-of simulated time, captures the inputs of the next steering call, and
-calls REV's kernel and this tree's alternately on copies of them
-(``--rounds`` rounds, :func:`benchmarks.protocol.interleaved`); the ratio
-taken within each round cancels the drift. Only the kernels file is
+of simulated time (20 by default: past the start-up), captures the
+inputs of the next steering call, and calls REV's kernel and this
+tree's alternately on copies of them (``--rounds`` rounds,
+:func:`benchmarks.protocol.interleaved`); the ratio taken within each
+round cancels the drift. Only the kernels file is
 taken from REV (its imports resolve in this tree). Arguments are passed
 by name, so a kernel with fewer of them (an older signature) gets its
 own; one that needs an argument this tree's does not have cannot be
@@ -130,7 +131,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = arguments("this tree's steering kernel against another commit's, on one captured crowd")
     parser.add_argument("--against", default="HEAD", metavar="REV", help="the commit to compare with (HEAD)")
     parser.add_argument("--agents", type=int, default=100_000)
-    parser.add_argument("--seconds", type=float, default=2.0, help="simulated time walked before the capture")
+    parser.add_argument("--seconds", type=float, default=20.0,
+                        help="simulated time walked before the capture (20: past the start-up, the navigation "
+                             "benchmark's first checkpoint after it)")
     parser.add_argument("--rounds", type=int, default=15)
     args = parser.parse_args(argv)
     if args.quick:
