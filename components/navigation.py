@@ -15,7 +15,8 @@ WAITED = Column("waited", np.float32, (), 0.0,
                 "time walked slower than NavigationSettings.slow of the preferred speed, s", low=0.0)
 STEERING = Column("steering", np.float32, (3,), 0.0,
                   "the last steering choice: cos and sin of the turn from the planned direction (> 0 to the right) "
-                  "and the speed, m/s; (0, 0, _): none, steer afresh (NavigationSettings.resteer)")
+                  "and the speed, m/s (what the next step speeds up from: NavigationSettings.relaxation); (0, 0, _): "
+                  "no turn kept, steer afresh (NavigationSettings.resteer)")
 MOVED = Column("moved", np.float32, (), 0.0, "distance walked in the last step, m")
 ANIM_PHASE = Column("anim_phase", np.float32, (), 0.0, "walk-cycle phase in [0, 1), advanced by distance walked",
                     low=0.0, high=1.0)

@@ -63,6 +63,15 @@ class NavigationSettings:
         much along the way in the city, but (with ``congestion`` 3 then)
         cut the flow through a 0.9 m door to a third in the bottleneck
         scenario (README, Measured), so the default is 1.
+    relaxation : s, the time agents in a queue or a stream take to speed
+        up (Moussaid et al.'s tau, dv/dt = (v0 - v) / tau): a step walking
+        on among people going the same way may gain ``dt / relaxation`` of
+        the way from the last speed to the preferred one, so a queue
+        starts moving in a wave; slowing down, side-steps and steps among
+        people coming the other way are immediate (0: no delay anywhere).
+        It sets how fast a queue at a door empties: 0.65 s keeps the
+        bottleneck scenario's J/b inside the measured 1.2 .. 1.9 /m/s at
+        every width on five seeds (``docs/report/relaxation_sweep.txt``).
     """
 
     max_step: float = 0.5
@@ -85,6 +94,7 @@ class NavigationSettings:
     reroute: float = 4.0
     reroute_batch: int = 2
     resteer: int = 1
+    relaxation: float = 0.65
 
     def __post_init__(self) -> None:
         for name in ("max_step", "turn_step", "probe", "max_dt", "arrival", "turn_rate", "headway",
@@ -92,7 +102,7 @@ class NavigationSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InvalidValueError(f"NavigationSettings.{name} must be a positive number, got {value!r}")
-        for name in ("arrival_spread", "repulsion", "congestion"):
+        for name in ("arrival_spread", "repulsion", "congestion", "relaxation"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise InvalidValueError(f"NavigationSettings.{name} must be a number >= 0, got {value!r}")
@@ -128,6 +138,10 @@ class NavigationSettings:
                 raise InvalidValueError(f"--set {item}: {name} takes {kind.__name__} values") from None
         cls(**out)  # the values' own checks
         return out
+
+    def speed_up(self, dt: float) -> float:
+        """The share of the way to the preferred speed a step of ``dt`` may speed up by (1: at once)."""
+        return min(1.0, dt / self.relaxation) if self.relaxation > 0 else 1.0
 
     def clamp_dt(self, dt: float) -> float:
         """The ``dt`` the navigation systems use: ``min(dt, max_dt)``."""

@@ -215,7 +215,8 @@ def test_long_run_in_an_irregular_geojson_city(tmp_path):
 @pytest.mark.parametrize("field, value", [("passing", 2.0), ("headway", 0.0), ("sight", -1.0), ("patience", -1.0),
                                           ("patience", math.nan), ("slow", math.inf), ("route", "home"),
                                           ("arrival_spread", -1.0), ("resteer", 0), ("resteer", 1.5),
-                                          ("reroute_batch", 0), ("reroute_batch", 2.0)])
+                                          ("reroute_batch", 0), ("reroute_batch", 2.0), ("relaxation", -0.5),
+                                          ("relaxation", math.nan)])
 def test_settings_refuse_bad_steering_values(field, value):
     from engine import InvalidValueError
 
@@ -313,3 +314,12 @@ def test_a_crowd_steps_bit_for_bit_the_same_on_one_thread_as_on_two():
         assert int(used) == threads
         out[threads] = digest
     assert out[1] == out[2]
+
+
+def test_speeding_up_takes_the_relaxation_time_at_any_step():
+    """The share of the way to the preferred speed one step may gain: dt / relaxation, at most 1 (a huge step, or
+    relaxation 0: at once); 0 for dt 0 (nothing moves)."""
+    s = NavigationSettings(relaxation=0.6)
+    assert s.speed_up(0.03) == pytest.approx(0.05)
+    assert s.speed_up(0.0) == 0.0 and s.speed_up(1e9) == 1.0
+    assert NavigationSettings(relaxation=0.0).speed_up(1 / 30) == 1.0

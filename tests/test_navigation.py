@@ -214,44 +214,121 @@ def steer_scene(seed, n=60):
     return walls, position, step, velocity, radius
 
 
-def test_steer_matches_reference():
+def two_goal_field(walls):
+    """Distances (2, nz, nx) to two corners of the walls' box on 0.5 m cells, and the reference's lookup."""
+    nz, nx = int(walls.depth / 0.5), int(walls.width / 0.5)
+    gz, gx = np.meshgrid(np.arange(nz) * 0.5 + 0.25, np.arange(nx) * 0.5 + 0.25, indexing="ij")
+    far = walls.width - 2
+    distance = np.stack([np.hypot(gx - 2, gz - far), np.hypot(gx - far, gz - 2)]).astype(np.float32)
+
+    def field(g, x, z):
+        i, j = math.floor(z / 0.5), math.floor(x / 0.5)
+        return float(distance[g, i, j]) if 0 <= i < nz and 0 <= j < nx else math.inf
+
+    return distance, field
+
+
+def steer_both(walls, position, velocity, planned, radius, steering, kept, phase, every=2, max_neighbours=64,
+               relax=1.0):
+    """One steering step by the kernel (``steering`` updated in place) and by the reference (from ``kept``):
+    (kernel's steps, reference's steps, reference's kept choices)."""
     settings = NavigationSettings()
+    grid = grid_for_test(walls)
+    n = len(position)
+    goal = np.zeros(n, np.int32)
+    goal[n // 2:] = 1
+    distance, field = two_goal_field(walls)
+    keys, order = np.empty(n, np.int64), np.empty(n, np.int64)
+    grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
+    wall_sight = walls.reach - float(radius.max())
+    ids = np.arange(n, dtype=np.int64) + 1000
+    got = planned.copy()
+    grid_kernels.steer(position, velocity, got, radius, float(radius.max()), order, grid.starts,
+                       *grid.layout, grid.cpt, 1 / 30, settings.sight, settings.headway, settings.repulsion,
+                       settings.passing, grid.angles, grid.sides, *walls.grid[:8], wall_sight, goal, distance,
+                       0.0, 0.0, 2.0, max_neighbours, grid.free_time, steering, ids, every, phase, relax)
+    want, kept = inter_reference.steer(position, velocity, planned, radius, goal, field, walls.segments,
+                                       1 / 30, settings, grid.angles, grid.sides, wall_sight, grid.free_time,
+                                       (grid.x0, grid.z0, grid.cell), kept, ids, every, phase, max_neighbours, relax)
+    return got, want, kept
+
+
+def test_steer_matches_reference():
     for seed in (3, 4):
         walls, position, step, velocity, radius = steer_scene(seed)
-        grid = grid_for_test(walls)
         n = len(position)
-        goal = np.zeros(n, np.int32)
-        goal[n // 2:] = 1
-        nz, nx = 40, 40
-        gz, gx = np.meshgrid(np.arange(nz) * 0.5 + 0.25, np.arange(nx) * 0.5 + 0.25, indexing="ij")
-        distance = np.stack([np.hypot(gx - 2, gz - 18), np.hypot(gx - 18, gz - 2)]).astype(np.float32)
-
-        def field(g, x, z):
-            i, j = math.floor(z / 0.5), math.floor(x / 0.5)
-            return float(distance[g, i, j]) if 0 <= i < nz and 0 <= j < nx else math.inf
-
-        keys, order = np.empty(n, np.int64), np.empty(n, np.int64)
-        grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
-        wall_sight = walls.reach - float(radius.max())
         ids = np.arange(n, dtype=np.int64) + 1000
         steering = np.zeros((n, 3), np.float32)
         kept = None
         planned = step.copy()
         for phase in (0, 1):  # every other agent looks round; then the others, the first half keeping its look
-            got = planned.copy()
-            grid_kernels.steer(position, velocity, got, radius, float(radius.max()), order, grid.starts,
-                               *grid.layout, grid.cpt, 1 / 30, settings.sight, settings.headway, settings.repulsion,
-                               settings.passing, grid.angles, grid.sides, *walls.grid[:8], wall_sight, goal, distance,
-                               0.0, 0.0, 2.0, 64, grid.free_time, steering, ids, 2, phase)
-            want, kept = inter_reference.steer(position, velocity, planned, radius, goal, field, walls.segments,
-                                               1 / 30, settings, grid.angles, grid.sides, wall_sight, grid.free_time,
-                                               (grid.x0, grid.z0, grid.cell), kept, ids, 2, phase)
+            got, want, kept = steer_both(walls, position, velocity, planned, radius, steering, kept, phase)
             np.testing.assert_allclose(got, want, atol=2e-5)
             np.testing.assert_allclose(steering, kept, atol=2e-5)
             assert (np.abs(got - planned) > 1e-4).any(), "some steps were turned or slowed"
             planned[:, [0, 2]] = planned[:, [2, 0]] * [1, -1]  # new plans (turned a quarter): the kept turn applies
         looked = (ids % 2 == 0) & (np.abs(step[:, [0, 2]]).sum(axis=1) > 0)
         assert (steering[looked, :2] != 0).any(axis=1).mean() > 0.5, "most choices are kept (calm ones)"
+
+
+def dense_scene(queue, seed=11):
+    """100 agents of radius 0.2 at 4 persons/m^2 in a 6 m box, planned steps at 1.35 m/s and velocities: headed
+    anywhere (``queue`` False), or one way within 30 degrees, a fifth the other way (True)."""
+    walls = random_walls(seed=0, k=0, size=6.0)
+    rng = np.random.default_rng(seed)
+    xz = clear_points(walls, 100, 0.2, seed=seed)
+    n = len(xz)
+    position = np.zeros((n, 3), np.float32)
+    position[:, 0], position[:, 2] = xz[:, 0], xz[:, 1]
+    if queue:
+        angle = rng.uniform(-0.5, 0.5, n) + np.where(np.arange(n) % 5 == 0, np.pi, 0.0)
+        velocity = np.stack([np.sin(angle), np.cos(angle)], axis=1) * rng.uniform(0.1, 1.0, (n, 1))
+    else:
+        angle = rng.uniform(0, 2 * np.pi, n)
+        velocity = rng.normal(0, 0.5, (n, 2))
+    step = np.zeros((n, 3), np.float32)
+    step[:, 0], step[:, 2] = 0.045 * np.sin(angle), 0.045 * np.cos(angle)
+    return walls, position, step, velocity.astype(np.float32), np.full(n, 0.2, np.float32)
+
+
+def test_steer_in_a_dense_crowd_weighs_the_nearest_neighbours():
+    """4 persons/m^2 (about 36 in a 3 x 3 block of 1 m cells, the cap 16): the kernel keeps the nearest 16, as
+    the reference does, so the ones touching are never left out (the first 16 read, as it once kept, fail this)."""
+    walls, position, step, velocity, radius = dense_scene(queue=False)
+    none = np.zeros((0, 3), np.float32)
+    got, want, _ = steer_both(walls, position, velocity, step, radius, none, None, 0, every=1, max_neighbours=16)
+    np.testing.assert_allclose(got, want, atol=2e-5)
+    unlimited = steer_both(walls, position, velocity, step, radius, none, None, 0, every=1, max_neighbours=200)[0]
+    assert np.abs(unlimited - got).max() > 1e-4, "the cap bites here (else this would test nothing)"
+
+
+def test_steer_speeds_up_gradually_in_a_queue():
+    """From last speeds of 0 .. v0 a step walking on in a queue (more going my way than coming at me within 1 m)
+    speeds up by at most ``relax`` of the way to v0, as the reference does; slowing down and side-steps at once."""
+    walls, position, step, velocity, radius = dense_scene(queue=True)
+    n, v0 = len(position), 0.045 * 30
+    xz = position[:, [0, 2]].astype(np.float64)
+    d = xz[None, :, :] - xz[:, None, :]
+    close = (np.hypot(d[..., 0], d[..., 1]) < 1.0) & ~np.eye(n, dtype=bool)
+    stream = (close * np.sign(step[:, [0, 2]] @ velocity.T)).sum(axis=1)  # going my way less coming at me
+    assert (stream >= grid_kernels.STREAM).mean() > 0.5
+    rng = np.random.default_rng(5)
+    start = np.where(np.arange(n) % 2 == 0, rng.uniform(0.0, 0.2, n), rng.uniform(0.0, v0, n))  # half nearly still
+    for relax in (1.0, 0.1):
+        steering = np.zeros((n, 3), np.float32)
+        steering[:, 2] = start
+        last = steering[:, 2].copy()
+        got, want, kept = steer_both(walls, position, velocity, step, radius, steering, steering.copy(), 0,
+                                     every=1, max_neighbours=16, relax=relax)
+        np.testing.assert_allclose(got, want, atol=2e-5)
+        np.testing.assert_allclose(steering, kept, atol=2e-5)
+        speed = np.hypot(got[:, 0], got[:, 2]) * 30
+        turn = (got[:, 0] * step[:, 0] + got[:, 2] * step[:, 2]) / np.maximum(speed / 30 * 0.045, 1e-12)
+        on = (turn > grid_kernels.WALK_ON) & (stream >= grid_kernels.STREAM)  # walking on in the queue
+        assert on.sum() >= 20 and (speed[on] <= np.maximum(last + (v0 - last) * relax, v0 / 2)[on] + 1e-4).all()
+        if relax == 1.0:
+            free = speed
+    assert (speed < free - 0.05).sum() >= 3, "the delay bites here (else this would test nothing)"
 
 
 def test_the_cells_ahead_of_an_agent_are_one_run_found_as_the_per_cell_test_finds_them():

@@ -146,7 +146,10 @@ def _distance_at(distance, g, fx0, fz0, finv, x, z):
 
 
 BLOCK = 256  # rows per parallel task of the steering (its scratch is allocated once per block)
-N_X, N_Z, N_C, N_DW, N_W2, N_WX, N_WZ = range(7)  # scratch rows: d, |d|^2 - l^2, d.w, |w|^2, w
+DEEP = 0.5  # centres closer than half the sum of radii: only pushed apart, not weighed as neighbours
+WALK_ON = 0.7  # cos of the largest turn from the plan that still counts as walking on (about 45 deg)
+STREAM = 3  # those within 1 m going my way, less those coming at me, that make a queue or stream to speed up in
+N_X, N_Z, N_C, N_DW, N_W2, N_WX, N_WZ, N_G = range(8)  # scratch rows: d, |d|^2 - l^2, d.w, |w|^2, w, unshifted gap
 
 
 @nb.njit(cache=True, inline="always")
@@ -202,9 +205,10 @@ def _ahead_run(lo, hi, cell, gx0, x, ex, rz, least):
 
 @nb.njit(cache=True, inline="always")
 def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed, order, k0, k1, scratch, count,
-            max_neighbours, px, pz):
-    """Take the rows order[k0:k1] within sight into ``scratch`` (up to ``max_neighbours``) and add the push apart
-    of those overlapping agent ``r`` to (px, pz); returns (count, px, pz). ``packed`` (n, 5) float32 holds each
+            max_neighbours, px, pz, along):
+    """Take the rows order[k0:k1] within sight into ``scratch`` (the nearest ``max_neighbours``) and add the push apart
+    of those overlapping agent ``r`` to (px, pz), and to ``along`` the count of those within 1 m moving my way (along
+    e) less those moving against it; returns (count, px, pz, along). ``packed`` (n, 5) float32 holds each
     listed row's x, z, radius and velocity in the cell list's order (a cell's neighbours in consecutive memory)."""
     for k in range(k0, k1):
         o = order[k]
@@ -225,19 +229,32 @@ def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed, order, k0, k
             push = repulsion * (limit - d) / limit
             px -= push * ux
             pz -= push * uz
-        if count < max_neighbours:
-            wx, wz = np.float64(packed[k, 3]), np.float64(packed[k, 4])
-            if wx * ex + wz * ez < 0.0:  # oncoming: judged further to its left (not when close)
-                shift = passing * min(max(math.sqrt(d2) / limit - 1.0, 0.0), 1.0) * limit
-                dx += shift * ez
-                dz -= shift * ex
-            scratch[N_X, count], scratch[N_Z, count] = dx, dz
-            scratch[N_C, count] = dx * dx + dz * dz - limit * limit
-            scratch[N_DW, count] = dx * wx + dz * wz
-            scratch[N_W2, count] = wx * wx + wz * wz
-            scratch[N_WX, count], scratch[N_WZ, count] = wx, wz
-            count += 1
-    return count, px, pz
+            if d2 < DEEP * DEEP * limit * limit:
+                continue  # and only push: weighed, a heap would block every way out of it
+        gap, slot = d2 - limit * limit, count
+        if d2 < 1.0:  # a close one moving my way (a queue, a stream) or against me
+            w_e = np.float64(packed[k, 3]) * ex + np.float64(packed[k, 4]) * ez
+            along += 1 if w_e > 0.0 else (-1 if w_e < 0.0 else 0)
+        if count == max_neighbours:  # full (a dense crowd): it takes the place of the furthest, if nearer
+            slot, worst = -1, gap
+            for q in range(count):
+                if scratch[N_G, q] > worst:
+                    slot, worst = q, scratch[N_G, q]
+            if slot < 0:
+                continue
+        wx, wz = np.float64(packed[k, 3]), np.float64(packed[k, 4])
+        scratch[N_G, slot] = gap
+        if wx * ex + wz * ez < 0.0:  # oncoming: judged further to its left (not when close)
+            shift = passing * min(max(math.sqrt(d2) / limit - 1.0, 0.0), 1.0) * limit
+            dx += shift * ez
+            dz -= shift * ex
+        scratch[N_X, slot], scratch[N_Z, slot] = dx, dz
+        scratch[N_C, slot] = dx * dx + dz * dz - limit * limit
+        scratch[N_DW, slot] = dx * wx + dz * wz
+        scratch[N_W2, slot] = wx * wx + wz * wz
+        scratch[N_WX, slot], scratch[N_WZ, slot] = wx, wz
+        count = max(count, slot + 1)
+    return count, px, pz, along
 
 
 @nb.njit(cache=True, inline="always")
@@ -286,7 +303,8 @@ def _free_along_many(scratch, count, ex, ez, cosines, sines, first, v0, horizon,
 @nb.njit(cache=True, parallel=True)
 def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv, nz, nx, keymap, cpt, dt,
           sight, headway, repulsion, passing, angles, sides, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
-          wnx, wall_sight, goal, distance, fx0, fz0, finv, max_neighbours, free_time, steering, ids, every, phase):
+          wnx, wall_sight, goal, distance, fx0, fz0, finv, max_neighbours, free_time, steering, ids, every, phase,
+          relax):
     """Choose each agent's direction and speed among its neighbours (reads start positions; writes ``step``).
 
     After the heuristic of Moussaid, Helbing and Theraulaz (2011): agent i,
@@ -315,18 +333,30 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     so head-on meetings keep right and counter-flows form lanes. Agents
     closer than their radii (spawned in one spot) push apart instead, with
     ``repulsion`` times the overlap over the sum of radii (a pair at one
-    point along a direction fixed by the pair). Steps straight ahead that
+    point along a direction fixed by the pair), and are not weighed as
+    neighbours when their centres are closer than half the sum of radii
+    (``DEEP``: a heap would block every way out of it). Steps straight ahead that
     are free for ``free_time`` s of walking (or ``sight``) are kept as
     planned (the common case; only the speed rule applies) when h along
     them is that long too (the time gap would not slow me). An agent
     that can walk less than 5% of ``sight`` in every direction within
     ``angles`` (a knot of people who all want to pass through each other)
     steps aside at half pace into the freest of the directions ``sides``
-    (any, right first), so knots untie instead of freezing.
+    (any, right first), so knots untie instead of freezing. In a queue or
+    a stream (``STREAM`` more of those within 1 m going my way than coming
+    at me) speeding up takes time, as in Moussaid et al.'s model (dv/dt =
+    (v0 - v) / tau): a step within about 45 degrees of the plan
+    (``WALK_ON``) is at most the last step's speed (``steering``'s third
+    column) plus ``relax`` (dt / tau) of the way to v0, so a queue starts
+    moving in a wave, as measured ones do; slowing down, a step turned
+    further (a side-step), a blocked agent's step aside, a step pushed
+    apart from overlapping agents and any step among people coming at me
+    (a knot of counterflow) are immediate.
 
     Neighbours are gathered from the 3 x 3 cells around first, then the
-    rest of the cells within sight (not those wholly behind), up to
-    ``max_neighbours`` (so in a crowd the nearest ones).
+    rest of the cells within sight (not those wholly behind) while fewer
+    than ``max_neighbours`` are held; a full list keeps the nearest (by
+    |d|^2 - l^2), so in a dense crowd the ones I touch are never left out.
 
     ``steering`` (m, 3) float32 holds each row's last choice (cos and sin
     of its turn from the planned direction, its speed; written here; m = 0:
@@ -352,7 +382,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     cos_a, sin_a = np.cos(angles), np.sin(angles)
     cos_s, sin_s = np.cos(sides), np.sin(sides)
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
-        scratch = np.empty((7, max_neighbours))  # once per block of rows, not per agent
+        scratch = np.empty((8, max_neighbours))  # once per block of rows, not per agent
         dirs = np.empty((8, max(angles.shape[0], sides.shape[0])))  # per direction: u, free, field, walls, got, gap
         for r in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
             sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
@@ -371,7 +401,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                 continue
             plan_x, plan_z = ex, ez
             x, z, ri = np.float64(position[r, 0]), np.float64(position[r, 2]), np.float64(radius[r])
-            count = 0
+            count, along = 0, 0
             px, pz = 0.0, 0.0
             ci = clamped_index((z - gz0) * inv, nz)
             cj = clamped_index((x - gx0) * inv, nx)
@@ -395,9 +425,9 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                         end = min(hi, j - j % cpt + cpt - 1)  # and the rest of its tile's row: the keys follow on
                         if near == 1 and abs(i - ci) <= 1 and j < cj - 1:
                             end = min(end, cj - 2)  # up to the 3 x 3, done
-                        count, px, pz = _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed,
-                                                order, starts[key], starts[key + end - j + 1], scratch,
-                                                count, max_neighbours, px, pz)
+                        count, px, pz, along = _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed,
+                                                       order, starts[key], starts[key + end - j + 1], scratch,
+                                                       count, max_neighbours, px, pz, along)
                         j = end + 1
             if px != 0.0 or pz != 0.0:
                 ex, ez = ex + px, ez + pz
@@ -453,6 +483,10 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                         best_f, best_x, best_z, standing = f, ux, uz, dirs[6, a]
             gap = min(best_f, standing)  # a time gap to
             speed = min(v0, gap / headway)  # where the neighbours are now, moving or not
+            last = np.float64(steering[r, 2]) if r < steering.shape[0] else math.inf
+            if (speed > last and along >= STREAM and not blocked  # in a queue, speeding up on one's way takes time
+                    and px == 0.0 and pz == 0.0 and plan_x * best_x + plan_z * best_z > WALK_ON):
+                speed = min(speed, last + (v0 - last) * relax)
             step[r, 0], step[r, 2] = np.float32(speed * dt * best_x), np.float32(speed * dt * best_z)
             if r < steering.shape[0]:
                 calm = not blocked and px == 0.0 and pz == 0.0 and speed >= v0  # free walking

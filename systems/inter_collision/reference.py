@@ -1,8 +1,7 @@
 """Plain references of the inter-collision kernels: brute-force neighbours, shapely walls, no cell list.
 
-Valid where the kernels' bounds do not bite: fewer than ``max_neighbours``
-agents within sight of anyone (the kernel keeps the nearest cells' first),
-and every agent closer than the wall grid's reach to the walls it meets.
+Valid where the kernels' bounds do not bite: every agent closer than the
+wall grid's reach to the walls it meets.
 """
 
 from __future__ import annotations
@@ -11,6 +10,8 @@ import math
 
 import numpy as np
 import shapely
+
+from systems.inter_collision.kernels import DEEP, STREAM, WALK_ON
 
 
 def contact_distance(d, u, w, limit, v0, horizon):
@@ -47,7 +48,8 @@ def wall_contact(walls, p, u, radius, horizon):
 
 
 def steer(position, velocity, step, radius, goal, field, segments, dt, settings, angles, sides, wall_sight,
-          free_time, cells=(0.0, 0.0, 1.0), steering=None, ids=None, every=1, phase=0):
+          free_time, cells=(0.0, 0.0, 1.0), steering=None, ids=None, every=1, phase=0, max_neighbours=None,
+          relax=1.0):
     """The steering of :func:`systems.inter_collision.kernels.steer`, agent by agent; returns the new step and
     the new ``steering`` (n, 3) (the kept choices; ``steering`` None: none kept before).
 
@@ -55,6 +57,13 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
     that people look ahead: a neighbour outside the 3 x 3 cells around
     whose cell's centre lies more than ``0.71 cell + r_i + r_max`` behind
     is not seen (a faster one catching up from behind is its own to avoid).
+    ``max_neighbours`` (None: no cap): only the nearest that many (by
+    |d|^2 - l^2) are weighed, taken from the 3 x 3 cells alone when those
+    hold that many. ``relax``: the share of the way from the last speed
+    (``steering``'s third column) to v0 one step may speed up by (walking
+    on, within ``WALK_ON`` of the plan, not pushed apart, in a queue:
+    ``STREAM`` more of the neighbours read within 1 m moving along the plan
+    than against it).
     """
     gx0, gz0, cell = cells
     behind_by = 0.71 * cell + float(radius.max())
@@ -79,7 +88,7 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
             continue
         plan = e
         push = np.zeros(2)
-        near = []
+        around = []  # (gap, d, w, limit, in the 3 x 3, within 1 m: +1 going my way, -1 against)
         for o in range(len(pos)):
             if o == r:
                 continue
@@ -95,11 +104,21 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
                 continue
             if dist < limit:
                 push -= settings.repulsion * (limit - dist) / limit * d / dist
-                continue  # overlapping ones only push
+                if dist < DEEP * limit:
+                    continue  # deeply overlapping ones only push (those overlapping less are weighed too)
+            gap = dist * dist - limit * limit
+            along = float(np.sign(np.dot(vel[o], e))) if dist * dist < 1.0 else 0.0
             if np.dot(vel[o], e) < 0.0:
                 shift = passing * min(max(dist / limit - 1.0, 0.0), 1.0) * limit
                 d = d + shift * np.array([e[1], -e[0]])
-            near.append((d, vel[o], limit))
+            around.append((gap, d, vel[o], limit, max(abs(oi - ci), abs(oj - cj)) <= 1, along))
+        if max_neighbours is not None:  # the 3 x 3 cells' alone when they hold that many (the rest are not read)
+            close = [a for a in around if a[4]]
+            around = close if len(close) >= max_neighbours else around
+        stream = sum(a[5] for a in around)
+        if max_neighbours is not None:
+            around = sorted(around, key=lambda a: a[0])[:max_neighbours]
+        near = [(d, w, limit) for _, d, w, limit, _, _ in around]
         if push.any():
             e = e + push
             e = e / np.hypot(*e)
@@ -136,6 +155,9 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
                     f, u = g, w_
         gap = min(f, standing(u))
         speed = min(v0, gap / settings.headway)
+        if (steering is not None and not blocked and not push.any() and speed > last and stream >= STREAM
+                and plan @ u > WALK_ON):
+            speed = min(speed, last + (v0 - last) * relax)
         out[r, 0], out[r, 2] = np.float32(speed * dt * u[0]), np.float32(speed * dt * u[1])
         calm = not blocked and not push.any() and speed >= v0
         chosen[r] = (plan @ u, plan[0] * u[1] - plan[1] * u[0], speed) if calm else (0.0, 0.0, speed)

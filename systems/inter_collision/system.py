@@ -12,7 +12,10 @@ longest step need (so any radius works). Two passes:
    passed on the right, so counter-flows form lanes), and slowed to the
    free gap ahead over ``headway`` seconds (the collision-free speed
    model: followers yield instead of pushing), and a walker slowed by
-   that gap turns to overtake where a side way lets it walk further; with
+   that gap turns to overtake where a side way lets it walk further;
+   speeding up takes ``NavigationSettings.relaxation`` (slowing down and
+   side-steps do not); in a dense crowd the nearest ``max_neighbours`` are
+   weighed; with
    ``NavigationSettings.resteer`` > 1 (not the default) a free walker
    looks round only every so many steps and keeps its last turn and
    speed in between (the ``steering`` column);
@@ -184,7 +187,7 @@ class InterCollision(System):
             steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, grid.cpt, dt,
                   s.sight, s.headway, s.repulsion, s.passing, grid.angles, grid.sides, *walls.grid[:8],
                   max(walls.reach - r_max, 0.0), *self._field(), grid.max_neighbours, grid.free_time,
-                  agents["steering"], agents.ids, s.resteer, self.world.frame)
+                  agents["steering"], agents.ids, s.resteer, self.world.frame, s.speed_up(dt))
         reach = 2.0 * r_max + 2.0 * longest(step, XZ) + 1e-3
         if not reach < grid.tile:
             grid.fit(agents.capacity, reach)
