@@ -13,9 +13,10 @@ longest step need (so any radius works). Two passes:
    free gap ahead over ``headway`` seconds (the collision-free speed
    model: followers yield instead of pushing), and a walker slowed by
    that gap turns to overtake where a side way lets it walk further;
-   speeding up takes ``NavigationSettings.relaxation`` (slowing down and
-   side-steps do not); in a dense crowd the nearest ``max_neighbours`` are
-   weighed; with
+   in a queue or a stream speeding up takes
+   ``NavigationSettings.relaxation`` (slowing down, side-steps and steps
+   among people coming the other way do not); in a dense crowd the
+   nearest ``max_neighbours`` are weighed; with
    ``NavigationSettings.resteer`` > 1 (not the default) a free walker
    looks round only every so many steps and keeps its last turn and
    speed in between (the ``steering`` column);
