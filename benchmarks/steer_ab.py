@@ -26,11 +26,8 @@ check of the harness: the same output, a ratio of about 1).
 
 from __future__ import annotations
 
-import importlib.util
 import inspect
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -41,38 +38,15 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.navigation import DT, build  # noqa: E402
 from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # noqa: E402
+from benchmarks.revisions import module_at  # noqa: E402
 
 KERNELS = "systems/inter_collision/kernels.py"
 WRITTEN = ("step", "steering")  # the arrays steer writes: fresh copies for every call
 
 
-def _git(problem: str, *args: str) -> str:
-    done = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=30)
-    if done.returncode != 0:
-        raise SystemExit(f"steer_ab: {problem} ({done.stderr.strip() or 'git ' + ' '.join(args) + ' failed'})")
-    return done.stdout
-
-
 def kernel_at(rev: str):
-    """REV's ``steer``, from its kernels file written once to a cache directory named by the file's blob (this
-    tree's own kernel when the file is the same)."""
-    blob = _git(f"no {KERNELS} at {rev!r}", "rev-parse", "--verify", "--quiet", f"{rev}:{KERNELS}").strip()
-    if blob == _git(f"cannot hash {KERNELS}", "hash-object", KERNELS).strip():
-        from systems.inter_collision.kernels import steer
-
-        return steer
-    where = Path(tempfile.gettempdir()) / "throng_steer_ab" / blob
-    path = where / "kernels_at_rev.py"
-    if not path.exists():  # written once, so numba's cache (stamped by the file's time and size) stays valid
-        where.mkdir(parents=True, exist_ok=True)
-        part = where / "kernels_at_rev.py.part"
-        part.write_text(_git(f"cannot read {KERNELS} at {rev!r}", "show", f"{rev}:{KERNELS}"))
-        part.replace(path)
-    spec = importlib.util.spec_from_file_location(f"steer_ab_{blob[:12]}", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # numba's cache unpickles by module name
-    spec.loader.exec_module(module)
-    return module.steer
+    """REV's ``steer`` (:func:`benchmarks.revisions.module_at`: this tree's own when the file is the same)."""
+    return module_at(rev, KERNELS).steer
 
 
 def captured_inputs(agents: int, seconds: float) -> tuple[dict, int]:

@@ -26,6 +26,7 @@ import math
 import numba as nb
 import numpy as np
 
+from engine.errors import InvalidValueError
 from engine.system import Phase, System
 from systems.goals import FlowField, Goals
 from systems.navigation_settings import NavigationSettings
@@ -56,16 +57,39 @@ def crowd_counts(position, x0, z0, inv, out):
             out[int(fi), int(fj)] += 1.0
 
 
+@nb.njit(cache=True, parallel=True)
+def _box_sums(values, half, out):
+    """:func:`box_sum` of ``values`` (nz, nx) float64 into ``out``: running sums down the columns (blocks of
+    columns in parallel), differenced, then along each row, in float64 and in the order ``np.cumsum`` adds."""
+    nz, nx = values.shape
+    run = np.empty((nz + 1, nx))
+    for block in nb.prange((nx + 255) // 256):
+        j0, j1 = block * 256, min(nx, block * 256 + 256)
+        run[0, j0:j1] = 0.0
+        for i in range(nz):
+            for j in range(j0, j1):
+                run[i + 1, j] = run[i, j] + values[i, j]
+        for i in range(nz):
+            hi, lo = min(i + half + 1, nz), max(i - half, 0)
+            for j in range(j0, j1):
+                out[i, j] = run[hi, j] - run[lo, j]
+    for i in nb.prange(nz):
+        row = np.empty(nx + 1)
+        row[0] = 0.0
+        for j in range(nx):
+            row[j + 1] = row[j] + out[i, j]
+        for j in range(nx):
+            out[i, j] = row[min(j + half + 1, nx)] - row[max(j - half, 0)]
+
+
 def box_sum(values: np.ndarray, half: int) -> np.ndarray:
-    """Sum of ``values`` (nz, nx) over the (2 half + 1)^2 cells around each cell (clipped at the edges)."""
-    out = np.asarray(values, np.float64)
-    for axis in (0, 1):
-        c = np.cumsum(out, axis=axis)
-        c = np.concatenate([np.zeros_like(np.take(c, [0], axis=axis)), c], axis=axis)
-        n = out.shape[axis]
-        hi = np.minimum(np.arange(n) + half + 1, n)
-        lo = np.maximum(np.arange(n) - half, 0)
-        out = np.take(c, hi, axis=axis) - np.take(c, lo, axis=axis)
+    """Sum of ``values`` (nz, nx) over the (2 half + 1)^2 cells around each cell (clipped at the edges), float64."""
+    values = np.ascontiguousarray(values, np.float64)
+    if values.ndim != 2 or half < 0:
+        raise InvalidValueError(f"box_sum needs a 2-D array and half >= 0, got {values.shape} and {half}")
+    out = np.empty(values.shape)
+    if values.size:
+        _box_sums(values, int(half), out)
     return out
 
 
@@ -74,19 +98,26 @@ def window_half(cell: float) -> int:
     return max(0, round(0.5 * (WINDOW / cell - 1.0)))
 
 
-def crowd_density(position: np.ndarray, field: FlowField) -> np.ndarray:
-    """Agents per walkable m^2 (nz, nx) around each cell of ``field``'s grid (:func:`window_half`)."""
+def walkable_area(field: FlowField) -> np.ndarray:
+    """Walkable m^2 (nz, nx) in each cell's density window (:func:`window_half`): what :func:`crowd_density`
+    divides by, the same while the field's grid is (:class:`Congestion` keeps it)."""
+    return box_sum(field.walkable, window_half(field.cell)) * field.cell ** 2
+
+
+def crowd_density(position: np.ndarray, field: FlowField, area: np.ndarray | None = None) -> np.ndarray:
+    """Agents per walkable m^2 (nz, nx) around each cell of ``field``'s grid (:func:`window_half`); ``area``:
+    :func:`walkable_area` of the field, when kept."""
     counts = np.empty(field.walkable.shape, np.float32)
     crowd_counts(position, field.x0, field.z0, 1.0 / field.cell, counts)
-    half = window_half(field.cell)
-    area = box_sum(field.walkable, half) * field.cell ** 2
+    area = walkable_area(field) if area is None else area
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(area > 0.0, box_sum(counts, half) / np.maximum(area, 1e-300), 0.0)
+        return np.where(area > 0.0, box_sum(counts, window_half(field.cell)) / np.maximum(area, 1e-300), 0.0)
 
 
-def congestion_factor(position: np.ndarray, field: FlowField, congestion: float) -> np.ndarray:
+def congestion_factor(position: np.ndarray, field: FlowField, congestion: float,
+                      area: np.ndarray | None = None) -> np.ndarray:
     """The factor (nz, nx) float32 >= 1 on each cell's cost: ``1 + congestion (v0 / v(rho) - 1)``, capped."""
-    speed = weidmann_speed(crowd_density(position, field), 1.0)
+    speed = weidmann_speed(crowd_density(position, field, area), 1.0)
     slowdown = np.minimum(1.0 / np.maximum(speed, 1.0 / MAX_SLOWDOWN), MAX_SLOWDOWN)
     return (1.0 + congestion * (slowdown - 1.0)).astype(np.float32)
 
@@ -120,6 +151,7 @@ class Congestion(System):
 
     def setup(self, world) -> None:
         self._schedule: RerouteSchedule | None = None
+        self._area: tuple[FlowField, np.ndarray] | None = None  # the field's walkable_area, kept for that field
 
     def run_if(self) -> bool:
         field = self.world.resource(FlowField)
@@ -131,4 +163,7 @@ class Congestion(System):
             self._schedule = RerouteSchedule(field.count, settings.reroute, settings.reroute_batch)
         goals = self._schedule.due(settings.clamp_dt(dt))
         if goals.size:
-            field.recompute(goals, congestion_factor(self.world.agents["position"], field, settings.congestion))
+            if self._area is None or self._area[0] is not field:
+                self._area = field, walkable_area(field)
+            field.recompute(goals, congestion_factor(self.world.agents["position"], field, settings.congestion,
+                                                     self._area[1]))

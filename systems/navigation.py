@@ -30,8 +30,9 @@ from engine.city.procedural import make_city
 from engine.city.walls import Walls, build_walls
 from engine.errors import InvalidValueError
 from engine.world import World
-from systems.congestion import Congestion
+from systems.congestion import MAX_SLOWDOWN, Congestion
 from systems.goals import FlowField, Goals, build_flow_field
+from systems.goals.kernels import MAX_COST_RATIO
 from systems.heightmap_avoidance import HeightmapAvoidance
 from systems.inter_collision import CollisionGrid, InterCollision
 from systems.locomotion import Gait, Locomotion
@@ -64,6 +65,11 @@ class NavigationPlugin:
     settings: NavigationSettings = field(default_factory=NavigationSettings)
 
     def build(self, world: World) -> None:
+        dearest = (1.0 + self.wall_cost) * (1.0 + (MAX_SLOWDOWN - 1.0) * self.settings.congestion)
+        if not dearest <= MAX_COST_RATIO:  # checked before anything is inserted
+            raise InvalidValueError(f"wall_cost {self.wall_cost!r} with NavigationSettings.congestion "
+                                    f"{self.settings.congestion!r} makes a cell cost up to {dearest:g} times another's "
+                                    f"(at most {MAX_COST_RATIO:g})")
         city = self.city if self.city is not None else make_city(seed=world.seed)
         self.city = city
         world.declare(SPEED, RADIUS, GOAL, STEP, MOVED, VELOCITY, WAITED, STEERING, ANIM_PHASE)

@@ -97,6 +97,26 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
         report.main(["--out", str(empty), "--rebuild"])
 
 
+def test_the_reroute_ab_compares_one_batch_of_two_commits(tmp_path):
+    """Against HEAD with the two files as committed: the same factor, distances and headings; a row with both
+    times; a commit that does not exist refused by name."""
+    import subprocess
+
+    from benchmarks import reroute_ab
+    from benchmarks.revisions import ROOT
+
+    committed = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", *reroute_ab.FILES], cwd=ROOT)
+    path = tmp_path / "reroute.json"
+    assert reroute_ab.main(["--quick", "--json", str(path)]) == 0
+    (row,) = json.loads(path.read_text())["rows"]
+    assert row["agents"] == 2000 and row["goals"] == 2 and row["batch_ms_rev"] > 0 and row["batch_ms_tree"] > 0
+    assert 0 < row["ratio_low"] <= row["ratio_tree_over_rev"] <= row["ratio_high"]
+    if committed.returncode == 0:
+        assert row["same_factor"] and row["same_distance"] and row["same_heading"]
+    with pytest.raises(SystemExit, match="no systems/congestion.py at 'no-such-commit'"):
+        reroute_ab.main(["--quick", "--against", "no-such-commit"])
+
+
 def test_the_scenarios_benchmark_measures_our_crowd_with_pedpy(tmp_path):
     """The quick run of the standard scenarios (ours only: ORCA and JuPedSim are the bench extra's), with
     plausible physics: slower when denser, more flow through a wider door, everyone through the counterflow

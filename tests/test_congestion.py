@@ -11,7 +11,7 @@ from engine import World
 from engine.city.model import City
 from engine.errors import InvalidValueError
 from systems.congestion import (MAX_SLOWDOWN, WINDOW, Congestion, RerouteSchedule, box_sum, congestion_factor,
-                                crowd_counts, crowd_density, weidmann_speed, window_half)
+                                crowd_counts, crowd_density, walkable_area, weidmann_speed, window_half)
 from systems.goals import FlowField
 from systems.goals import reference as goal_reference
 from systems.navigation import NavigationPlugin
@@ -55,6 +55,28 @@ def test_box_sum_matches_a_plain_loop():
         np.testing.assert_allclose(box_sum(values, half), expect)
 
 
+def test_box_sum_adds_in_cumsums_order_bit_for_bit():
+    """The kernel's running sums are numpy's cumsum differences to the bit (the crowd's routes depend on them)."""
+    def by_cumsum(values, half):
+        out = np.asarray(values, np.float64)
+        for axis in (0, 1):
+            c = np.cumsum(out, axis=axis)
+            c = np.concatenate([np.zeros_like(np.take(c, [0], axis=axis)), c], axis=axis)
+            n = out.shape[axis]
+            out = np.take(c, np.minimum(np.arange(n) + half + 1, n), axis=axis) - np.take(
+                c, np.maximum(np.arange(n) - half, 0), axis=axis)
+        return out
+
+    rng = np.random.default_rng(2)
+    for shape, half in (((37, 51), 2), ((5, 300), 7), ((1, 1), 0), ((64, 3), 40), ((300, 700), 2)):
+        values = (rng.random(shape) * 10).astype(np.float32)
+        np.testing.assert_array_equal(box_sum(values, half), by_cumsum(values, half))
+    assert box_sum(np.zeros((0, 4)), 1).shape == (0, 4)
+    for bad, half in ((np.zeros(5), 1), (np.zeros((3, 3)), -1)):
+        with pytest.raises(InvalidValueError, match="box_sum"):
+            box_sum(bad, half)
+
+
 def field_world(footprints, bounds, goals, n=0, settings=None, capacity=10):
     city = City(footprints, np.full(len(footprints), 3.0), bounds)
     world = World(seed=0, capacity=max(capacity, n, 1))
@@ -80,6 +102,9 @@ def test_density_is_agents_per_walkable_square_metre():
     assert rho_wall[i, j] > rho[i, j]
     assert (crowd_density(np.zeros((0, 3), np.float32), field) == 0).all()
     assert (congestion_factor(np.zeros((0, 3), np.float32), field, 3.0) == 1.0).all()
+    area = walkable_area(field)  # kept by the system: the same densities as computed afresh
+    np.testing.assert_array_equal(crowd_density(position, field, area), rho_wall)
+    np.testing.assert_array_equal(congestion_factor(position, field, 3.0, area), congestion_factor(position, field, 3.0))
 
 
 def test_congestion_factor_is_one_when_empty_and_capped_in_a_heap():

@@ -51,6 +51,93 @@ def agents_on(hm, n, seed=0, spread=0.45):
 
 
 # -- kernels against references ---------------------------------------------------------------
+def test_distance_field_buckets_give_the_heaps_distances_bit_for_bit():
+    """Dial's buckets settle cells in another order than a heap: the distances must not change by a bit, with costs
+    from 1 to 200 (many buckets, reused round and round), thin walls, a long corridor, one lone cell and costs
+    MAX_COST_RATIO apart (the most buckets)."""
+    cases = []
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        walkable = rng.random((21, 26)) > 0.3
+        walkable[3, 4] = True
+        cost = rng.uniform(1.0, 1.0 + 200.0 * rng.random(), walkable.shape).astype(np.float32)
+        blocked = random_walls(seed, k=6, size=12.5).moves(0.0, 0.0, 0.5, walkable.shape) if seed % 2 else \
+            np.zeros(walkable.shape, np.uint8)
+        cases.append((walkable, cost, blocked, 3, 4, 0.5))
+    corridor = np.ones((1, 3000), bool)
+    cases.append((corridor, np.ones(corridor.shape, np.float32), np.zeros(corridor.shape, np.uint8), 0, 1500, 0.25))
+    rng = np.random.default_rng(9)  # costs as far apart as the buckets take: 56,572 of them
+    wide = np.where(rng.random((17, 19)) < 0.2, goal_kernels.MAX_COST_RATIO, rng.uniform(1.0, 2.0, (17, 19)))
+    wide[8, 9] = 1.0
+    cases.append((np.ones(wide.shape, bool), wide.astype(np.float32), np.zeros(wide.shape, np.uint8), 8, 9, 0.5))
+    for walkable, cost, blocked, gi, gj, cell in cases:
+        out = np.empty(walkable.shape, np.float32)
+        assert goal_kernels.distance_field(walkable, cost, blocked, gi, gj, cell, out) == 1
+        np.testing.assert_array_equal(out, goal_reference.distance_field_heap(walkable, cost, blocked, gi, gj, cell))
+    lone = np.empty((1, 1), np.float32)
+    goal_kernels.distance_field(np.ones((1, 1), bool), np.full((1, 1), 7.0, np.float32), np.zeros((1, 1), np.uint8),
+                                0, 0, 1.0, lone)
+    assert lone[0, 0] == 0.0
+    along = np.empty(corridor.shape, np.float32)  # 3,000 cells of 0.25 m from one end: exact multiples of 0.25
+    goal_kernels.distance_field(corridor, np.ones(corridor.shape, np.float32), np.zeros(corridor.shape, np.uint8),
+                                0, 0, 0.25, along)
+    np.testing.assert_array_equal(along[0], 0.25 * np.arange(3000))
+
+
+def test_distance_field_refuses_a_cost_that_is_not_positive_and_finite():
+    walkable = np.ones((4, 5), bool)
+    for bad in (0.0, -1.0, np.inf, np.nan):
+        cost = np.ones(walkable.shape, np.float32)
+        cost[2, 3] = bad
+        with pytest.raises(ValueError, match="positive and finite"):
+            goal_kernels.distance_field(walkable, cost, np.zeros(walkable.shape, np.uint8), 0, 0, 0.5,
+                                        np.empty(walkable.shape, np.float32))
+    cost[2, 3] = -1.0
+    walkable[2, 3] = False  # a blocked cell's cost is never read
+    out = np.empty(walkable.shape, np.float32)
+    assert goal_kernels.distance_field(walkable, cost, np.zeros(walkable.shape, np.uint8), 0, 0, 0.5, out) == 1
+    assert np.isinf(out[2, 3]) and np.isfinite(out[walkable]).all()
+
+
+def test_a_flow_field_refuses_a_negative_wall_cost():
+    from systems.goals.system import build_flow_field
+
+    hm = Heightmap(np.zeros((6, 8), np.float32), 0.0, 0.0, 0.5)
+    walls = random_walls(0, k=2, size=3.0)
+    for cost, keep in ((-0.5, 1.0), (math.nan, 1.0), (1.0, 0.0), (1.0, math.inf)):
+        with pytest.raises(InvalidValueError, match="wall cost"):
+            build_flow_field(hm, np.ones((6, 8), bool), [(1.0, 1.0)], walls=walls, keep=keep, wall_cost=cost)
+
+
+def test_costs_too_far_apart_for_the_buckets_are_refused_by_name():
+    """The kernel's buckets span the dearest move: a cost ratio over MAX_COST_RATIO is refused by the kernel, by
+    FlowField.recompute (the engine's error) and, for a wall cost and congestion weight that could reach it, by the
+    navigation plugin at set-up; the largest congestion weight with the default wall cost builds."""
+    walkable = np.ones((3, 4), bool)
+    cost = np.ones(walkable.shape, np.float32)
+    cost[1, 2] = 1.0 + goal_kernels.MAX_COST_RATIO
+    with pytest.raises(ValueError, match="MAX_COST_RATIO"):
+        goal_kernels.distance_field(walkable, cost, np.zeros(walkable.shape, np.uint8), 0, 0, 0.5,
+                                    np.empty(walkable.shape, np.float32))
+    hm = Heightmap(np.zeros((10, 12), np.float32), 0.0, 0.0, 0.5)
+
+    def plugin(**options):
+        return NavigationPlugin(city=City([], [], [0.0, 0.0, 6.0, 5.0]), heightmap=hm,
+                                goal_points=np.array([[1.0, 1.0]]), **options)
+
+    world = World(seed=0)
+    world.add_plugin(plugin(settings=NavigationSettings(congestion=100.0)))
+    field = world.resource(FlowField)
+    factor = np.ones(field.walkable.shape, np.float32)
+    factor[2, 3] = 2.0 * goal_kernels.MAX_COST_RATIO
+    with pytest.raises(InvalidValueError, match="costs span"):
+        field.recompute([0], factor)
+    refused = World(seed=0)
+    with pytest.raises(InvalidValueError, match="wall_cost 20"):
+        refused.add_plugin(plugin(wall_cost=20.0, settings=NavigationSettings(congestion=100.0)))
+    assert not refused.has(City) and not refused.has(FlowField), "refused before anything was inserted"
+
+
 def test_distance_field_matches_relaxation_reference():
     for seed in range(4):
         rng = np.random.default_rng(seed)

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numba as nb
 import numpy as np
 
-from engine.city.walls import move
+from engine.city.walls import MOVES, move
 
 TWO_PI = np.float32(2.0 * math.pi)
 PI = np.float32(math.pi)
@@ -16,54 +15,133 @@ SQRT2 = math.sqrt(2.0)
 ARRIVED, GAVE_UP = 1, 2  # the codes :func:`steer` flags agents with
 
 
+MAX_COST_RATIO = 20_000.0  # the dearest walkable cell's cost over the cheapest's that the buckets take (56,572 of them)
+
+
+@nb.njit(cache=True)
+def _settle_by_buckets(walkable, cost, blocked, goal_i, goal_j, cell, dist, width, buckets):
+    """Dijkstra with Dial's buckets ``width`` m wide (at most half the cheapest move), ``buckets`` of them used
+    round and round (more than the dearest move spans); ``dist`` (nz, nx) float64 all inf but the goal's 0."""
+    nz, nx = walkable.shape
+    head = np.full(buckets, -1, np.int32)  # the first cell queued in each bucket, -1: none
+    nxt = np.empty(nz * nx, np.int32)  # a queued cell's neighbours in its bucket's list
+    prv = np.empty(nz * nx, np.int32)
+    done = np.zeros(nz * nx, np.uint8)
+    first = goal_i * nx + goal_j
+    nxt[first], prv[first], head[0] = -1, -1, first
+    queued, b = 1, 0
+    while queued > 0:
+        slot = b % buckets
+        while head[slot] >= 0:
+            c = head[slot]
+            head[slot] = nxt[c]
+            if nxt[c] >= 0:
+                prv[nxt[c]] = -1
+            queued -= 1
+            done[c] = 1
+            i, j = c // nx, c % nx
+            d = dist[i, j]
+            for k in range(8):
+                di, dj = move(k)
+                a, e = i + di, j + dj
+                if a < 0 or a >= nz or e < 0 or e >= nx or not walkable[a, e] or (blocked[i, j] >> k) & 1:
+                    continue
+                if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
+                    continue
+                nd = d + (SQRT2 if di != 0 and dj != 0 else 1.0) * cell * 0.5 * (cost[i, j] + cost[a, e])
+                t = a * nx + e
+                if not nd < dist[a, e] or done[t]:
+                    continue
+                if dist[a, e] < np.inf:  # queued further on: out of that bucket's list first
+                    if prv[t] >= 0:
+                        nxt[prv[t]] = nxt[t]
+                    else:
+                        head[int(dist[a, e] / width) % buckets] = nxt[t]
+                    if nxt[t] >= 0:
+                        prv[nxt[t]] = prv[t]
+                else:
+                    queued += 1
+                dist[a, e] = nd
+                s = int(nd / width) % buckets
+                nxt[t], prv[t] = head[s], -1
+                if head[s] >= 0:
+                    prv[head[s]] = t
+                head[s] = t
+        b += 1
+
+
 @nb.njit(cache=True)
 def distance_field(walkable, cost, blocked, goal_i, goal_j, cell, out):
     """Dijkstra distances (m, weighted) from one goal cell over 8-connected walkable cells.
 
     A move between two cells costs its length times the mean of their
-    ``cost`` (nz, nx) float32 (>= 1; 1 everywhere: plain distance); bit k
+    ``cost`` (nz, nx) float32 (>= 1 as the flow fields build it; any
+    positive finite cost works); bit k
     of ``blocked`` (nz, nx) uint8 refuses the move to neighbour
     ``MOVES[k]`` (a wall between the centres, however thin).
     Diagonal moves need both orthogonal neighbours walkable (no corner
     cutting). Unreachable cells get +inf. ``out`` (nz, nx) float32; the
-    search itself runs in float64 so a rounded distance never re-queues a cell.
+    search itself runs in float64.
     Returns 1, or 0 when the goal cell is not walkable.
+
+    The queue is Dial's buckets rather than a heap: buckets half the
+    cheapest move wide, so a cell's move never lands in its own bucket
+    and every cell of the current bucket is final whatever the order they
+    are taken in; cells are taken bucket by bucket (the list of buckets
+    reused round and round: none is further ahead than the dearest move).
+    Each cell's distance is then the least of its settled neighbours'
+    distances plus the move, the same float64 sums a heap takes, so the
+    result is the heap's bit for bit (a test compares the two), in O(1) a
+    cell instead of O(log n). The buckets span the dearest move, so the
+    costs of walkable cells may differ by ``MAX_COST_RATIO`` at most
+    (ValueError beyond it; :meth:`FlowField.recompute` and the navigation
+    plugin refuse such costs first, with the engine's error).
     """
     nz, nx = walkable.shape
     dist = np.full((nz, nx), np.inf)
     out[:, :] = np.inf
     if not walkable[goal_i, goal_j]:
         return 0
+    if nz * nx >= 2 ** 31:
+        raise ValueError("distance_field: a grid of 2**31 cells or more")
+    lo, hi = np.inf, 0.0
+    for i in range(nz):
+        for j in range(nx):
+            if walkable[i, j]:
+                c = np.float64(cost[i, j])
+                if not (c > 0.0 and c < np.inf):  # NaN too
+                    raise ValueError("distance_field: a walkable cell's cost is not positive and finite")
+                lo, hi = min(lo, c), max(hi, c)
+    if hi > MAX_COST_RATIO * lo:
+        raise ValueError("distance_field: the dearest walkable cost is more than MAX_COST_RATIO times the cheapest")
     dist[goal_i, goal_j] = 0.0
-    heap = [(0.0, goal_i * nx + goal_j)]
-    while len(heap) > 0:
-        d, c = heapq.heappop(heap)
-        i, j = c // nx, c % nx
-        if d > dist[i, j]:
-            continue
-        for k in range(8):
-            di, dj = move(k)
-            a, b = i + di, j + dj
-            if a < 0 or a >= nz or b < 0 or b >= nx or not walkable[a, b] or (blocked[i, j] >> k) & 1:
-                continue
-            if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
-                continue
-            nd = d + (SQRT2 if di != 0 and dj != 0 else 1.0) * cell * 0.5 * (cost[i, j] + cost[a, b])
-            if nd < dist[a, b]:
-                dist[a, b] = nd
-                heapq.heappush(heap, (nd, a * nx + b))
+    width = 0.5 * cell * lo
+    _settle_by_buckets(walkable, cost, blocked, goal_i, goal_j, cell, dist, width,
+                       int(math.ceil(SQRT2 * cell * hi / width)) + 3)
     out[:, :] = dist
     return 1
+
+
+def _move_headings() -> np.ndarray:
+    """The heading (rad, [0, 2 pi)) of each of the 8 moves: x along columns (j), z along rows (i)."""
+    out = np.empty(8)
+    for k, (di, dj) in enumerate(MOVES):
+        h = math.atan2(float(dj), float(di))
+        out[k] = h + 2.0 * math.pi if h < 0.0 else h
+    return out
+
+
+MOVE_HEADINGS = _move_headings()
 
 
 @nb.njit(cache=True)
 def descent_headings(dist, walkable, blocked, out):
     """Heading (rad) towards the lowest neighbour of each cell (moves ``blocked`` refused, as in
-    :func:`distance_field`); NaN at the goal and where unreachable."""
+    :func:`distance_field`; ties: the first move); NaN at the goal and where unreachable."""
     nz, nx = dist.shape
     for i in range(nz):
         for j in range(nx):
-            best, bi, bj = dist[i, j], 0, 0
+            best, way = dist[i, j], -1
             for k in range(8):
                 di, dj = move(k)
                 a, b = i + di, j + dj
@@ -72,12 +150,8 @@ def descent_headings(dist, walkable, blocked, out):
                 if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
                     continue
                 if dist[a, b] < best:
-                    best, bi, bj = dist[a, b], di, dj
-            if bi == 0 and bj == 0:
-                out[i, j] = np.nan
-            else:
-                h = math.atan2(float(bj), float(bi))  # x along columns (j), z along rows (i)
-                out[i, j] = h + 2.0 * math.pi if h < 0.0 else h
+                    best, way = dist[a, b], k
+            out[i, j] = np.nan if way < 0 else MOVE_HEADINGS[way]
 
 
 @nb.njit(cache=True, parallel=True)

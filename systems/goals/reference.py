@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import heapq
 import math
 
 import numpy as np
@@ -36,6 +37,34 @@ def distance_field(walkable: np.ndarray, cost: np.ndarray, blocked: np.ndarray, 
             best = np.minimum(best, candidate)
         if (best < dist - 1e-9).any():
             dist, changed = best, True
+    return dist.astype(np.float32)
+
+
+def distance_field_heap(walkable: np.ndarray, cost: np.ndarray, blocked: np.ndarray, goal_i: int, goal_j: int,
+                        cell: float) -> np.ndarray:
+    """The textbook Dijkstra, with a binary heap, on the kernel's own float64 sums (a move's two float32 costs
+    added in float32, as numba adds them): the kernel's bucket queue must give this bit for bit."""
+    nz, nx = walkable.shape
+    dist = np.full((nz, nx), np.inf)
+    if not walkable[goal_i, goal_j]:
+        return dist.astype(np.float32)
+    dist[goal_i, goal_j] = 0.0
+    heap = [(0.0, goal_i, goal_j)]
+    while heap:
+        d, i, j = heapq.heappop(heap)
+        if d > dist[i, j]:
+            continue
+        for k, (di, dj) in enumerate(MOVES):
+            a, b = i + di, j + dj
+            if not (0 <= a < nz and 0 <= b < nx) or not walkable[a, b] or (int(blocked[i, j]) >> k) & 1:
+                continue
+            if di and dj and not (walkable[i + di, j] and walkable[i, j + dj]):
+                continue
+            pair = float(np.float32(cost[i, j]) + np.float32(cost[a, b]))
+            nd = d + (math.sqrt(2.0) if di and dj else 1.0) * cell * 0.5 * pair
+            if nd < dist[a, b]:
+                dist[a, b] = nd
+                heapq.heappush(heap, (nd, a, b))
     return dist.astype(np.float32)
 
 

@@ -28,7 +28,7 @@ from engine.city.heightmap import Heightmap
 from engine.city.walls import Walls
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
-from systems.goals.kernels import GAVE_UP, flow_fields, steer
+from systems.goals.kernels import GAVE_UP, MAX_COST_RATIO, flow_fields, steer
 from systems.navigation_settings import NavigationSettings
 
 
@@ -75,6 +75,10 @@ class FlowField:
             if factor.shape != cost.shape or not (factor >= 1.0).all():  # NaN fails too
                 raise InvalidValueError(f"a cost factor must be {cost.shape} and >= 1 everywhere")
             cost = (cost * factor).astype(np.float32)
+        costs = cost[self.walkable]
+        if costs.size and costs.max() > MAX_COST_RATIO * costs.min():
+            raise InvalidValueError(f"a flow field's costs span {costs.min():g}..{costs.max():g}: more than "
+                                    f"{MAX_COST_RATIO:g} times apart (a congestion weight too large?)")
         flow_fields(self.walkable, cost, self.blocked, self.cells, goals, self.cell, self.distance, self.heading)
 
     def distance_at(self, goal: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -110,6 +114,9 @@ def build_flow_field(hm: Heightmap, walkable: np.ndarray, goals_xz: np.ndarray, 
     still pass narrow openings.
     """
     goals_xz = np.asarray(goals_xz, np.float64).reshape(-1, 2)
+    if not (math.isfinite(wall_cost) and wall_cost >= 0.0 and math.isfinite(keep) and keep > 0.0):
+        raise InvalidValueError(f"a flow field's wall cost must be >= 0 and its keep distance > 0 m, got "
+                                f"{wall_cost!r} and {keep!r}")
     if len(goals_xz) == 0 or not np.isfinite(goals_xz).all():
         raise InvalidValueError("a flow field needs at least one finite goal position")
     mask = coarse_walkable(walkable, factor)
