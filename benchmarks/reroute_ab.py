@@ -10,7 +10,10 @@ thread), REV's two files against this tree's, alternately
 ``benchmarks.navigation`` walked ``--seconds`` of simulated time. Each
 side gets what its own Congestion system keeps between batches (this
 tree's keeps the walkable area of the density windows, a commit that
-has no ``area`` argument recomputes it). The error columns say whether
+has no ``area`` argument recomputes it); the kernel is called directly,
+so ``FlowField.recompute``'s input checks (a few passes over the cells,
+this tree's a cost-range check more) are left out on both sides. The
+error columns say whether
 the factor, the distances and the headings of the two are the same bit
 for bit, which an exact change must give.
 
