@@ -8,9 +8,6 @@ from dataclasses import dataclass, fields
 from engine.errors import InvalidValueError
 
 
-MAX_CONGESTION = 100.0  # the largest congestion weight taken
-
-
 @dataclass(frozen=True)
 class NavigationSettings:
     """Parameters of walking in a city.
@@ -50,8 +47,9 @@ class NavigationSettings:
         3) also thins a crowd queueing for one door, so the 0.7 m door of
         the bottleneck scenario stopped clogging, and the small CI city
         keeps under 2% stuck (README, Measured).
-        At most ``MAX_CONGESTION`` (the flow fields' costs must stay
-        within ``systems.goals.kernels.MAX_COST_RATIO`` of each other).
+        With the navigation plugin's wall cost it may not make a cell cost
+        more than ``systems.goals.kernels.MAX_COST_RATIO`` times another
+        (refused at set-up).
     reroute_batch : goals whose fields are recomputed together (in
         parallel, a thread each); a fixed number rather than the thread
         count, so a crowd steps bit for bit the same on any number of
@@ -111,9 +109,6 @@ class NavigationSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise InvalidValueError(f"NavigationSettings.{name} must be a number >= 0, got {value!r}")
-        if self.congestion > MAX_CONGESTION:
-            raise InvalidValueError(f"NavigationSettings.congestion must be at most {MAX_CONGESTION:g}, got "
-                                    f"{self.congestion!r}")
         if not (isinstance(self.patience, (int, float)) and self.patience > 0):  # inf allowed: never
             raise InvalidValueError(f"NavigationSettings.patience must be > 0 s (inf: never), got {self.patience!r}")
         if self.route not in ("random", "cycle"):

@@ -216,7 +216,7 @@ def test_long_run_in_an_irregular_geojson_city(tmp_path):
                                           ("patience", math.nan), ("slow", math.inf), ("route", "home"),
                                           ("arrival_spread", -1.0), ("resteer", 0), ("resteer", 1.5),
                                           ("reroute_batch", 0), ("reroute_batch", 2.0), ("relaxation", -0.5),
-                                          ("relaxation", math.nan), ("congestion", 100.5), ("congestion", -1.0)])
+                                          ("relaxation", math.nan), ("congestion", -1.0)])
 def test_settings_refuse_bad_steering_values(field, value):
     from engine import InvalidValueError
 

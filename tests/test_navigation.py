@@ -112,7 +112,7 @@ def test_a_flow_field_refuses_a_negative_wall_cost():
 def test_costs_too_far_apart_for_the_buckets_are_refused_by_name():
     """The kernel's buckets span the dearest move: a cost ratio over MAX_COST_RATIO is refused by the kernel, by
     FlowField.recompute (the engine's error) and, for a wall cost and congestion weight that could reach it, by the
-    navigation plugin at set-up; the largest congestion weight with the default wall cost builds."""
+    navigation plugin at set-up; a congestion weight of 100 with the default wall cost builds."""
     walkable = np.ones((3, 4), bool)
     cost = np.ones(walkable.shape, np.float32)
     cost[1, 2] = 1.0 + goal_kernels.MAX_COST_RATIO

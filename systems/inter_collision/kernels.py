@@ -232,8 +232,9 @@ def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed, order, k0, k
             if d2 < DEEP * DEEP * limit * limit:
                 continue  # and only push: weighed, a heap would block every way out of it
         gap, slot = d2 - limit * limit, count
+        wx, wz = np.float64(packed[k, 3]), np.float64(packed[k, 4])
+        w_e = wx * ex + wz * ez  # > 0: moving my way
         if d2 < 1.0:  # a close one moving my way (a queue, a stream) or against me
-            w_e = np.float64(packed[k, 3]) * ex + np.float64(packed[k, 4]) * ez
             along += 1 if w_e > 0.0 else (-1 if w_e < 0.0 else 0)
         if count == max_neighbours:  # full (a dense crowd): it takes the place of the furthest, if nearer
             slot, worst = -1, gap
@@ -242,9 +243,8 @@ def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed, order, k0, k
                     slot, worst = q, scratch[N_G, q]
             if slot < 0:
                 continue
-        wx, wz = np.float64(packed[k, 3]), np.float64(packed[k, 4])
         scratch[N_G, slot] = gap
-        if wx * ex + wz * ez < 0.0:  # oncoming: judged further to its left (not when close)
+        if w_e < 0.0:  # oncoming: judged further to its left (not when close)
             shift = passing * min(max(math.sqrt(d2) / limit - 1.0, 0.0), 1.0) * limit
             dx += shift * ez
             dz -= shift * ex
