@@ -282,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, nargs="+", default=[1.0, 20.0, 60.0, 100.0],
                         help="checkpoints, s of simulated time")
     parser.add_argument("--orca-max", type=int, default=10_000,
-                        help="largest count ORCA is run at (100,000 takes it over 25 minutes)")
+                        help="largest count ORCA is run at (100,000 takes it about 40 minutes)")
     parser.add_argument("--jupedsim-max", type=int, default=10_000, help="largest count JuPedSim is run at")
     parser.add_argument("--jupedsim-dt", type=float, default=DT,
                         help="JuPedSim's time step, s (default ours; its own default is 0.01)")
