@@ -58,14 +58,16 @@ class NavigationSettings:
         the crowd's congestion (a goal or a few per step).
     resteer : steps between an agent's looks round its neighbours: in
         between it keeps its last turn from the planned direction and its
-        last speed (capped by the plan's); 1: every step. Only free
-        walkers keep a look (at full speed, neither pushed apart nor
-        blocked): an agent slowed by the crowd looks again at the next step.
-        The step resolution runs every step whatever this is, so no pair
-        overlaps. 2 saves steering where people walk freely and gains as
-        much along the way in the city, but (with ``congestion`` 3 then)
-        cut the flow through a 0.9 m door to a third in the bottleneck
-        scenario (README, Measured), so the default is 1.
+        last speed (capped by the plan's), a reaction time (3: 0.1 s at 30
+        steps a second; people take 0.2 s or more); 1: every step. An
+        agent pushed apart or stepping aside keeps no look and looks again
+        at the next step. The step resolution runs every step whatever
+        this is, so no pair overlaps. 3 about halves the inter-collision
+        grid's cost and keeps every scenario target on ten seeds and the
+        city's progress above ORCA's (README, Measured). Before, only free
+        walkers (at full speed) kept a look: that saved little, as most
+        walkers in a crowd are slowed by it, and with ``congestion`` 3
+        then it cut the flow through a 0.9 m door to a third.
     relaxation : s, the time agents in a queue or a stream take to speed
         up (Moussaid et al.'s tau, dv/dt = (v0 - v) / tau): a step walking
         on among people going the same way may gain ``dt / relaxation`` of
@@ -96,7 +98,7 @@ class NavigationSettings:
     congestion: float = 9.0
     reroute: float = 4.0
     reroute_batch: int = 2
-    resteer: int = 1
+    resteer: int = 3
     relaxation: float = 0.65
 
     def __post_init__(self) -> None:

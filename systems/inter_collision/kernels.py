@@ -363,9 +363,11 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     none kept). With ``every`` > 1 an agent looks round only on the steps
     where (id + ``phase``) % ``every`` is 0: on the others it turns its
     fresh plan by its last turn at its last speed (at most the plan's), and
-    costs next to nothing. Only a free walker's choice is kept (full
-    speed, not pushed apart, not blocked); the others' are zeros, so an
-    agent slowed by the crowd looks again at the next step.
+    costs next to nothing: a reaction time of ``every`` steps, as a walker
+    holds its course and pace between glances (the step resolution still
+    keeps every pair apart on every step). The choice of an agent pushed
+    apart or blocked is not kept (its turn is zeros): it looks again at
+    the next step; any other's is, slowed by the crowd or not.
     ``ids`` (n,) int64: the rows' agent ids (rows beyond it always look).
 
     position (n, 3) float32, velocity (n, 2) float32 (m/s, x z), step (n, 3)
@@ -489,9 +491,9 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                 speed = min(speed, last + (v0 - last) * relax)
             step[r, 0], step[r, 2] = np.float32(speed * dt * best_x), np.float32(speed * dt * best_z)
             if r < steering.shape[0]:
-                calm = not blocked and px == 0.0 and pz == 0.0 and speed >= v0  # free walking
-                steering[r, 0] = np.float32(plan_x * best_x + plan_z * best_z) if calm else 0.0
-                steering[r, 1] = np.float32(plan_x * best_z - plan_z * best_x) if calm else 0.0
+                steady = not blocked and px == 0.0 and pz == 0.0  # neither pushed apart nor stepping aside
+                steering[r, 0] = np.float32(plan_x * best_x + plan_z * best_z) if steady else 0.0
+                steering[r, 1] = np.float32(plan_x * best_z - plan_z * best_x) if steady else 0.0
                 steering[r, 2] = np.float32(speed)
 
 

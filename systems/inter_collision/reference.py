@@ -159,8 +159,8 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
                 and plan @ u > WALK_ON):
             speed = min(speed, last + (v0 - last) * relax)
         out[r, 0], out[r, 2] = np.float32(speed * dt * u[0]), np.float32(speed * dt * u[1])
-        calm = not blocked and not push.any() and speed >= v0
-        chosen[r] = (plan @ u, plan[0] * u[1] - plan[1] * u[0], speed) if calm else (0.0, 0.0, speed)
+        steady = not blocked and not push.any()
+        chosen[r] = (plan @ u, plan[0] * u[1] - plan[1] * u[0], speed) if steady else (0.0, 0.0, speed)
     return out, chosen
 
 

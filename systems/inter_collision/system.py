@@ -16,10 +16,10 @@ longest step need (so any radius works). Two passes:
    in a queue or a stream speeding up takes
    ``NavigationSettings.relaxation`` (slowing down, side-steps and steps
    among people coming the other way do not); in a dense crowd the
-   nearest ``max_neighbours`` are weighed; with
-   ``NavigationSettings.resteer`` > 1 (not the default) a free walker
-   looks round only every so many steps and keeps its last turn and
-   speed in between (the ``steering`` column);
+   nearest ``max_neighbours`` are weighed; each agent looks round only
+   every ``NavigationSettings.resteer`` steps (3: 0.1 s at 30 steps a
+   second) and keeps its last turn and speed in between (the
+   ``steering`` column), unless it was pushed apart or stepping aside;
 2. **resolve** (one agent at a time inside 8 m tiles, the tiles of one of
    four colours in parallel): a step is kept only if the body's swept
    disc stays clear of the walls and of every neighbour (as it stands now,
