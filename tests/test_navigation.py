@@ -355,7 +355,9 @@ def test_steer_matches_reference():
             assert (np.abs(got - planned) > 1e-4).any(), "some steps were turned or slowed"
             planned[:, [0, 2]] = planned[:, [2, 0]] * [1, -1]  # new plans (turned a quarter): the kept turn applies
         looked = (ids % 2 == 0) & (np.abs(step[:, [0, 2]]).sum(axis=1) > 0)
-        assert (steering[looked, :2] != 0).any(axis=1).mean() > 0.5, "most choices are kept (calm ones)"
+        assert (steering[looked, :2] != 0).any(axis=1).mean() > 0.5, "most choices are kept"
+        slowed = looked & (steering[:, 2] < 0.045 * 30 - 1e-3)  # walking slower than planned: kept too
+        assert (steering[slowed, :2] != 0).any(axis=1).any(), "a walker slowed by the crowd keeps its look too"
 
 
 def dense_scene(queue, seed=11):
