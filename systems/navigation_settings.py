@@ -59,22 +59,24 @@ class NavigationSettings:
     resteer : steps between an agent's looks round its neighbours: in
         between it keeps its last turn from the planned direction and its
         last speed (capped by the plan's), a reaction time (3: 0.1 s at 30
-        steps a second; people take 0.2 s or more; a count of steps, so
-        a longer time at a larger dt: 1 suits steps of 0.1 s or more); 1:
-        every step. An
-        agent pushed apart or stepping aside keeps no look and looks again
-        at the next step. The step resolution runs every step whatever
-        this is, so no pair overlaps. 3 about halves the inter-collision
-        grid's cost and keeps every scenario target on ten seeds and the
-        city's progress above ORCA's (README, Measured). Before, only free
-        walkers (at full speed) kept a look: that saved little, as most
-        walkers in a crowd are slowed by it, and with ``congestion`` 3
-        then it cut the flow through a 0.9 m door to a third.
+        steps a second; people take 0.2 s or more); 1: every step. It is
+        a count of steps, so a longer time at a larger dt (1 suits steps
+        of 0.1 s or more). An agent pushed apart or stepping aside keeps
+        no look and looks again at the next step. The step resolution runs
+        every step whatever this is, so no pair overlaps. 3 about halves
+        the inter-collision grid's cost and keeps every scenario target on
+        ten seeds and the city's progress above ORCA's (README, Measured).
+        Before, only free walkers (at full speed) kept a look: that saved
+        little, as most walkers in a crowd are slowed by it, and with
+        ``congestion`` 3 then it cut the flow through a 0.9 m door to a
+        third.
     relaxation : s, the time agents in a queue or a stream take to speed
         up (Moussaid et al.'s tau, dv/dt = (v0 - v) / tau): a step walking
         on among people going the same way may gain ``dt / relaxation`` of
         the way from the last speed to the preferred one, so a queue
-        starts moving in a wave; slowing down, side-steps and steps among
+        starts moving in a wave (the share is taken once a look, so with
+        ``resteer`` 3 a queue speeds up about three times slower than
+        this says); slowing down, side-steps and steps among
         people coming the other way are immediate (0: no delay anywhere).
         It sets how fast a queue at a door empties: 0.65 s keeps the
         bottleneck scenario's J/b inside the measured 1.2 .. 1.9 /m/s at
