@@ -59,7 +59,7 @@ class NavigationSettings:
     resteer : steps between an agent's looks round its neighbours: in
         between it keeps its last turn from the planned direction and its
         last speed (capped by the plan's), a reaction time (3: 0.1 s at 30
-        steps a second; people take 0.2 s or more); 1: every step. It is
+        steps a second); 1: every step. It is
         a count of steps, so a longer time at a larger dt (1 suits steps
         of 0.1 s or more). An agent pushed apart or stepping aside keeps
         no look and looks again at the next step. The step resolution runs
