@@ -28,26 +28,52 @@ def cell_keys(nz, nx, cpt, ntx, tile_rank, out):
             out[i * nx + j] = tile_rank[(i // cpt) * ntx + j // cpt] * cpt * cpt + (i % cpt) * cpt + j % cpt
 
 
-@nb.njit(cache=True)
+SCAN_CHUNKS = 64  # parallel tasks of the sums over the cells: several per thread, so a busy core delays less
+
+
+@nb.njit(cache=True, parallel=True)
 def register(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
     """Sort rows into cells: ``order[starts[k]:starts[k + 1]]`` are the rows in the cell of key k.
 
     position (n, 3) float32; a position off the grid (or NaN) counts in the
     nearest edge cell. keys (n,) int64 and order (n,) int64 are written;
-    starts (K + 1,) int64 is zeroed first.
+    starts (K + 1,) int64 is overwritten. A cell's rows are in row order.
+
+    The keys, the zeroing of ``starts`` and the prefix sum over the cells
+    (most of them empty in a sparse crowd, so the sum costs more than the
+    rows) run in parallel; the counting and the placing of rows are one
+    pass each over the rows, the placing reusing ``starts[k + 1]`` as cell
+    k's cursor (it ends as the cell's end: no copy of ``starts``).
     """
-    starts[:] = 0
-    for r in range(position.shape[0]):
+    n, cells = position.shape[0], starts.shape[0] - 1
+    for r in nb.prange(n):
         i = clamped_index((np.float64(position[r, 2]) - gz0) * inv, nz)
         j = clamped_index((np.float64(position[r, 0]) - gx0) * inv, nx)
         keys[r] = keymap[i * nx + j]
+    chunks = min(SCAN_CHUNKS, cells)
+    size = (cells + chunks - 1) // max(chunks, 1)
+    for c in nb.prange(chunks):
+        starts[c * size:min((c + 1) * size, cells) + 1] = 0
+    for r in range(n):
         starts[keys[r] + 1] += 1
-    for k in range(1, starts.shape[0]):
-        starts[k] += starts[k - 1]
-    fill = starts[:-1].copy()
-    for r in range(position.shape[0]):
-        order[fill[keys[r]]] = r
-        fill[keys[r]] += 1
+    total = np.zeros(chunks + 1, np.int64)  # rows in the cells of the chunks before
+    for c in nb.prange(chunks):
+        s = 0
+        for k in range(c * size, min((c + 1) * size, cells)):
+            s += starts[k + 1]
+        total[c + 1] = s
+    for c in range(chunks):
+        total[c + 1] += total[c]
+    for c in nb.prange(chunks):  # starts[k + 1]: the rows before cell k (its first place)
+        s = total[c]
+        for k in range(c * size, min((c + 1) * size, cells)):
+            count = starts[k + 1]
+            starts[k + 1] = s
+            s += count
+    for r in range(n):
+        k = keys[r]
+        order[starts[k + 1]] = r
+        starts[k + 1] += 1
 
 
 @nb.njit(cache=True, inline="always")
