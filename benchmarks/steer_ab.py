@@ -1,4 +1,5 @@
-"""The steering kernel of this tree against the same file at another commit, on one captured crowd.
+"""The steering kernel (or the cell list's sort) of this tree against the same file at another commit, on one
+captured crowd.
 
 Speed work on ``systems/inter_collision/kernels.py: steer`` needs A/B
 timings finer than this host's drift between runs (the same 100,000-agent
@@ -16,12 +17,15 @@ own; one that needs an argument this tree's does not have cannot be
 compared (an error says which). The error columns compare the two
 kernels' outputs on the same inputs: the largest difference in the steps
 (m) and whether steps and kept looks are the same bit for bit, which an
-exact change must give. REV's copy is compiled once into a cache under
+exact change must give. ``--kernel register`` times the cell list's sort
+(``register``) instead, on the same crowd's positions, and compares its
+keys, starts and order. REV's copy is compiled once into a cache under
 the system's temporary directory, keyed by the file's git blob; when the
 file is the same as this tree's, this tree's kernel runs for both (a
 check of the harness: the same output, a ratio of about 1).
 
-    python -m benchmarks.steer_ab [--against REV] [--agents N] [--seconds S] [--rounds R] [--json PATH] [--quick]
+    python -m benchmarks.steer_ab [--against REV] [--kernel steer|register] [--agents N] [--seconds S] [--rounds R]
+                                  [--json PATH] [--quick]
 """
 
 from __future__ import annotations
@@ -41,12 +45,13 @@ from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # 
 from benchmarks.revisions import module_at  # noqa: E402
 
 KERNELS = "systems/inter_collision/kernels.py"
-WRITTEN = ("step", "steering")  # the arrays steer writes: fresh copies for every call
+WRITES = {"steer": ("step", "steering"), "register": ("keys", "starts", "order")}  # fresh copies for every call
+WRITTEN = WRITES["steer"]
 
 
-def kernel_at(rev: str):
-    """REV's ``steer`` (:func:`benchmarks.revisions.module_at`: this tree's own when the file is the same)."""
-    return module_at(rev, KERNELS).steer
+def kernel_at(rev: str, name: str = "steer"):
+    """REV's kernel ``name`` (:func:`benchmarks.revisions.module_at`: this tree's own when the file is the same)."""
+    return getattr(module_at(rev, KERNELS), name)
 
 
 def captured_inputs(agents: int, seconds: float) -> tuple[dict, int]:
@@ -75,10 +80,11 @@ def captured_inputs(agents: int, seconds: float) -> tuple[dict, int]:
     return dict(zip(names, captured["args"], strict=True)), numba.get_num_threads()
 
 
-def compare(inputs: dict, kernels: dict, rounds: int) -> tuple[dict, dict[str, dict[str, np.ndarray]]]:
+def compare(inputs: dict, kernels: dict, rounds: int,
+            written: tuple[str, ...] = WRITTEN) -> tuple[dict, dict[str, dict[str, np.ndarray]]]:
     """Each kernel called (by name) on ``inputs``, once to compile or load, then interleaved ``rounds`` times,
-    every call on fresh copies of the arrays steer writes: the timings (ms) and each one's last outputs.
-    ``inputs`` is left as it was."""
+    every call on fresh copies of the arrays it writes (``written``): the timings (ms) and each one's last
+    outputs. ``inputs`` is left as it was."""
     outputs: dict[str, dict[str, np.ndarray]] = {}
 
     def variant(name: str, kernel):
@@ -86,12 +92,12 @@ def compare(inputs: dict, kernels: dict, rounds: int) -> tuple[dict, dict[str, d
 
         def run() -> float:
             call = {key: inputs[key] for key in names}
-            for key in WRITTEN:
+            for key in written:
                 call[key] = inputs[key].copy()
             start = time.perf_counter()
             kernel(**call)
             ms = (time.perf_counter() - start) * 1e3
-            outputs[name] = {key: call[key] for key in WRITTEN}
+            outputs[name] = {key: call[key] for key in written}
             return ms
         return run
 
@@ -104,6 +110,8 @@ def compare(inputs: dict, kernels: dict, rounds: int) -> tuple[dict, dict[str, d
 def main(argv: list[str] | None = None) -> int:
     parser = arguments("this tree's steering kernel against another commit's, on one captured crowd")
     parser.add_argument("--against", default="HEAD", metavar="REV", help="the commit to compare with (HEAD)")
+    parser.add_argument("--kernel", choices=sorted(WRITES), default="steer",
+                        help="steer (the default) or register (the cell list's sort of the same crowd)")
     parser.add_argument("--agents", type=int, default=100_000)
     parser.add_argument("--seconds", type=float, default=20.0,
                         help="simulated time walked before the capture (20: past the start-up, the navigation "
@@ -114,27 +122,30 @@ def main(argv: list[str] | None = None) -> int:
         args.agents, args.seconds, args.rounds = 2_000, 0.5, 3
     if args.agents < 1 or not args.seconds >= 0 or args.rounds < 3:
         parser.error("--agents must be at least 1, --seconds at least 0 and --rounds at least 3")
-    from systems.inter_collision.kernels import steer as ours
+    from systems.inter_collision import kernels
 
-    theirs = kernel_at(args.against)
+    ours, theirs = getattr(kernels, args.kernel), kernel_at(args.against, args.kernel)
     inputs, threads = captured_inputs(args.agents, args.seconds)
+    inputs["keys"] = np.empty(len(inputs["position"]), np.int64)  # register's scratch (steer takes none)
     wanted = list(inspect.signature(theirs.py_func).parameters)
     missing = [name for name in wanted if name not in inputs]
     if missing:
-        raise SystemExit(f"steer_ab: the kernel at {args.against} needs {', '.join(missing)}, which this tree's "
-                         "steer does not take")
-    timings, outputs = compare(inputs, {"rev": theirs, "tree": ours}, args.rounds)
+        raise SystemExit(f"steer_ab: the {args.kernel} at {args.against} needs {', '.join(missing)}, which this "
+                         f"tree's steer is not given")
+    written = WRITES[args.kernel]
+    timings, outputs = compare(inputs, {"rev": theirs, "tree": ours}, args.rounds, written)
     ratio, low, high = paired_ratio(timings["tree"], timings["rev"])
-    step_rev = outputs["rev"]["step"].astype(np.float64)
-    step_tree = outputs["tree"]["step"].astype(np.float64)
-    same = all(np.array_equal(outputs["rev"][key], outputs["tree"][key]) for key in WRITTEN)
+    same = all(np.array_equal(outputs["rev"][key], outputs["tree"][key]) for key in written)
+    differs = {}
+    if args.kernel == "steer":
+        step_rev = outputs["rev"]["step"].astype(np.float64)
+        step_tree = outputs["tree"]["step"].astype(np.float64)
+        differs["max_step_diff_m"] = float(np.max(np.abs(step_tree - step_rev))) if step_rev.size else 0.0
     report = Report("benchmarks.steer_ab")
-    report.add(agents=args.agents, walked_s=args.seconds, against=args.against, threads=threads,
-               steer_ms_rev=timings["rev"].median, steer_ms_tree=timings["tree"].median,
+    report.add(kernel=args.kernel, agents=args.agents, walked_s=args.seconds, against=args.against,
+               threads=threads, ms_rev=timings["rev"].median, ms_tree=timings["tree"].median,
                spread_rev_ms=timings["rev"].spread, spread_tree_ms=timings["tree"].spread,
-               ratio_tree_over_rev=ratio, ratio_low=low, ratio_high=high,
-               max_step_diff_m=float(np.max(np.abs(step_tree - step_rev))) if step_rev.size else 0.0,
-               identical=same)
+               ratio_tree_over_rev=ratio, ratio_low=low, ratio_high=high, **differs, identical=same)
     report.print()
     report.write(args.json)
     return 0

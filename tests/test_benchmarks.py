@@ -168,7 +168,8 @@ def test_the_steering_ab_calls_both_kernels_on_fresh_copies_of_one_captured_crow
     """The A/B leaves the captured inputs as they were (each call steers its own copy of what steer writes: a
     shared one would steer already steered steps), and the kernel does change some steps there, so the check
     bites; one kernel twice gives the same steps. The command's row, against HEAD with the kernels file as
-    committed, reports identical outputs; a commit that does not exist is refused by name."""
+    committed, reports identical outputs, for the steering and for the cell list's sort; a commit that does not
+    exist is refused by name."""
     import subprocess
 
     from benchmarks import steer_ab
@@ -185,9 +186,14 @@ def test_the_steering_ab_calls_both_kernels_on_fresh_copies_of_one_captured_crow
     path = tmp_path / "ab.json"
     assert steer_ab.main(["--quick", "--json", str(path)]) == 0
     (row,) = json.loads(path.read_text())["rows"]
-    assert row["agents"] == 2000 and row["steer_ms_rev"] > 0 and row["steer_ms_tree"] > 0
+    assert row["agents"] == 2000 and row["ms_rev"] > 0 and row["ms_tree"] > 0 and row["kernel"] == "steer"
     assert 0 < row["ratio_low"] <= row["ratio_tree_over_rev"] <= row["ratio_high"]
     if committed.returncode == 0:
         assert row["identical"] and row["max_step_diff_m"] == 0.0
+    assert steer_ab.main(["--quick", "--kernel", "register", "--json", str(path)]) == 0
+    (row,) = json.loads(path.read_text())["rows"]
+    assert row["kernel"] == "register" and row["ms_tree"] > 0 and "max_step_diff_m" not in row
+    if committed.returncode == 0:
+        assert row["identical"]
     with pytest.raises(SystemExit, match="no systems/inter_collision/kernels.py at 'no-such-commit'"):
         steer_ab.main(["--quick", "--against", "no-such-commit"])
