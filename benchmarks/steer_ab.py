@@ -108,7 +108,8 @@ def compare(inputs: dict, kernels: dict, rounds: int,
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = arguments("this tree's steering kernel against another commit's, on one captured crowd")
+    parser = arguments("this tree's steering kernel (or cell list sort) against another commit's, on one captured "
+                       "crowd")
     parser.add_argument("--against", default="HEAD", metavar="REV", help="the commit to compare with (HEAD)")
     parser.add_argument("--kernel", choices=sorted(WRITES), default="steer",
                         help="steer (the default) or register (the cell list's sort of the same crowd)")
@@ -131,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     missing = [name for name in wanted if name not in inputs]
     if missing:
         raise SystemExit(f"steer_ab: the {args.kernel} at {args.against} needs {', '.join(missing)}, which this "
-                         f"tree's steer is not given")
+                         "captured steering call does not have")
     written = WRITES[args.kernel]
     timings, outputs = compare(inputs, {"rev": theirs, "tree": ours}, args.rounds, written)
     ratio, low, high = paired_ratio(timings["tree"], timings["rev"])
