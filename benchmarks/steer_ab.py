@@ -88,7 +88,7 @@ def compare(inputs: dict, kernels: dict, rounds: int,
     outputs: dict[str, dict[str, np.ndarray]] = {}
 
     def variant(name: str, kernel):
-        names = list(inspect.signature(kernel.py_func).parameters)
+        names = list(inspect.signature(getattr(kernel, "py_func", kernel)).parameters)
 
         def run() -> float:
             call = {key: inputs[key] for key in names}
@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     ours, theirs = getattr(kernels, args.kernel), kernel_at(args.against, args.kernel)
     inputs, threads = captured_inputs(args.agents, args.seconds)
     inputs["keys"] = np.empty(len(inputs["position"]), np.int64)  # register's scratch (steer takes none)
-    wanted = list(inspect.signature(theirs.py_func).parameters)
+    wanted = list(inspect.signature(getattr(theirs, "py_func", theirs)).parameters)
     missing = [name for name in wanted if name not in inputs]
     if missing:
         raise SystemExit(f"steer_ab: the {args.kernel} at {args.against} needs {', '.join(missing)}, which this "

@@ -268,8 +268,9 @@ def processing_order(grid, position, keys_reverse):
     return order
 
 
+@pytest.mark.parametrize("sort", ["_register_serial", "_register_parallel"])  # register picks one by grid size
 @pytest.mark.parametrize("cell", [1.0, 40.0])  # hundreds of cells (many chunks of the parallel sums), and one
-def test_register_puts_every_row_in_its_cell(cell):
+def test_register_puts_every_row_in_its_cell(cell, sort):
     grid = grid_for_test(random_walls(), cell)
     for n in (0, 1, 500):
         position = np.zeros((n, 3), np.float32)
@@ -278,7 +279,7 @@ def test_register_puts_every_row_in_its_cell(cell):
             position[0] = [np.nan, 0, np.inf]
         keys, order = np.empty(n, np.int64), np.empty(n, np.int64)
         grid.starts[:] = -7  # whatever the last step left: overwritten
-        grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
+        getattr(grid_kernels, sort)(position, *grid.layout, keys, grid.starts, order)
         assert sorted(order.tolist()) == list(range(n))
         np.testing.assert_array_equal(grid.starts, np.searchsorted(np.sort(keys), np.arange(len(grid.starts))))
         for k in np.flatnonzero(np.diff(grid.starts)):

@@ -29,33 +29,83 @@ def cell_keys(nz, nx, cpt, ntx, tile_rank, out):
 
 
 SCAN_CHUNKS = 64  # parallel tasks of the sums over the cells: several per thread, so a busy core delays less
+PARALLEL_CELLS = 1 << 18  # grids of fewer cells sort on one thread (waking the others would cost more)
 
 
-@nb.njit(cache=True, parallel=True)
 def register(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
     """Sort rows into cells: ``order[starts[k]:starts[k + 1]]`` are the rows in the cell of key k.
 
     position (n, 3) float32; a position off the grid (or NaN) counts in the
     nearest edge cell. keys (n,) int64 and order (n,) int64 are written;
     starts (K + 1,) int64 is overwritten. A cell's rows are in row order.
-
-    The keys, the zeroing of ``starts`` and the prefix sum over the cells
-    (most of them empty in a sparse crowd, so the sum costs more than the
-    rows) run in parallel; the counting and the placing of rows are one
-    pass each over the rows, the placing reusing ``starts[k + 1]`` as cell
-    k's cursor (it ends as the cell's end: no copy of ``starts``).
+    One counting sort: the keys, a count per cell, the prefix sum over the
+    cells, then the rows placed with ``starts[k + 1]`` as cell k's cursor
+    (it ends as the cell's end: no copy of ``starts``). On a grid of
+    ``PARALLEL_CELLS`` or more (most cells empty in a sparse crowd, so the
+    passes over the cells cost more than the rows) the keys, the zeroing
+    and the sum run in parallel; the same output either way.
     """
-    n, cells = position.shape[0], starts.shape[0] - 1
-    for r in nb.prange(n):
-        i = clamped_index((np.float64(position[r, 2]) - gz0) * inv, nz)
-        j = clamped_index((np.float64(position[r, 0]) - gx0) * inv, nx)
-        keys[r] = keymap[i * nx + j]
-    chunks = min(SCAN_CHUNKS, cells)
-    size = (cells + chunks - 1) // max(chunks, 1)
-    for c in nb.prange(chunks):
-        starts[c * size:min((c + 1) * size, cells) + 1] = 0
-    for r in range(n):
+    sort = _register_parallel if starts.shape[0] - 1 >= PARALLEL_CELLS else _register_serial
+    sort(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order)
+
+
+@nb.njit(cache=True, inline="always")
+def _cell_key(position, r, gx0, gz0, inv, nz, nx, keymap):
+    i = clamped_index((np.float64(position[r, 2]) - gz0) * inv, nz)
+    j = clamped_index((np.float64(position[r, 0]) - gx0) * inv, nx)
+    return keymap[i * nx + j]
+
+
+@nb.njit(cache=True, inline="always")
+def _count(keys, starts):
+    """starts[k + 1] += the rows of key k."""
+    for r in range(keys.shape[0]):
         starts[keys[r] + 1] += 1
+
+
+@nb.njit(cache=True, inline="always")
+def _sum_cells(starts, lo, hi, before):
+    """starts[k + 1] for cells lo..hi-1, counts, become the rows before cell k (``before`` ahead of lo);
+    returns the rows before hi."""
+    for k in range(lo, hi):
+        count = starts[k + 1]
+        starts[k + 1] = before
+        before += count
+    return before
+
+
+@nb.njit(cache=True, inline="always")
+def _place(keys, starts, order):
+    """Each row into its cell's next place, ``starts[k + 1]`` the cursor of cell k."""
+    for r in range(keys.shape[0]):
+        k = keys[r]
+        order[starts[k + 1]] = r
+        starts[k + 1] += 1
+
+
+@nb.njit(cache=True)
+def _register_serial(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
+    """:func:`register` on one thread."""
+    for r in range(position.shape[0]):
+        keys[r] = _cell_key(position, r, gx0, gz0, inv, nz, nx, keymap)
+    starts[:] = 0
+    _count(keys, starts)
+    _sum_cells(starts, 0, starts.shape[0] - 1, 0)
+    _place(keys, starts, order)
+
+
+@nb.njit(cache=True, parallel=True)
+def _register_parallel(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
+    """:func:`register` with the keys, the zeroing and the sum over the cells in parallel."""
+    cells = starts.shape[0] - 1
+    for r in nb.prange(position.shape[0]):
+        keys[r] = _cell_key(position, r, gx0, gz0, inv, nz, nx, keymap)
+    chunks = min(SCAN_CHUNKS, cells)
+    size = (cells + chunks - 1) // chunks
+    starts[0] = 0
+    for c in nb.prange(chunks):  # starts[k + 1] for the cells k of chunk c: no two chunks write one place
+        starts[c * size + 1:min((c + 1) * size, cells) + 1] = 0
+    _count(keys, starts)
     total = np.zeros(chunks + 1, np.int64)  # rows in the cells of the chunks before
     for c in nb.prange(chunks):
         s = 0
@@ -64,16 +114,9 @@ def register(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
         total[c + 1] = s
     for c in range(chunks):
         total[c + 1] += total[c]
-    for c in nb.prange(chunks):  # starts[k + 1]: the rows before cell k (its first place)
-        s = total[c]
-        for k in range(c * size, min((c + 1) * size, cells)):
-            count = starts[k + 1]
-            starts[k + 1] = s
-            s += count
-    for r in range(n):
-        k = keys[r]
-        order[starts[k + 1]] = r
-        starts[k + 1] += 1
+    for c in nb.prange(chunks):
+        _sum_cells(starts, c * size, min((c + 1) * size, cells), total[c])
+    _place(keys, starts, order)
 
 
 @nb.njit(cache=True, inline="always")
