@@ -51,6 +51,7 @@ def register(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
 
 @nb.njit(cache=True, inline="always")
 def _cell_key(position, r, gx0, gz0, inv, nz, nx, keymap):
+    """The key of the cell holding row r (off the grid or NaN: the nearest edge cell)."""
     i = clamped_index((np.float64(position[r, 2]) - gz0) * inv, nz)
     j = clamped_index((np.float64(position[r, 0]) - gx0) * inv, nx)
     return keymap[i * nx + j]
