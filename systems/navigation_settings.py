@@ -58,29 +58,33 @@ class NavigationSettings:
         the crowd's congestion (a goal or a few per step).
     resteer : steps between an agent's looks round its neighbours: in
         between it keeps its last turn from the planned direction and its
-        last speed (capped by the plan's), a reaction time (3: 0.1 s at 30
+        last speed (capped by the plan's), a reaction time (4: 0.13 s at 30
         steps a second); 1: every step. It is
         a count of steps, so a longer time at a larger dt (1 suits steps
         of 0.1 s or more). An agent pushed apart or stepping aside keeps
         no look and looks again at the next step. The step resolution runs
-        every step whatever this is, so no pair overlaps. 3 about halves
-        the inter-collision grid's cost and keeps every scenario target on
-        ten seeds and the city's progress above ORCA's (README, Measured).
-        Before, only free walkers (at full speed) kept a look: that saved
-        little, as most walkers in a crowd are slowed by it, and with
-        ``congestion`` 3 then it cut the flow through a 0.9 m door to a
-        third.
+        every step whatever this is, so no pair overlaps. 4 (3 until the
+        relaxation's share was taken per step since the last look) takes
+        the steering about a fifth faster than 3 at 1M agents and keeps
+        every scenario target on ten seeds and the city's progress above
+        ORCA's (README, Measured). Before ae71968 only free walkers (at
+        full speed) kept a look: that saved little, as most walkers in a
+        crowd are slowed by it, and with ``congestion`` 3 then it cut the
+        flow through a 0.9 m door to a third.
     relaxation : s, the time agents in a queue or a stream take to speed
         up (Moussaid et al.'s tau, dv/dt = (v0 - v) / tau): a step walking
         on among people going the same way may gain ``dt / relaxation`` of
-        the way from the last speed to the preferred one, so a queue
-        starts moving in a wave (the share is taken once a look, so with
-        ``resteer`` 3 a queue speeds up about three times slower than
-        this says); slowing down, side-steps and steps among
+        the way from the last speed to the preferred one for each step
+        since the agent's last look (compounded), so a queue starts
+        moving in a wave at this pace whatever ``resteer`` is (until it
+        was taken once a look, so a queue sped up ``resteer`` times
+        slower); slowing down, side-steps and steps among
         people coming the other way are immediate (0: no delay anywhere).
         It sets how fast a queue at a door empties: 0.65 s keeps the
         bottleneck scenario's J/b inside the measured 1.2 .. 1.9 /m/s at
-        every width on five seeds (``docs/report/relaxation_sweep.txt``).
+        every width on five seeds with resteer 1
+        (``docs/report/relaxation_sweep.txt``) and on ten with resteer 4
+        (``docs/report/scenarios_seeds_resteer4.txt``).
     """
 
     max_step: float = 0.5
@@ -102,7 +106,7 @@ class NavigationSettings:
     congestion: float = 9.0
     reroute: float = 4.0
     reroute_batch: int = 2
-    resteer: int = 3
+    resteer: int = 4
     relaxation: float = 0.65
 
     def __post_init__(self) -> None:

@@ -424,6 +424,44 @@ def test_steer_speeds_up_gradually_in_a_queue():
     assert (speed < free - 0.05).sum() >= 3, "the delay bites here (else this would test nothing)"
 
 
+def test_a_kept_look_speeds_up_by_the_share_of_every_step_since_it():
+    """Looking round every 3 steps, a queue must still speed up at the relaxation's pace: at a look after a kept
+    one (3 steps before) a walker may gain 1 - (1 - relax)^3 of the way to v0, not the one step's ``relax`` (which
+    made a queue three times slower than its tau); after a look that was not kept (the step before), ``relax``.
+    The kernel agrees with the reference on both; each third of the agents looks at one of the three phases."""
+    walls, position, step, velocity, radius = dense_scene(queue=True)
+    n, v0, relax, every = len(position), 0.045 * 30, 0.3, 3
+    xz = position[:, [0, 2]].astype(np.float64)
+    d = xz[None, :, :] - xz[:, None, :]
+    close = (np.hypot(d[..., 0], d[..., 1]) < 1.0) & ~np.eye(n, dtype=bool)
+    stream = (close * np.sign(step[:, [0, 2]] @ velocity.T)).sum(axis=1)
+    ids = np.arange(n, dtype=np.int64) + 1000
+    last = np.random.default_rng(5).uniform(0.0, 0.2, n).astype(np.float32)
+    walking_on, faster = {}, {}
+    for kept_before in (True, False):
+        walking_on[kept_before], faster[kept_before] = 0, 0
+        for phase in range(every):
+            steering = np.zeros((n, 3), np.float32)
+            steering[:, 0] = 1.0 if kept_before else 0.0  # kept: straight on, at the last speed
+            steering[:, 2] = last
+            got, want, kept = steer_both(walls, position, velocity, step, radius, steering, steering.copy(), phase,
+                                         every=every, max_neighbours=16, relax=relax)
+            np.testing.assert_allclose(got, want, atol=2e-5)
+            np.testing.assert_allclose(steering, kept, atol=2e-5)
+            speed = np.hypot(got[:, 0], got[:, 2]) * 30
+            turn = (got[:, 0] * step[:, 0] + got[:, 2] * step[:, 2]) / np.maximum(speed / 30 * 0.045, 1e-12)
+            looks = ((ids + phase) % every == 0) | (not kept_before)
+            steady = (kept[:, :2] != 0).any(axis=1)  # neither blocked (a half-pace step aside) nor pushed apart
+            on = looks & steady & (turn > grid_kernels.WALK_ON) & (stream >= grid_kernels.STREAM)
+            share = 1.0 - (1.0 - relax) ** every if kept_before else relax
+            assert (speed[on] <= (last + (v0 - last) * share)[on] + 1e-4).all()
+            walking_on[kept_before] += on.sum()
+            faster[kept_before] += (speed[on] > (last + (v0 - last) * relax)[on] + 1e-3).sum()
+    assert walking_on[True] >= 10 and walking_on[False] >= 10, walking_on
+    assert faster[True] >= 2, "after a kept look walkers gain more than one step's share (the old rule: none)"
+    assert faster[False] == 0
+
+
 def test_the_cells_ahead_of_an_agent_are_one_run_found_as_the_per_cell_test_finds_them():
     """The steering takes a grid row's cells not wholly behind the agent as one run, found by bisection; it must
     pick exactly the cells the per-cell test picks, for any heading (straight along the row, across it, and

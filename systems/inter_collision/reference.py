@@ -63,7 +63,8 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
     (``steering``'s third column) to v0 one step may speed up by (walking
     on, within ``WALK_ON`` of the plan, not pushed apart, in a queue:
     ``STREAM`` more of the neighbours read within 1 m moving along the plan
-    than against it).
+    than against it); compounded over ``every`` steps, 1 - (1 - relax)^every,
+    after a kept look.
     """
     gx0, gz0, cell = cells
     behind_by = 0.71 * cell + float(radius.max())
@@ -157,7 +158,8 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
         speed = min(v0, gap / settings.headway)
         if (steering is not None and not blocked and not push.any() and speed > last and stream >= STREAM
                 and plan @ u > WALK_ON):
-            speed = min(speed, last + (v0 - last) * relax)
+            share = relax if every == 1 or (c == 0.0 and sn == 0.0) else 1.0 - (1.0 - relax) ** every
+            speed = min(speed, last + (v0 - last) * share)
         out[r, 0], out[r, 2] = np.float32(speed * dt * u[0]), np.float32(speed * dt * u[1])
         steady = not blocked and not push.any()
         chosen[r] = (plan @ u, plan[0] * u[1] - plan[1] * u[0], speed) if steady else (0.0, 0.0, speed)

@@ -17,7 +17,7 @@ longest step need (so any radius works). Two passes:
    ``NavigationSettings.relaxation`` (slowing down, side-steps and steps
    among people coming the other way do not); in a dense crowd the
    nearest ``max_neighbours`` are weighed; each agent looks round only
-   every ``NavigationSettings.resteer`` steps (3: 0.1 s at 30 steps a
+   every ``NavigationSettings.resteer`` steps (4: 0.13 s at 30 steps a
    second) and keeps its last turn and speed in between (the
    ``steering`` column), unless it was pushed apart or stepping aside;
 2. **resolve** (one agent at a time inside 8 m tiles, the tiles of one of
