@@ -51,6 +51,7 @@ from engine.city.heightmap import Heightmap  # noqa: E402
 from engine.city.model import City  # noqa: E402
 from engine.city.procedural import make_city  # noqa: E402
 from engine.errors import InvalidValueError  # noqa: E402
+from engine.threads import PARALLEL_FROM  # noqa: E402
 from systems.congestion import RerouteSchedule, congestion_factor  # noqa: E402
 from systems.goals import FlowField  # noqa: E402
 from systems.goals.reference import arrival_distances  # noqa: E402
@@ -62,12 +63,12 @@ DT = 1 / 30
 WINDOW = 2.0  # s: stuck and progress are measured over the last WINDOW seconds before a checkpoint
 
 
-def build(n: int, seed: int = 0, settings: dict | None = None) -> World:
+def build(n: int, seed: int = 0, settings: dict | None = None, parallel_from: int = PARALLEL_FROM) -> World:
     """The default city scaled to ``n`` agents at the benchmark's density, spawned; ``settings``: overrides of
-    :class:`NavigationSettings`."""
+    :class:`NavigationSettings`; ``parallel_from``: the world's (:mod:`engine.threads`)."""
     size = 240.0 * math.sqrt(n / 10_000)
     big = n > 200_000
-    world = World(seed=seed, capacity=n)
+    world = World(seed=seed, capacity=n, parallel_from=parallel_from)
     plugin = NavigationPlugin(city=make_city(seed=seed, size=size), cell=1.0 if big else 0.5,
                               flow_factor=2 if big else 1, settings=NavigationSettings(**(settings or {})))
     world.add_plugin(plugin)
@@ -237,10 +238,12 @@ def run_orca(world: World, start: CrowdState, seconds: list[float], seed: int) -
 
 
 def contention(n: int = 5000, steps: int = 90) -> dict:
-    """Median SIMULATE ms per step at ``n`` agents after 2 s, alone and beside a busy-loop process."""
+    """Median SIMULATE ms per step at ``n`` agents after 2 s, alone and beside a busy-loop process, on all of
+    numba's threads (``parallel_from`` 0: a world this small would step on one, and the parallel kernels are what
+    a busy neighbour could collapse)."""
     import subprocess
 
-    world = build(n)
+    world = build(n, parallel_from=0)
     for _ in range(60):
         world.step(DT)
 
@@ -322,17 +325,19 @@ def main(argv: list[str] | None = None) -> int:
     if overrides:
         print(f"our settings changed: {overrides}")
     print(f"seed {args.seed}, dt = {DT:.4f} s, density 10,000 agents per 240 m x 240 m city; ours on {threads} "
-          f"thread(s) ({numba.threading_layer() if hasattr(numba, 'threading_layer') else ''}), ORCA on 1")
+          f"thread(s) ({numba.threading_layer() if hasattr(numba, 'threading_layer') else ''}; one below "
+          f"{PARALLEL_FROM:,} agents), ORCA on 1")
     print(f"{'method':<6} {'agents':>9} {'t s':>6} {'ms/step':>10} {'ns/agent':>9} {'inside':>7} {'walls':>6} "
           f"{'overlaps':>9} {'min sep':>8} {'stuck':>7} {'progress':>9}")
     for n in args.counts:
         started = time.perf_counter()
         world = build(n, seed=args.seed, settings=overrides)
         setup = time.perf_counter() - started
+        used = 1 if n < world.parallel_from else threads  # a small crowd steps on one (engine.threads)
         start = CrowdState.of(world)  # before our rows are re-sorted
         ours, timing = run_ours(world, args.seconds, timed=timed_steps(world, n))
         for m in ours:
-            report.add(**metrics_row("ours", n, timing["simulate_ms"], m), threads=threads, setup_s=setup,
+            report.add(**metrics_row("ours", n, timing["simulate_ms"], m), threads=used, setup_s=setup,
                        settings=overrides, seed=args.seed)
             print(row("ours", n, timing["simulate_ms"], m))
         print(f"       setup {setup:.1f} s, wall {timing['wall_ms']:.2f} ms/step: "
@@ -343,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
                 report.add(**metrics_row("orca", n, orca_ms, m), threads=1,
                            ours_speedup=orca_ms / timing["simulate_ms"])
                 print(row("orca", n, orca_ms, m))
-            print(f"       ours is {orca_ms / timing['simulate_ms']:.1f}x faster per agent-step ({threads} thread(s) "
+            print(f"       ours is {orca_ms / timing['simulate_ms']:.1f}x faster per agent-step ({used} thread(s) "
                   "against 1)")
         if have_jupedsim and n <= args.jupedsim_max:
             jps, jps_ms, cores = run_jupedsim(world, start, args.seconds, seed=args.seed + 1,
@@ -352,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
                 report.add(**metrics_row("jps", n, jps_ms, m), cores=cores, dt_s=args.jupedsim_dt,
                            ours_speedup=jps_ms / timing["simulate_ms"])
                 print(row("jps", n, jps_ms, m))
-            print(f"       ours is {jps_ms / timing['simulate_ms']:.1f}x faster per agent-step ({threads} thread(s) "
+            print(f"       ours is {jps_ms / timing['simulate_ms']:.1f}x faster per agent-step ({used} thread(s) "
                   f"against JuPedSim keeping {cores:.2f} cores busy)")
         world.close()
     report.write(args.json)

@@ -31,6 +31,7 @@ from engine.guard import fingerprint
 from engine.schedule import check_columns, order_systems
 from engine.store import AgentStore, load_npz, save_npz
 from engine.system import Phase, System
+from engine.threads import PARALLEL_FROM, step_threads
 from engine.undo import StepUndo
 
 R = TypeVar("R")
@@ -59,12 +60,19 @@ class World:
         Undo a step that fails (an exception, or non-finite positions after
         SIMULATE): the agents go back to their state before the step (see
         :mod:`engine.undo`; costs a copy of the written columns per step).
+    parallel_from : int
+        Agents from which a step runs its numba kernels on all of numba's
+        threads; a smaller crowd steps on one (waking the others costs it
+        more than they save: :mod:`engine.threads`). 0: always all.
     """
 
     def __init__(self, seed: int = 0, capacity: int = 1024, columns: Iterable[Column] = (),
-                 rollback: bool = True) -> None:
+                 rollback: bool = True, parallel_from: int = PARALLEL_FROM) -> None:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise InvalidValueError(f"seed must be a non-negative integer, got {seed!r}")
+        if isinstance(parallel_from, bool) or not isinstance(parallel_from, (int, np.integer)) or parallel_from < 0:
+            raise InvalidValueError(f"parallel_from must be a non-negative integer of agents, got {parallel_from!r}")
+        self.parallel_from = int(parallel_from)
         self.agents = AgentStore((*CORE_COLUMNS, *columns), capacity)
         self.rng = np.random.default_rng(int(seed))
         self.seed = int(seed)
@@ -278,7 +286,8 @@ class World:
                 self._undo_log.start()
         self._undo = self._undo_log if self.rollback else None
         try:
-            esper.process(dt)
+            with step_threads(self.agents.count, self.parallel_from):
+                esper.process(dt)
         except BaseException as exc:
             if self._undo is not None:
                 if self._undo.restore():

@@ -197,3 +197,47 @@ def test_the_steering_ab_calls_both_kernels_on_fresh_copies_of_one_captured_crow
         assert row["identical"]
     with pytest.raises(SystemExit, match="no systems/inter_collision/kernels.py at 'no-such-commit'"):
         steer_ab.main(["--quick", "--against", "no-such-commit"])
+
+
+def test_the_settings_ab_times_two_crowds_in_turn_and_refuses_bad_settings(tmp_path, capsys):
+    """Each crowd walks with its own settings (so the two crowds part: the override took effect), the command
+    writes one row per crowd with the paired ratio inside its interval and each crowd's quality, and a missing,
+    unknown or mistyped --set is refused by name."""
+    from benchmarks import settings_ab
+    from systems.navigation_settings import NavigationSettings
+
+    base, _ = settings_ab.walked(500, 1.0, {})
+    other, quality = settings_ab.walked(500, 1.0, {"resteer": 1})
+    assert other.resource(NavigationSettings).resteer == 1 and base.resource(NavigationSettings).resteer != 1
+    assert not np.array_equal(base.agents["position"], other.agents["position"])
+    assert 0 <= quality["stuck"] <= 500 and math.isfinite(quality["mean_progress"])
+    base.close()
+    other.close()
+    path = tmp_path / "settings_ab.json"
+    assert settings_ab.main(["--quick", "--set", "resteer=1", "--json", str(path)]) == 0
+    rows = json.loads(path.read_text())["rows"]
+    assert [r["crowd"] for r in rows] == ["base", "set"] and rows[1]["settings"] == "resteer=1"
+    assert all(r["simulate_ms"] > 0 and 0 < r["grid_ms"] <= r["simulate_ms"] * 1.5 for r in rows)
+    assert 0 < rows[1]["ratio_low"] <= rows[1]["ratio_set_over_base"] <= rows[1]["ratio_high"]
+    for argv, says in (([], "give at least one --set"), (["--set", "warp=2"], "has no 'warp'"),
+                       (["--set", "resteer=1.5"], "resteer takes int values")):
+        with pytest.raises(SystemExit):
+            settings_ab.main(["--quick", *argv])
+        assert says in capsys.readouterr().err
+
+
+def test_the_threads_benchmark_times_one_thread_against_all_and_states_what_a_world_does(tmp_path, capsys):
+    """One row per count with both times, the paired ratio inside its interval and the thread count a default
+    world steps that crowd on (one below engine.threads.PARALLEL_FROM); a city too small to build is refused."""
+    from benchmarks import threads
+    from engine.threads import PARALLEL_FROM
+
+    path = tmp_path / "threads.json"
+    assert threads.main(["--quick", "--json", str(path)]) == 0
+    (row,) = json.loads(path.read_text())["rows"]
+    assert row["agents"] == 1000 < PARALLEL_FROM and row["world_steps_on"] == 1
+    assert row["one_thread_ms"] > 0 and row["all_threads_ms"] > 0
+    assert 0 < row["ratio_low"] <= row["ratio_all_over_one"] <= row["ratio_high"]
+    with pytest.raises(SystemExit):
+        threads.main(["--counts", "500"])
+    assert "at least 1000" in capsys.readouterr().err

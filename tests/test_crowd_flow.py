@@ -280,7 +280,7 @@ import numpy as np
 from engine import World
 from engine.city.procedural import make_city
 from systems.navigation import NavigationPlugin
-world = World(seed=4, capacity=800)
+world = World(seed=4, capacity=800, parallel_from=0)  # all threads, though a crowd this small would step on one
 plugin = NavigationPlugin(city=make_city(seed=4, size=70.0))
 world.add_plugin(plugin)
 plugin.spawn(world, 800)

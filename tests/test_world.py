@@ -201,3 +201,43 @@ def test_empty_crowd_steps(world):
 
 def test_phase_names_are_stable():
     assert [p.name for p in Phase] == ["INPUT", "SIMULATE", "SAMPLE", "VISIBILITY", "DRAW"]
+
+
+def test_a_small_crowd_steps_on_one_thread_and_the_thread_count_comes_back():
+    """Below ``parallel_from`` agents a step runs its systems (and so their numba kernels) on one thread; from it
+    on, on the threads set before; after the step, and after a step that fails, numba's count is as before. A
+    negative, fractional or boolean ``parallel_from`` is refused."""
+    import numba
+
+    from engine.threads import PARALLEL_FROM, step_threads
+
+    seen = []
+
+    class Threads(System):
+        phase = Phase.SIMULATE
+
+        def run_if(self) -> bool:
+            return True
+
+        def run(self, dt: float) -> None:
+            seen.append(numba.get_num_threads())
+            if dt > 1.0:
+                raise RuntimeError("a failing step")
+
+    before = numba.get_num_threads()
+    for parallel_from, want in ((PARALLEL_FROM, 1), (0, before), (3, before)):
+        world = World(seed=0, capacity=8, parallel_from=parallel_from)
+        world.add_system(Threads())
+        world.spawn(5)
+        seen.clear()
+        world.step(1 / 30)
+        with pytest.raises(RuntimeError, match="a failing step"):
+            world.step(2.0)
+        assert seen == [want, want] and numba.get_num_threads() == before
+        world.close()
+    with step_threads(0, 1) as threads:  # an empty crowd: one thread
+        assert threads == 1 == numba.get_num_threads()
+    assert numba.get_num_threads() == before
+    for bad in (-1, 2.5, True, "many"):
+        with pytest.raises(InvalidValueError, match="parallel_from"):
+            World(parallel_from=bad)

@@ -418,11 +418,11 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     (v0 - v) / tau): a step within about 45 degrees of the plan
     (``WALK_ON``) is at most the last look's speed (``steering``'s third
     column) plus ``relax`` (dt / tau) of the way to v0 for each step since
-    it, compounded (1 - (1 - relax)^every after a kept look, ``relax``
-    after one that was not, which was the step before), so a queue starts
-    moving in a wave at tau's pace whatever the look interval, as measured
-    ones do; slowing down, a step turned
-    further (a side-step), a blocked agent's step aside, a step pushed
+    that look, compounded: 1 - (1 - relax)^every after a kept look (about
+    ``every`` steps before), ``relax`` after one that was not kept (the
+    step before). So a queue starts moving in a wave at tau's pace
+    whatever the look interval, as measured ones do; slowing down, a step
+    turned further (a side-step), a blocked agent's step aside, a step pushed
     apart from overlapping agents and any step among people coming at me
     (a knot of counterflow) are immediate.
 
@@ -561,7 +561,8 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             last = np.float64(steering[r, 2]) if r < steering.shape[0] else math.inf
             if (speed > last and along >= STREAM and not blocked  # in a queue, speeding up on one's way takes time
                     and px == 0.0 and pz == 0.0 and plan_x * best_x + plan_z * best_z > WALK_ON):
-                share = relax if every == 1 or not kept else 1.0 - (1.0 - relax) ** every  # over the steps since
+                # the share of each step since the last look: ``every`` steps after a kept one, 1 after one not kept
+                share = relax if every == 1 or not kept else 1.0 - (1.0 - relax) ** every
                 speed = min(speed, last + (v0 - last) * share)
             step[r, 0], step[r, 2] = np.float32(speed * dt * best_x), np.float32(speed * dt * best_z)
             if r < steering.shape[0]:

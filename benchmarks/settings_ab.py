@@ -1,0 +1,111 @@
+"""Two navigation settings against each other on one city, their steps timed in turn in one process.
+
+A change of behaviour (``resteer``, ``sight``, ...) changes the crowd, so
+``benchmarks.steer_ab`` (both kernels on the same inputs) cannot time it,
+and whole navigation runs an hour apart drift on this host by up to 2x
+(``docs/report/navigation_1m_20s_register_pairs.txt``). This builds the
+default city crowd of ``benchmarks.navigation`` twice, with the defaults
+("base") and with the ``--set`` overrides ("set"), walks each
+``--seconds`` of simulated time (20 by default: past the start-up), then
+times ``--rounds`` rounds of ``--steps`` steps of each in turn ("base"
+first; :func:`benchmarks.protocol.interleaved`); the ratio within each
+round cancels the drift, and its spread over the rounds is stated. Both crowds take the same
+steps, so each round covers the same part of the rerouting's schedule in
+both. Speed is SIMULATE's time a step (the systems' own timings) and the
+inter-collision grid's part of it; quality is each crowd's stuck share
+and progress over the last 2 s of its walk (:class:`CrowdMetrics`,
+independent of the settings), so a faster setting shows what it costs.
+
+    python -m benchmarks.settings_ab --set NAME=VALUE [--set ...] [--agents N] [--seconds S] [--rounds R]
+                                     [--steps K] [--json PATH] [--quick]
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numba
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.navigation import DT, WINDOW, build  # noqa: E402
+from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # noqa: E402
+from engine.errors import InvalidValueError  # noqa: E402
+from systems.inter_collision import InterCollision  # noqa: E402
+from systems.navigation_metrics import CrowdMetrics  # noqa: E402
+from systems.navigation_settings import NavigationSettings  # noqa: E402
+
+
+def walked(agents: int, seconds: float, settings: dict):
+    """The default city crowd with ``settings`` walked ``seconds``, and its metrics over the last 2 s of it."""
+    world = build(agents, settings=settings)
+    metrics, steps = CrowdMetrics(world), round(seconds / DT)
+    for k in range(steps):
+        if k == max(steps - round(WINDOW / DT), 0):
+            metrics.mark()
+        world.step(DT)
+    return world, metrics()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = arguments("two navigation settings against each other on one city, steps timed in turn")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
+                        help="a NavigationSettings override of the 'set' crowd (repeatable; 'base' keeps the "
+                             "defaults)")
+    parser.add_argument("--agents", type=int, default=100_000)
+    parser.add_argument("--seconds", type=float, default=20.0,
+                        help="simulated time each crowd walks before the timing (20: past the start-up)")
+    parser.add_argument("--rounds", type=int, default=15)
+    parser.add_argument("--steps", type=int, default=16, help="steps of each crowd a round (16: a spatial sort's "
+                                                              "period)")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.agents, args.seconds, args.rounds, args.steps = 2_000, 2.5, 3, 4
+    if args.agents < 1 or not args.seconds >= 0 or args.rounds < 3 or args.steps < 1:
+        parser.error("--agents and --steps must be at least 1, --seconds at least 0 and --rounds at least 3")
+    if not args.overrides:
+        parser.error("give at least one --set NAME=VALUE (the setting to compare with the defaults)")
+    try:
+        overrides = NavigationSettings.overrides(args.overrides)
+    except InvalidValueError as error:
+        parser.error(str(error))
+    report = Report("benchmarks.settings_ab")
+    crowds = {name: walked(args.agents, args.seconds, settings)
+              for name, settings in (("base", {}), ("set", overrides))}
+    grid = InterCollision.label()
+    spent = {name: {"grid": 0.0, "steps": 0} for name in crowds}
+
+    def variant(name: str):
+        world = crowds[name][0]
+
+        def run() -> float:
+            total = 0.0
+            for _ in range(args.steps):
+                world.step(DT)
+                total += sum(world.timings.values())
+                spent[name]["grid"] += world.timings[grid]
+            spent[name]["steps"] += args.steps
+            return total / args.steps
+        return run
+
+    timings = interleaved({name: variant(name) for name in crowds}, rounds=args.rounds)
+    ratio, low, high = paired_ratio(timings["set"], timings["base"])
+    for name, (world, quality) in crowds.items():
+        report.add(crowd=name, settings=" ".join(args.overrides) if name == "set" else "defaults",
+                   agents=args.agents, walked_s=args.seconds,
+                   threads=1 if args.agents < world.parallel_from else numba.get_num_threads(),
+                   simulate_ms=timings[name].median, spread_ms=timings[name].spread,
+                   grid_ms=spent[name]["grid"] / spent[name]["steps"],
+                   ratio_set_over_base=ratio if name == "set" else 1.0,
+                   ratio_low=low if name == "set" else 1.0, ratio_high=high if name == "set" else 1.0,
+                   stuck_pct=100.0 * quality["stuck"] / args.agents, progress=quality["mean_progress"])
+    report.print()
+    report.write(args.json)
+    for world, _ in crowds.values():
+        world.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

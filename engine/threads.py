@@ -1,0 +1,40 @@
+"""How many threads one step's numba kernels use: one for a small crowd.
+
+Each parallel kernel wakes numba's other threads (they sleep between
+kernels: ``OMP_WAIT_POLICY=PASSIVE``, :mod:`engine`), and a navigation
+step runs about a dozen of them, so a small crowd steps faster on the
+calling thread alone: on 2 cores the default city's step took 2.41x as
+long on 2 threads as on one at 1,000 agents, 1.20x at 3,000, 0.96x at
+4,000 and 0.75x at 10,000 (``python -m benchmarks.threads``,
+``docs/report/threads.txt``; 4,000 came out 0.96-1.08 over three runs,
+the crossing). :class:`engine.World` steps a crowd of
+fewer than its ``parallel_from`` agents (:data:`PARALLEL_FROM` by
+default) on one thread and restores numba's thread count after the step.
+A crowd steps bit for bit the same on any number of threads, so this
+changes only its speed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numba
+
+PARALLEL_FROM = 4_000  # agents: smaller crowds step on one thread (where 2 threads start to pay)
+
+
+@contextmanager
+def step_threads(agents: int, parallel_from: int) -> Iterator[int]:
+    """numba's threads for one step of ``agents`` agents: 1 when fewer than ``parallel_from``, else as set before
+    (``NUMBA_NUM_THREADS``, or :func:`numba.set_num_threads` in this thread); yields the count, restores it after."""
+    before = numba.get_num_threads()
+    threads = 1 if agents < parallel_from else before
+    if threads == before:
+        yield threads
+        return
+    numba.set_num_threads(threads)
+    try:
+        yield threads
+    finally:
+        numba.set_num_threads(before)
