@@ -3,11 +3,11 @@
 Each parallel kernel wakes numba's other threads (they sleep between
 kernels: ``OMP_WAIT_POLICY=PASSIVE``, :mod:`engine`), and a navigation
 step runs about a dozen of them, so a small crowd steps faster on the
-calling thread alone: on 2 cores the default city's step took 2.41x as
-long on 2 threads as on one at 1,000 agents, 1.20x at 3,000, 0.96x at
-4,000 and 0.75x at 10,000 (``python -m benchmarks.threads``,
-``docs/report/threads.txt``; 4,000 came out 0.96-1.08 over three runs,
-the crossing). :class:`engine.World` steps a crowd of
+calling thread alone: on 2 cores the default city's step took 2.13-2.43x
+as long on 2 threads as on one at 1,000 agents, 1.12-1.25x at 3,000,
+0.96-1.08x at 4,000 (the crossing) and 0.73-0.81x at 10,000, over five
+runs (``python -m benchmarks.threads``, ``docs/report/threads.txt``).
+:class:`engine.World` steps a crowd of
 fewer than its ``parallel_from`` agents (:data:`PARALLEL_FROM` by
 default) on one thread and restores numba's thread count after the step.
 A crowd steps bit for bit the same on any number of threads, so this
