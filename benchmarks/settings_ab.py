@@ -71,8 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     except InvalidValueError as error:
         parser.error(str(error))
     report = Report("benchmarks.settings_ab")
-    crowds = {name: walked(args.agents, args.seconds, settings)
-              for name, settings in (("base", {}), ("set", overrides))}
+    try:
+        crowds = {name: walked(args.agents, args.seconds, settings)
+                  for name, settings in (("base", {}), ("set", overrides))}
+    except InvalidValueError as error:  # a crowd too small for the smallest default city, a setting's own check
+        parser.error(str(error))
     grid = InterCollision.label()
     spent = {name: {"grid": 0.0, "steps": 0} for name in crowds}
 

@@ -220,9 +220,10 @@ def test_the_settings_ab_times_two_crowds_in_turn_and_refuses_bad_settings(tmp_p
     assert all(r["simulate_ms"] > 0 and 0 < r["grid_ms"] <= r["simulate_ms"] * 1.5 for r in rows)
     assert 0 < rows[1]["ratio_low"] <= rows[1]["ratio_set_over_base"] <= rows[1]["ratio_high"]
     for argv, says in (([], "give at least one --set"), (["--set", "warp=2"], "has no 'warp'"),
-                       (["--set", "resteer=1.5"], "resteer takes int values")):
+                       (["--set", "resteer=1.5"], "resteer takes int values"),
+                       (["--set", "resteer=2", "--agents", "10"], "must hold at least one")):
         with pytest.raises(SystemExit):
-            settings_ab.main(["--quick", *argv])
+            settings_ab.main(["--quick", *argv] if "--agents" not in argv else argv)
         assert says in capsys.readouterr().err
 
 
