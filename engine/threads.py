@@ -10,8 +10,9 @@ runs (``python -m benchmarks.threads``, ``docs/report/threads.txt``).
 :class:`engine.World` steps a crowd of
 fewer than its ``parallel_from`` agents (:data:`PARALLEL_FROM` by
 default) on one thread and restores numba's thread count after the step.
-A crowd steps bit for bit the same on any number of threads, so this
-changes only its speed.
+The navigation systems step a crowd bit for bit the same on any number
+of threads (``tests/test_crowd_flow.py``), so for them this changes only
+the speed; a plugin whose kernel sums in parallel may round differently.
 """
 
 from __future__ import annotations
