@@ -2,7 +2,7 @@
 
 For each of ``--counts`` this builds the default city crowd of
 ``benchmarks.navigation`` (``World(parallel_from=0)``, so the world
-itself never switches), walks it 2 s, then times ``--rounds`` rounds of
+itself never switches), walks it ``--seconds`` (20: past the start-up), then times ``--rounds`` rounds of
 ``--steps`` steps on one thread and on all of numba's threads
 (:func:`numba.set_num_threads`; one thread first in every round,
 :func:`benchmarks.protocol.interleaved`), SIMULATE's time a step by the
@@ -13,7 +13,7 @@ crowd steps bit for bit the same on any number of threads, so only the
 speed differs.
 
     python -m benchmarks.threads [--counts 1000 3000 4000 5000 7000 10000 20000] [--rounds 30] [--steps 20]
-                                 [--json PATH] [--quick]
+                                 [--seconds 20] [--json PATH] [--quick]
 """
 
 from __future__ import annotations
@@ -30,11 +30,11 @@ from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # 
 from engine.threads import PARALLEL_FROM  # noqa: E402
 
 
-def compare(n: int, rounds: int, steps: int) -> dict:
-    """The default city crowd of ``n`` walked 2 s, then stepped on one thread and on all in turn: the row."""
+def compare(n: int, rounds: int, steps: int, seconds: float = 20.0) -> dict:
+    """The default city crowd of ``n`` walked ``seconds``, then stepped on one thread and on all in turn: the row."""
     threads = numba.get_num_threads()
     world = build(n, parallel_from=0)
-    for _ in range(round(2.0 / DT)):
+    for _ in range(round(seconds / DT)):
         world.step(DT)
 
     def on(k: int):
@@ -63,15 +63,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--counts", type=int, nargs="+", default=[1000, 3000, 4000, 5000, 7000, 10000, 20000])
     parser.add_argument("--rounds", type=int, default=30)
     parser.add_argument("--steps", type=int, default=20, help="steps on each thread count a round")
+    parser.add_argument("--seconds", type=float, default=20.0, help="simulated time walked before the timing")
     args = parser.parse_args(argv)
     if args.quick:
-        args.counts, args.rounds, args.steps = [1000], 3, 2
-    if min(args.counts) < 1000 or args.rounds < 3 or args.steps < 1:
-        parser.error("--counts must be at least 1000 (the smallest default city), --rounds at least 3 and "
-                     "--steps at least 1")
+        args.counts, args.rounds, args.steps, args.seconds = [1000], 3, 2, 1.0
+    if min(args.counts) < 1000 or args.rounds < 3 or args.steps < 1 or not args.seconds >= 0:
+        parser.error("--counts must be at least 1000 (the smallest default city), --rounds at least 3, "
+                     "--steps at least 1 and --seconds at least 0")
     report = Report("benchmarks.threads")
     for n in args.counts:
-        report.add(**compare(n, args.rounds, args.steps))
+        report.add(**compare(n, args.rounds, args.steps, args.seconds), walked_s=args.seconds)
     report.print()
     print(f"World(parallel_from={PARALLEL_FROM}): fewer agents step on one thread")
     report.write(args.json)

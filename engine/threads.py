@@ -3,10 +3,10 @@
 Each parallel kernel wakes numba's other threads (they sleep between
 kernels: ``OMP_WAIT_POLICY=PASSIVE``, :mod:`engine`), and a navigation
 step runs about a dozen of them, so a small crowd steps faster on the
-calling thread alone: on 2 cores the default city's step took 2.13-2.43x
-as long on 2 threads as on one at 1,000 agents, 1.12-1.25x at 3,000,
-0.96-1.08x at 4,000 (the crossing) and 0.73-0.81x at 10,000, over five
-runs (``python -m benchmarks.threads``, ``docs/report/threads.txt``).
+calling thread alone: on 2 cores the default city's step after 20 s took
+2.34-2.35x as long on 2 threads as on one at 1,000 agents, 1.07-1.09x at
+3,000, 0.96-0.98x at 4,000 (the crossing) and 0.71-0.72x at 10,000, in
+two runs (``python -m benchmarks.threads``, ``docs/report/threads.txt``).
 :class:`engine.World` steps a crowd of
 fewer than its ``parallel_from`` agents (:data:`PARALLEL_FROM` by
 default) on one thread and restores numba's thread count after the step.

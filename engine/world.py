@@ -68,10 +68,9 @@ class World:
 
     def __init__(self, seed: int = 0, capacity: int = 1024, columns: Iterable[Column] = (),
                  rollback: bool = True, parallel_from: int = PARALLEL_FROM) -> None:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise InvalidValueError(f"seed must be a non-negative integer, got {seed!r}")
-        if isinstance(parallel_from, bool) or not isinstance(parallel_from, (int, np.integer)) or parallel_from < 0:
-            raise InvalidValueError(f"parallel_from must be a non-negative integer of agents, got {parallel_from!r}")
+        for name, value in (("seed", seed), ("parallel_from", parallel_from)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                raise InvalidValueError(f"{name} must be a non-negative integer, got {value!r}")
         self.parallel_from = int(parallel_from)
         self.agents = AgentStore((*CORE_COLUMNS, *columns), capacity)
         self.rng = np.random.default_rng(int(seed))

@@ -65,9 +65,10 @@ class NavigationSettings:
         no look and looks again at the next step. The step resolution runs
         every step whatever this is, so no pair overlaps. 4 (3 until the
         relaxation's share was taken per step since the last look) takes
-        the steering about a fifth faster than 3 at 1M agents and keeps
-        every scenario target on ten seeds and the city's progress above
-        ORCA's (README, Measured). Before ae71968 only free walkers (at
+        the inter-collision grid 368 ms a step at 1M agents against 418
+        with 3 (``docs/report/settings_ab_1m.txt``) and keeps every
+        scenario target on ten seeds and the city's progress above ORCA's
+        (README, Measured). Before ae71968 only free walkers (at
         full speed) kept a look: that saved little, as most walkers in a
         crowd are slowed by it, and with ``congestion`` 3 then it cut the
         flow through a 0.9 m door to a third.
@@ -76,9 +77,9 @@ class NavigationSettings:
         on among people going the same way may gain ``dt / relaxation`` of
         the way from the last speed to the preferred one for each step
         since the agent's last look (compounded), so a queue starts
-        moving in a wave at this pace whatever ``resteer`` is (until it
-        was taken once a look, so a queue sped up ``resteer`` times
-        slower); slowing down, side-steps and steps among
+        moving in a wave at this pace whatever ``resteer`` is (before
+        a1c378c the share was taken once a look, so a queue sped up
+        ``resteer`` times slower); slowing down, side-steps and steps among
         people coming the other way are immediate (0: no delay anywhere).
         It sets how fast a queue at a door empties: 0.65 s keeps the
         bottleneck scenario's J/b inside the measured 1.2 .. 1.9 /m/s at
