@@ -94,7 +94,8 @@ def checkpoints(seconds: list[float], dt: float = DT) -> list[tuple[int, int]]:
 
 
 def run_ours(world: World, seconds: list[float], timed: int) -> tuple[list[dict], dict]:
-    """Metrics at each checkpoint, then the mean SIMULATE ms over ``timed`` more steps."""
+    """Metrics at each checkpoint, then the mean SIMULATE ms over ``timed`` more steps, by system and by the
+    timed parts of systems (:attr:`engine.system.System.parts`, as ``System.part``)."""
     metrics, rows, k = CrowdMetrics(world), [], 0
     for mark, end in checkpoints(seconds):
         while k < end:
@@ -104,13 +105,18 @@ def run_ours(world: World, seconds: list[float], timed: int) -> tuple[list[dict]
             k += 1
         rows.append({"t_s": k * DT, **metrics()})
     per_system = {s.label(): 0.0 for s in world.active_systems}
+    parts: dict[str, float] = {}
     wall = time.perf_counter()
     for _ in range(timed):
         world.step(DT)
         for name, ms in world.timings.items():
             per_system[name] += ms / timed
+        for system in world.active_systems:
+            for part, ms in system.parts.items():
+                key = f"{system.label()}.{part}"
+                parts[key] = parts.get(key, 0.0) + ms / timed
     return rows, {"wall_ms": (time.perf_counter() - wall) * 1e3 / timed, "simulate_ms": sum(per_system.values()),
-                  "per_system": per_system}
+                  "per_system": per_system, "parts": parts}
 
 
 def tall_footprints(world: World) -> list[np.ndarray]:
@@ -338,10 +344,13 @@ def main(argv: list[str] | None = None) -> int:
         ours, timing = run_ours(world, args.seconds, timed=timed_steps(world, n))
         for m in ours:
             report.add(**metrics_row("ours", n, timing["simulate_ms"], m), threads=used, setup_s=setup,
-                       settings=overrides, seed=args.seed)
+                       settings=overrides, seed=args.seed,
+                       **{f"{part}_ms": ms for part, ms in timing["parts"].items()})
             print(row("ours", n, timing["simulate_ms"], m))
         print(f"       setup {setup:.1f} s, wall {timing['wall_ms']:.2f} ms/step: "
               + ", ".join(f"{k} {v:.2f}" for k, v in timing["per_system"].items()))
+        if timing["parts"]:
+            print("       of which " + ", ".join(f"{k} {v:.2f}" for k, v in timing["parts"].items()))
         if have_orca and n <= args.orca_max:
             orca, orca_ms = run_orca(world, start, args.seconds, seed=args.seed + 1)
             for m in orca:

@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ours, theirs = getattr(kernels, args.kernel), kernel_at(args.against, args.kernel)
     inputs, threads = captured_inputs(args.agents, args.seconds)
-    inputs["keys"] = np.empty(len(inputs["position"]), np.int64)  # register's scratch (steer takes none)
+    inputs["keys"] = np.empty_like(inputs["order"])  # register's scratch (steer takes none)
     wanted = list(inspect.signature(getattr(theirs, "py_func", theirs)).parameters)
     missing = [name for name in wanted if name not in inputs]
     if missing:

@@ -27,7 +27,8 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import TYPE_CHECKING, Any, ClassVar
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, ClassVar, Mapping
 
 import esper
 
@@ -87,6 +88,9 @@ class System(esper.Processor, abc.ABC):
     needs: ClassVar[tuple[type, ...]] = ()
     needs_mut: ClassVar[tuple[type, ...]] = ()
     changes_population: ClassVar[bool] = False
+    #: ms of the named parts of the last run, for a system that times its parts (a new mapping each run; the
+    #: benchmarks print them beside the system's own time); empty for the others
+    parts: Mapping[str, float] = MappingProxyType({})
 
     world: World
 

@@ -41,7 +41,9 @@ class NavigationSettings:
         oncoming neighbour is judged to be: > 0 keeps to the right, < 0 to
         the left, 0 no preference.
     sight : m, how far the steering looks for neighbours (Moussaid et al.'s
-        d_max).
+        d_max). 3: 2.4 m jams the 40-a-side counterflow scenario on one seed
+        of seven and 2 m on five of ten, and both pass fewer through the
+        0.7 m door (``docs/report/scenarios_sight.txt``).
     congestion : weight of the crowd's slowdown in the routes' costs
         (:mod:`systems.congestion`; 0: static shortest paths). 9 (it was
         3) also thins a crowd queueing for one door, so the 0.7 m door of

@@ -58,7 +58,7 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
     assert len(list(out.glob("*.png"))) >= 6
     columns = {"frame": {"frame_ms", "psnr_db", "ssim", "speedup", "psnr_1spp_db"},
                "navigation": {"ns_per_agent_step", "overlapping_pairs", "stuck_frac", "wall_crossings", "t_s",
-                              "inside_buildings", "progress"},
+                              "inside_buildings", "progress", "InterCollision.steer_ms"},
                "engine_overhead": {"engine_ms", "overhead_per_system_us"},
                "popping": {"mean_change", "max_jump"}, "step_undo": {"overhead_frac"},
                "texture_groups": {"working_set_mb", "rule", "psnr_db"},

@@ -18,9 +18,11 @@ from systems.goals import reference as goal_reference
 from engine.city.walls import Walls, segments_d2, step_clear
 from systems.heightmap_avoidance import kernels as avoid_kernels
 from systems.heightmap_avoidance import reference as avoid_reference
-from systems.inter_collision import CollisionGrid
+from systems.inter_collision import CollisionGrid, InterCollision
+from systems.inter_collision.system import INDEX
 from systems.inter_collision import kernels as grid_kernels
 from systems.inter_collision import reference as inter_reference
+from systems.locomotion import Locomotion
 from systems.locomotion import kernels as walk_kernels
 from systems.locomotion import reference as walk_reference
 from systems.navigation import NavigationPlugin, Walkable
@@ -268,6 +270,31 @@ def processing_order(grid, position, keys_reverse):
     return order
 
 
+def test_index_arrays_that_would_overflow_int32_are_refused_before_anything_changes(monkeypatch):
+    """The cell lists' indices are int32: a collision grid of 2^31 cells (its tiles padded), a crowd of 2^31 rows
+    and a wall grid listing 2^31 walls are refused by name before anything is allocated, and a refused fit leaves
+    the grid as it was."""
+    with pytest.raises(InvalidValueError, match="collision grid of 4,000,000,000 cells"):
+        CollisionGrid(0.0, 0.0, 0.01, 40_000, 100_000, tile=8.0)
+    grid = CollisionGrid(0.0, 0.0, 1.0, 20, 20)
+    layout = (grid.cpt, grid.tile, grid.starts.copy(), grid.keymap.copy())
+    with pytest.raises(InvalidValueError, match="at most 2\\^31 - 1 rows"):
+        grid.fit(2**31, 0.0)
+    with pytest.raises(InvalidValueError, match="too large"):  # 10 x 10 cells in one tile of 50 km a side
+        grid.fit(10, 49_999.0)
+    assert grid.starts.dtype == grid.keymap.dtype == grid.order.dtype == INDEX == np.int32
+    assert (grid.cpt, grid.tile) == layout[:2], "the refused layout changed nothing"
+    np.testing.assert_array_equal(grid.starts, layout[2])
+    np.testing.assert_array_equal(grid.keymap, layout[3])
+    import engine.city.walls as walls_module
+
+    walls = random_walls(seed=1, k=4, size=10.0)
+    assert walls.starts.dtype == walls.items.dtype == np.int32
+    monkeypatch.setattr(walls_module, "MAX_LISTED", len(walls.items) - 1)
+    with pytest.raises(InvalidValueError, match="would list .* walls in its cells"):
+        random_walls(seed=1, k=4, size=10.0)
+
+
 @pytest.mark.parametrize("sort", ["_register_serial", "_register_parallel"])  # register picks one by grid size
 @pytest.mark.parametrize("cell", [1.0, 40.0])  # hundreds of cells (many chunks of the parallel sums), and one
 def test_register_puts_every_row_in_its_cell(cell, sort):
@@ -277,7 +304,7 @@ def test_register_puts_every_row_in_its_cell(cell, sort):
         position[:, 0], position[:, 2] = RNG.uniform(-3, 23, n), RNG.uniform(-3, 23, n)  # some off the grid
         if n:
             position[0] = [np.nan, 0, np.inf]
-        keys, order = np.empty(n, np.int64), np.empty(n, np.int64)
+        keys, order = np.empty(n, INDEX), np.empty(n, INDEX)
         grid.starts[:] = -7  # whatever the last step left: overwritten
         getattr(grid_kernels, sort)(position, *grid.layout, keys, grid.starts, order)
         assert sorted(order.tolist()) == list(range(n))
@@ -329,7 +356,7 @@ def steer_both(walls, position, velocity, planned, radius, steering, kept, phase
     goal = np.zeros(n, np.int32)
     goal[n // 2:] = 1
     distance, field = two_goal_field(walls)
-    keys, order = np.empty(n, np.int64), np.empty(n, np.int64)
+    keys, order = np.empty(n, INDEX), np.empty(n, INDEX)
     grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
     wall_sight = walls.reach - float(radius.max())
     ids = np.arange(n, dtype=np.int64) + 1000
@@ -382,6 +409,32 @@ def dense_scene(queue, seed=11):
     step = np.zeros((n, 3), np.float32)
     step[:, 0], step[:, 2] = 0.045 * np.sin(angle), 0.045 * np.cos(angle)
     return walls, position, step, velocity.astype(np.float32), np.full(n, 0.2, np.float32)
+
+
+@pytest.mark.parametrize("me, other, axis", [(5.9, 9.4, 0), (5.1, 1.6, 0), (10.9, 14.4, 2)])
+def test_steer_sees_a_neighbour_at_the_edge_of_sight(me, other, axis):
+    """A neighbour just within sight + r_i + r_j (3.5 m) lies in the last column (or row) of cells the kernel
+    reads, four cells off mine: it is seen, as the reference sees it, and it changes my step (coming at me fast);
+    a centimetre further it is out of sight and I walk as planned. Either side of the grid, along x and z."""
+    walls = random_walls(seed=0, k=0, size=20.0)
+    position = np.full((2, 3), 10.25, np.float32)
+    position[:, 1] = 0.0
+    position[0, axis], position[1, axis] = me, other
+    toward = math.copysign(1.0, other - me)
+    planned = np.zeros((2, 3), np.float32)
+    planned[0, axis] = 0.045 * toward  # I walk towards it at 1.35 m/s; it has no plan (its step is not steered)
+    velocity = np.zeros((2, 2), np.float32)
+    velocity[1, 0 if axis == 0 else 1] = -6.0 * toward  # it comes at me fast: met within sight
+    radius = np.full(2, 0.25, np.float32)
+    none = np.zeros((0, 3), np.float32)
+    assert int(math.floor(other)) - int(math.floor(me)) == 4 * toward, "the neighbour is four cells off mine"
+    seen, want, _ = steer_both(walls, position, velocity, planned, radius, none, None, 0, every=1)
+    np.testing.assert_allclose(seen, want, atol=2e-5)
+    assert np.abs(seen[0] - planned[0]).max() > 1e-3, "the neighbour at the edge of sight changes my step"
+    position[1, axis] += np.float32(0.01 * toward)
+    unseen, want, _ = steer_both(walls, position, velocity, planned, radius, none, None, 0, every=1)
+    np.testing.assert_allclose(unseen, want, atol=2e-5)
+    np.testing.assert_array_equal(unseen[0], planned[0])
 
 
 def test_steer_in_a_dense_crowd_weighs_the_nearest_neighbours():
@@ -485,7 +538,7 @@ def test_resolve_matches_reference_and_leaves_no_overlap():
         step *= 8.0  # long steps: many conflicts
         grid = grid_for_test(walls)
         n = len(position)
-        keys, order, done = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.uint8)
+        keys, order, done = np.empty(n, INDEX), np.empty(n, INDEX), np.empty(n, np.uint8)
         grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
         got = step.copy()
         reach = 2 * float(radius.max()) + 2 * 0.36 + 1e-3
@@ -700,6 +753,13 @@ def test_all_navigation_systems_write_only_what_they_declare(small_city):
     step_guarded(world, 0.1, steps=3)
     assert [s.label() for s in world.active_systems] == ["SpatialSort", "Congestion", "Goals", "HeightmapAvoidance",
                                                          "InterCollision", "Locomotion"]
+    grid = world.system(InterCollision)
+    for dt in (0.1, 0.0):  # with no time to walk the steering is skipped: its part is the gap between two clocks
+        world.step(dt)
+        assert list(grid.parts) == ["register", "steer", "resolve"]
+        assert all(ms >= 0.0 for ms in grid.parts.values())
+        assert sum(grid.parts.values()) <= world.timings["InterCollision"], "the parts are inside the system's time"
+    assert dict(world.system(Locomotion).parts) == {}, "a system that does not time its parts has none"
 
 
 def test_spatial_sort_orders_rows_by_tile_and_values_follow_ids(small_city):

@@ -172,9 +172,13 @@ def crossing_moves(starts, items, segments, gx0, gz0, inv, gnz, gnx, reach, x0, 
             out[i, j] = mask
 
 
+MAX_LISTED = np.iinfo(np.int32).max  # walls listed in the grid's cells, all told: its starts and items are int32
+
+
 @dataclass
 class Walls:
-    """Wall segments (m, 4) float64 ``x0 z0 x1 z1`` (local) bucketed on a grid (module docstring)."""
+    """Wall segments (m, 4) float64 ``x0 z0 x1 z1`` (local) bucketed on a grid (module docstring): cell c's walls
+    are ``items[starts[c]:starts[c + 1]]``, both int32 (a grid listing 2^31 walls or more is refused)."""
 
     segments: np.ndarray
     x0: float
@@ -199,9 +203,13 @@ class Walls:
         none = np.zeros(0, np.int32)
         _bucket(self.segments, self.x0, self.z0, self.cell, self.nz, self.nx, self.reach, self.starts, none, none)
         np.cumsum(self.starts, out=self.starts)
+        if self.starts[-1] > MAX_LISTED:
+            raise InvalidValueError(f"the wall grid would list {int(self.starts[-1]):,} walls in its cells (at most "
+                                    f"2^31 - 1): take a larger Walls.cell or a smaller reach")
         self.items = np.empty(int(self.starts[-1]), np.int32)
         _bucket(self.segments, self.x0, self.z0, self.cell, self.nz, self.nx, self.reach, self.starts, self.items,
                 self.starts[:-1].copy())
+        self.starts = self.starts.astype(np.int32)  # half the bytes for every lookup of a cell's walls
 
     @property
     def grid(self) -> tuple:

@@ -36,8 +36,10 @@ def register(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
     """Sort rows into cells: ``order[starts[k]:starts[k + 1]]`` are the rows in the cell of key k.
 
     position (n, 3) float32; a position off the grid (or NaN) counts in the
-    nearest edge cell. keys (n,) int64 and order (n,) int64 are written;
-    starts (K + 1,) int64 is overwritten. A cell's rows are in row order.
+    nearest edge cell. keys (n,) and order (n,) are written; starts (K + 1,)
+    is overwritten (the grid's are int32,
+    :data:`systems.inter_collision.system.INDEX`; any integer type that
+    holds n and K works). A cell's rows are in row order.
     One counting sort: the keys, a count per cell, the prefix sum over the
     cells, then the rows placed with ``starts[k + 1]`` as cell k's cursor
     (it ends as the cell's end: no copy of ``starts``). On a grid of
@@ -427,8 +429,9 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     (a knot of counterflow) are immediate.
 
     Neighbours are gathered from the 3 x 3 cells around first, then the
-    rest of the cells within sight (not those wholly behind) while fewer
-    than ``max_neighbours`` are held; a full list keeps the nearest (by
+    rest of the cells that may hold someone within sight plus the sum of
+    radii (the box of that reach round the agent; not the cells wholly
+    behind) while fewer than ``max_neighbours`` are held; a full list keeps the nearest (by
     |d|^2 - l^2), so in a dense crowd the ones I touch are never left out.
 
     ``steering`` (m, 3) float32 holds each row's last choice (cos and sin
@@ -480,14 +483,16 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             px, pz = 0.0, 0.0
             ci = clamped_index((z - gz0) * inv, nz)
             cj = clamped_index((x - gx0) * inv, nx)
-            rings = int(math.ceil((sight + ri + r_max) * inv))
             behind = 0.71 * cell + ri + r_max  # a cell whose centre is further behind holds nobody I can meet
             for near in range(2):  # the 3 x 3 cells around first, so a crowd fills the list with its nearest
-                reach = 1 if near == 0 else rings
-                if near == 1 and (count >= max_neighbours or rings <= 1):
+                if near == 0:
+                    i0, i1, j0, j1 = max(ci - 1, 0), min(ci + 1, nz - 1), max(cj - 1, 0), min(cj + 1, nx - 1)
+                elif count >= max_neighbours:
                     break
-                for i in range(max(ci - reach, 0), min(ci + reach + 1, nz)):
-                    lo, hi = max(cj - reach, 0), min(cj + reach, nx - 1)
+                else:  # the cells that may hold someone within sight + r_i + r_j (and a micrometre)
+                    i0, i1, j0, j1 = _window(x, z, sight + ri + r_max + 1e-6, gx0, gz0, inv, nz, nx)
+                for i in range(i0, i1 + 1):
+                    lo, hi = j0, j1
                     if near == 1:  # the cells not wholly behind: a run of the row (the test is monotone in j)
                         rz = ((i + 0.5) * cell + gz0 - z) * ez
                         lo, hi = _ahead_run(lo, hi, cell, gx0, x, ex, rz, -behind)

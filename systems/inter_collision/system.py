@@ -34,6 +34,7 @@ longest step need (so any radius works). Two passes:
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numba as nb
@@ -50,6 +51,7 @@ from systems.navigation_settings import NavigationSettings
 
 
 XZ = np.array([0, 2])  # the step's horizontal columns
+INDEX = np.int32  # the cell list's keys, starts and rows: half the bytes of int64 for the kernels' lookups
 
 
 @nb.njit(cache=True)
@@ -66,7 +68,8 @@ def longest(values, columns):
 
 @dataclass
 class CollisionGrid:
-    """Cell list over (nz, nx) cells of ``cell`` metres from (x0, z0), ordered tile by tile.
+    """Cell list over (nz, nx) cells of ``cell`` metres from (x0, z0), ordered tile by tile (``INDEX`` integers:
+    a grid of 2^31 cells or more, or a crowd of 2^31 rows, is refused).
 
     tile : m, side of the tiles resolved in parallel (grown when a step's
         reach needs more, so tiles of one colour never interact).
@@ -110,31 +113,37 @@ class CollisionGrid:
         self.sides = np.asarray(self.sides, np.float64).reshape(-1)
         if self.angles.size == 0 or self.angles[0] != 0.0 or not (np.abs(self.angles) <= np.pi).all():
             raise InvalidValueError(f"steering angles must start with 0 and lie in -pi..pi, got {self.angles}")
-        self.keys = np.empty(0, np.int64)
-        self.order = np.empty(0, np.int64)
+        self.keys = np.empty(0, INDEX)
+        self.order = np.empty(0, INDEX)
         self.done = np.empty(0, np.uint8)
         self._layout(self.tile)
 
     def _layout(self, tile: float) -> None:
         """Tiles of ``cpt`` cells a side, ranked by colour then row-major index."""
-        self.cpt = max(1, math.ceil(tile / self.cell))
-        self.tile = self.cpt * self.cell
-        self.ntz, self.ntx = math.ceil(self.nz / self.cpt), math.ceil(self.nx / self.cpt)
+        cpt = max(1, math.ceil(tile / self.cell))
+        ntz, ntx = math.ceil(self.nz / cpt), math.ceil(self.nx / cpt)
+        keys = ntz * ntx * cpt * cpt  # one a cell, the tiles padded to whole tiles
+        if keys > np.iinfo(INDEX).max:  # refused before anything changes
+            raise InvalidValueError(f"a collision grid of {keys:,} cells in {cpt * self.cell:g} m tiles is too "
+                                    f"large (at most 2^31 - 1): take a larger cell")
+        self.cpt, self.tile, self.ntz, self.ntx = cpt, cpt * self.cell, ntz, ntx
         ti, tj = np.divmod(np.arange(self.ntz * self.ntx), self.ntx)
         colour = (ti % 2) * 2 + tj % 2
         by_colour = np.argsort(colour, kind="stable")
         self.tile_rank = np.empty(len(by_colour), np.int64)
         self.tile_rank[by_colour] = np.arange(len(by_colour))
         self.colour_starts = np.searchsorted(colour[by_colour], np.arange(5)).astype(np.int64)
-        self.starts = np.zeros(self.ntz * self.ntx * self.cpt * self.cpt + 1, np.int64)
-        self.keymap = np.empty(self.nz * self.nx, np.int64)
+        self.starts = np.zeros(keys + 1, INDEX)
+        self.keymap = np.empty(self.nz * self.nx, INDEX)
         cell_keys(self.nz, self.nx, self.cpt, self.ntx, self.tile_rank, self.keymap)
 
     def fit(self, capacity: int, reach: float) -> None:
         """Scratch for ``capacity`` rows; tiles wider than ``reach`` (the farthest one agent looks)."""
         if self.order.size < capacity:
-            self.keys = np.empty(capacity, np.int64)
-            self.order = np.empty(capacity, np.int64)
+            if capacity > np.iinfo(INDEX).max:
+                raise InvalidValueError(f"a collision grid holds at most 2^31 - 1 rows, asked for {capacity:,}")
+            self.keys = np.empty(capacity, INDEX)
+            self.order = np.empty(capacity, INDEX)
             self.done = np.empty(capacity, np.uint8)
         if not reach < self.tile:
             self._layout(math.ceil(reach) + 1.0)
@@ -153,7 +162,11 @@ class CollisionGrid:
 
 
 class InterCollision(System):
-    """Steer planned steps around neighbours, then keep only steps that overlap nobody and no wall."""
+    """Steer planned steps around neighbours, then keep only steps that overlap nobody and no wall.
+
+    ``parts``: ms of the last run's cell list sort (``register``), steering (``steer``) and step resolution
+    (``resolve``, with the scan for the longest step and the rare re-sort when the tiles must grow).
+    """
 
     phase = Phase.SIMULATE
     after = (HeightmapAvoidance,)
@@ -183,15 +196,20 @@ class InterCollision(System):
         r_max = float(radius.max())
         grid.fit(agents.capacity, 0.0)
         keys, order, done = grid.keys[:n], grid.order[:n], grid.done[:n]
+        clock = [time.perf_counter()]
         register(position, *grid.layout, keys, grid.starts, order)
+        clock.append(time.perf_counter())
         if dt > 0.0:
             steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, grid.cpt, dt,
                   s.sight, s.headway, s.repulsion, s.passing, grid.angles, grid.sides, *walls.grid[:8],
                   max(walls.reach - r_max, 0.0), *self._field(), grid.max_neighbours, grid.free_time,
                   agents["steering"], agents.ids, s.resteer, self.world.frame, s.speed_up(dt))
+        clock.append(time.perf_counter())
         reach = 2.0 * r_max + 2.0 * longest(step, XZ) + 1e-3
         if not reach < grid.tile:
             grid.fit(agents.capacity, reach)
             register(position, *grid.layout, keys, grid.starts, order)
         grid.cancelled = resolve(position, step, radius, done, order, grid.starts, *grid.layout, grid.cpt ** 2,
                                  grid.colour_starts, reach, *walls.grid, grid.sidestep, self.world.frame % 2 == 1)
+        clock.append(time.perf_counter())
+        self.parts = {name: (b - a) * 1e3 for name, a, b in zip(("register", "steer", "resolve"), clock, clock[1:])}
