@@ -415,7 +415,7 @@ def dense_scene(queue, seed=11):
 def test_steer_sees_a_neighbour_at_the_edge_of_sight(me, other, axis):
     """A neighbour just within sight + r_i + r_j (3.5 m) lies in the last column (or row) of cells the kernel
     reads, four cells off mine: it is seen, as the reference sees it, and it changes my step (coming at me fast);
-    a centimetre further it is out of sight and I walk as planned. Either side of the grid, along x and z."""
+    a centimetre further it is out of sight and I walk as planned. Ahead along +x, along -x and along +z."""
     walls = random_walls(seed=0, k=0, size=20.0)
     position = np.full((2, 3), 10.25, np.float32)
     position[:, 1] = 0.0
