@@ -431,8 +431,9 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     Neighbours are gathered from the 3 x 3 cells around first, then the
     rest of the cells that may hold someone within sight plus the sum of
     radii (the box of that reach round the agent; not the cells wholly
-    behind) while fewer than ``max_neighbours`` are held; a full list keeps the nearest (by
-    |d|^2 - l^2), so in a dense crowd the ones I touch are never left out.
+    behind) while fewer than ``max_neighbours`` are held; a full list
+    keeps the nearest (by |d|^2 - l^2), so in a dense crowd the ones I
+    touch are never left out.
 
     ``steering`` (m, 3) float32 holds each row's last choice (cos and sin
     of its turn from the planned direction, its speed; written here; m = 0:
