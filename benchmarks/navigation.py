@@ -51,7 +51,7 @@ from engine.city.heightmap import Heightmap  # noqa: E402
 from engine.city.model import City  # noqa: E402
 from engine.city.procedural import make_city  # noqa: E402
 from engine.errors import InvalidValueError  # noqa: E402
-from engine.threads import PARALLEL_FROM  # noqa: E402
+from engine.threads import PARALLEL_FROM, threads_for  # noqa: E402
 from systems.congestion import RerouteSchedule, congestion_factor  # noqa: E402
 from systems.goals import FlowField  # noqa: E402
 from systems.goals.reference import arrival_distances  # noqa: E402
@@ -339,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
         started = time.perf_counter()
         world = build(n, seed=args.seed, settings=overrides)
         setup = time.perf_counter() - started
-        used = 1 if n < world.parallel_from else threads  # a small crowd steps on one (engine.threads)
+        used = threads_for(n, world.parallel_from)  # a small crowd steps on one
         start = CrowdState.of(world)  # before our rows are re-sorted
         ours, timing = run_ours(world, args.seconds, timed=timed_steps(world, n))
         for m in ours:

@@ -25,13 +25,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numba
-
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.navigation import DT, WINDOW, build  # noqa: E402
 from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # noqa: E402
 from engine.errors import InvalidValueError  # noqa: E402
+from engine.threads import threads_for  # noqa: E402
 from systems.inter_collision import InterCollision  # noqa: E402
 from systems.navigation_metrics import CrowdMetrics  # noqa: E402
 from systems.navigation_settings import NavigationSettings  # noqa: E402
@@ -97,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, (world, quality) in crowds.items():
         report.add(crowd=name, settings=" ".join(args.overrides) if name == "set" else "defaults",
                    agents=args.agents, walked_s=args.seconds,
-                   threads=1 if args.agents < world.parallel_from else numba.get_num_threads(),
+                   threads=threads_for(args.agents, world.parallel_from),
                    simulate_ms=timings[name].median, spread_ms=timings[name].spread,
                    grid_ms=spent[name]["grid"] / spent[name]["steps"],
                    ratio_set_over_base=ratio if name == "set" else 1.0,

@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.navigation import DT, build  # noqa: E402
 from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # noqa: E402
-from engine.threads import PARALLEL_FROM  # noqa: E402
+from engine.threads import PARALLEL_FROM, threads_for  # noqa: E402
 
 
 def compare(n: int, rounds: int, steps: int, seconds: float = 20.0) -> dict:
@@ -55,7 +55,7 @@ def compare(n: int, rounds: int, steps: int, seconds: float = 20.0) -> dict:
     ratio, low, high = paired_ratio(timings["all"], timings["one"])
     return {"agents": n, "threads": threads, "one_thread_ms": timings["one"].median,
             "all_threads_ms": timings["all"].median, "ratio_all_over_one": ratio, "ratio_low": low,
-            "ratio_high": high, "world_steps_on": 1 if n < PARALLEL_FROM else threads}
+            "ratio_high": high, "world_steps_on": threads_for(n, PARALLEL_FROM)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -25,12 +25,18 @@ import numba
 PARALLEL_FROM = 4_000  # agents: smaller crowds step on one thread (where 2 threads start to pay)
 
 
+def threads_for(agents: int, parallel_from: int) -> int:
+    """The threads a step of ``agents`` agents runs on: 1 when fewer than ``parallel_from``, else numba's count as
+    set now (``NUMBA_NUM_THREADS``, or :func:`numba.set_num_threads` in this thread)."""
+    return 1 if agents < parallel_from else numba.get_num_threads()
+
+
 @contextmanager
 def step_threads(agents: int, parallel_from: int) -> Iterator[int]:
-    """numba's threads for one step of ``agents`` agents: 1 when fewer than ``parallel_from``, else as set before
-    (``NUMBA_NUM_THREADS``, or :func:`numba.set_num_threads` in this thread); yields the count, restores it after."""
+    """numba's threads for one step of ``agents`` agents (:func:`threads_for`); yields the count, restores the
+    count set before after the step."""
     before = numba.get_num_threads()
-    threads = 1 if agents < parallel_from else before
+    threads = threads_for(agents, parallel_from)
     if threads == before:
         yield threads
         return

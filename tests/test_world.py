@@ -209,7 +209,7 @@ def test_a_small_crowd_steps_on_one_thread_and_the_thread_count_comes_back():
     negative, fractional or boolean ``parallel_from`` is refused."""
     import numba
 
-    from engine.threads import PARALLEL_FROM, step_threads
+    from engine.threads import PARALLEL_FROM, step_threads, threads_for
 
     seen = []
 
@@ -237,6 +237,7 @@ def test_a_small_crowd_steps_on_one_thread_and_the_thread_count_comes_back():
         world.close()
     with step_threads(0, 1) as threads:  # an empty crowd: one thread
         assert threads == 1 == numba.get_num_threads()
+    assert threads_for(3, 4) == 1 and threads_for(4, 4) == before, "the count the benchmarks report, as stepped"
     assert numba.get_num_threads() == before
     for bad in (-1, 2.5, True, "many"):
         with pytest.raises(InvalidValueError, match="parallel_from"):
