@@ -63,16 +63,19 @@ DT = 1 / 30
 WINDOW = 2.0  # s: stuck and progress are measured over the last WINDOW seconds before a checkpoint
 
 
-def build(n: int, seed: int = 0, settings: dict | None = None, parallel_from: int = PARALLEL_FROM) -> World:
+def build(n: int, seed: int = 0, settings: dict | None = None, parallel_from: int = PARALLEL_FROM,
+          plugin: dict | None = None) -> World:
     """The default city scaled to ``n`` agents at the benchmark's density, spawned; ``settings``: overrides of
-    :class:`NavigationSettings`; ``parallel_from``: the world's (:mod:`engine.threads`)."""
+    :class:`NavigationSettings`; ``parallel_from``: the world's (:mod:`engine.threads`); ``plugin``: overrides of
+    :class:`NavigationPlugin`'s numbers (``grid_cell``, ...)."""
     size = 240.0 * math.sqrt(n / 10_000)
     big = n > 200_000
     world = World(seed=seed, capacity=n, parallel_from=parallel_from)
-    plugin = NavigationPlugin(city=make_city(seed=seed, size=size), cell=1.0 if big else 0.5,
-                              flow_factor=2 if big else 1, settings=NavigationSettings(**(settings or {})))
-    world.add_plugin(plugin)
-    plugin.spawn(world, n)
+    options = {"cell": 1.0 if big else 0.5, "flow_factor": 2 if big else 1, **(plugin or {})}
+    navigation = NavigationPlugin(city=make_city(seed=seed, size=size),
+                                  settings=NavigationSettings(**(settings or {})), **options)
+    world.add_plugin(navigation)
+    navigation.spawn(world, n)
     world.finalize()
     return world
 
@@ -302,9 +305,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="override one of our NavigationSettings, for ours and for ORCA's goals and rerouting "
                              "(experiments; printed with the results)")
+    parser.add_argument("--plugin", action="append", default=[], metavar="NAME=VALUE",
+                        help="override one of our NavigationPlugin's numbers (grid_cell, ...; printed likewise)")
     args = parser.parse_args(argv)
     try:
         overrides = NavigationSettings.overrides(args.set)
+        plugin = NavigationPlugin.overrides(args.plugin)
     except InvalidValueError as error:
         parser.error(str(error))
     if not (math.isfinite(args.jupedsim_dt) and 0 < args.jupedsim_dt <= 0.25):
@@ -330,6 +336,8 @@ def main(argv: list[str] | None = None) -> int:
     threads = numba.get_num_threads()
     if overrides:
         print(f"our settings changed: {overrides}")
+    if plugin:
+        print(f"our navigation plugin's numbers changed: {plugin}")
     print(f"seed {args.seed}, dt = {DT:.4f} s, density 10,000 agents per 240 m x 240 m city; ours on {threads} "
           f"thread(s) ({numba.threading_layer() if hasattr(numba, 'threading_layer') else ''}; one below "
           f"{PARALLEL_FROM:,} agents), ORCA on 1")
@@ -337,14 +345,14 @@ def main(argv: list[str] | None = None) -> int:
           f"{'overlaps':>9} {'min sep':>8} {'stuck':>7} {'progress':>9}")
     for n in args.counts:
         started = time.perf_counter()
-        world = build(n, seed=args.seed, settings=overrides)
+        world = build(n, seed=args.seed, settings=overrides, plugin=plugin)
         setup = time.perf_counter() - started
         used = threads_for(n, world.parallel_from)  # a small crowd steps on one
         start = CrowdState.of(world)  # before our rows are re-sorted
         ours, timing = run_ours(world, args.seconds, timed=timed_steps(world, n))
         for m in ours:
             report.add(**metrics_row("ours", n, timing["simulate_ms"], m), threads=used, setup_s=setup,
-                       settings=overrides, seed=args.seed,
+                       settings=overrides, plugin=plugin, seed=args.seed,
                        **{f"{part}_ms": ms for part, ms in timing["parts"].items()})
             print(row("ours", n, timing["simulate_ms"], m))
         print(f"       setup {setup:.1f} s, wall {timing['wall_ms']:.2f} ms/step: "

@@ -232,6 +232,7 @@ def city_of(scn: Scenario) -> City:
 
 
 OURS: dict = {}  # NavigationSettings overrides from --set
+OURS_PLUGIN: dict = {}  # NavigationPlugin numbers of ours changed by --plugin (experiments)
 
 
 def ring_field(goal_points: np.ndarray, x0: float, z0: float, cell: float, shape: tuple[int, int]) -> FlowField:
@@ -270,12 +271,14 @@ def scenario_field(scn: Scenario, world: World) -> FlowField:
 
 
 def run_ours(scn: Scenario) -> Run:
-    """Our shipped SIMULATE systems on the scenario (arrival ``ARRIVAL``, goals in order, ``OURS`` overrides);
-    the time per step leaves out the first (compilation, when the kernels are not cached)."""
+    """Our shipped SIMULATE systems on the scenario (arrival ``ARRIVAL``, goals in order, ``OURS`` and
+    ``OURS_PLUGIN`` overrides); the time per step leaves out the first (compilation, when the kernels are not
+    cached)."""
     settings = NavigationSettings(**{"arrival": ARRIVAL[0] if scn.loop else ARRIVAL[1], "arrival_spread": 0.0,
                                      "route": "cycle", "patience": math.inf, **OURS})
     world = World(seed=0, capacity=max(len(scn.start), 1))
-    plugin = NavigationPlugin(city=city_of(scn), cell=0.1, goal_points=scn.goal_points, settings=settings)
+    plugin = NavigationPlugin(**{"city": city_of(scn), "cell": 0.1, "goal_points": scn.goal_points,
+                                 "settings": settings, **OURS_PLUGIN})
     world.add_plugin(plugin)
     plugin.place(world, scn.start, radius=RADIUS)
     world.agents["speed"] = scn.speed.astype(np.float32)
@@ -544,14 +547,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="override one of our NavigationSettings (experiments; printed with the results)")
+    parser.add_argument("--plugin", action="append", default=[], metavar="NAME=VALUE",
+                        help="override one of our NavigationPlugin's numbers (grid_cell, ...; printed likewise)")
     args = parser.parse_args(argv)
     OURS.clear()
+    OURS_PLUGIN.clear()
     try:
         OURS.update(NavigationSettings.overrides(args.set))
+        OURS_PLUGIN.update(NavigationPlugin.overrides(args.plugin))
     except InvalidValueError as error:
         parser.error(str(error))
     if OURS:
         print(f"our settings changed: {OURS}")
+    if OURS_PLUGIN:
+        print(f"our navigation plugin's numbers changed: {OURS_PLUGIN}")
     densities, widths, ring_s, warm, bottleneck_n, sides = (
         ([1.0, 2.0], [0.9, 1.5], 20.0, 8.0, 60, COUNTERFLOW_SIDES[:1]) if args.quick
         else ([0.5, 1.0, 1.5, 2.0, 2.5, 3.0], [0.7, 0.9, 1.2, 1.5, 1.8], 50.0, 20.0, 120, COUNTERFLOW_SIDES))

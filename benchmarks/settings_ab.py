@@ -5,7 +5,9 @@ A change of behaviour (``resteer``, ``sight``, ...) changes the crowd, so
 and whole navigation runs an hour apart drift on this host by up to 2x
 (``docs/report/navigation_1m_20s_register_pairs.txt``). This builds the
 default city crowd of ``benchmarks.navigation`` twice, with the defaults
-("base") and with the ``--set`` overrides ("set"), walks each
+("base") and with the ``--set`` overrides of :class:`NavigationSettings`
+and the ``--plugin`` ones of :class:`NavigationPlugin`'s numbers (the
+collision grid's ``grid_cell``, ...) ("set"), walks each
 ``--seconds`` of simulated time (20 by default: past the start-up), then
 times ``--rounds`` rounds of ``--steps`` steps of each in turn ("base"
 first; :func:`benchmarks.protocol.interleaved`); the ratio within each
@@ -16,8 +18,8 @@ inter-collision grid's part of it; quality is each crowd's stuck share
 and progress over the last 2 s of its walk (:class:`CrowdMetrics`,
 independent of the settings), so a faster setting shows what it costs.
 
-    python -m benchmarks.settings_ab --set NAME=VALUE [--set ...] [--agents N] [--seconds S] [--rounds R]
-                                     [--steps K] [--json PATH] [--quick]
+    python -m benchmarks.settings_ab --set NAME=VALUE [--set ...] [--plugin NAME=VALUE ...] [--agents N]
+                                     [--seconds S] [--rounds R] [--steps K] [--json PATH] [--quick]
 """
 
 from __future__ import annotations
@@ -33,12 +35,14 @@ from engine.errors import InvalidValueError  # noqa: E402
 from engine.threads import threads_for  # noqa: E402
 from systems.inter_collision import InterCollision  # noqa: E402
 from systems.navigation_metrics import CrowdMetrics  # noqa: E402
+from systems.navigation import NavigationPlugin  # noqa: E402
 from systems.navigation_settings import NavigationSettings  # noqa: E402
 
 
-def walked(agents: int, seconds: float, settings: dict):
-    """The default city crowd with ``settings`` walked ``seconds``, and its metrics over the last 2 s of it."""
-    world = build(agents, settings=settings)
+def walked(agents: int, seconds: float, settings: dict, plugin: dict | None = None):
+    """The default city crowd with ``settings`` (and the navigation plugin's ``plugin`` numbers) walked
+    ``seconds``, and its metrics over the last 2 s of it."""
+    world = build(agents, settings=settings, plugin=plugin)
     metrics, steps = CrowdMetrics(world), round(seconds / DT)
     for k in range(steps):
         if k == max(steps - round(WINDOW / DT), 0):
@@ -52,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
                         help="a NavigationSettings override of the 'set' crowd (repeatable; 'base' keeps the "
                              "defaults)")
+    parser.add_argument("--plugin", action="append", default=[], metavar="NAME=VALUE", dest="plugin",
+                        help="a NavigationPlugin number of the 'set' crowd (grid_cell, wall_cost, ...; repeatable)")
     parser.add_argument("--agents", type=int, default=100_000)
     parser.add_argument("--seconds", type=float, default=20.0,
                         help="simulated time each crowd walks before the timing (20: past the start-up)")
@@ -63,16 +69,17 @@ def main(argv: list[str] | None = None) -> int:
         args.agents, args.seconds, args.rounds, args.steps = 2_000, 2.5, 3, 4
     if args.agents < 1 or not args.seconds >= 0 or args.rounds < 3 or args.steps < 1:
         parser.error("--agents and --steps must be at least 1, --seconds at least 0 and --rounds at least 3")
-    if not args.overrides:
-        parser.error("give at least one --set NAME=VALUE (the setting to compare with the defaults)")
+    if not args.overrides and not args.plugin:
+        parser.error("give at least one --set or --plugin NAME=VALUE (what to compare with the defaults)")
     try:
         overrides = NavigationSettings.overrides(args.overrides)
+        plugin = NavigationPlugin.overrides(args.plugin)
     except InvalidValueError as error:
         parser.error(str(error))
     report = Report("benchmarks.settings_ab")
     try:
-        crowds = {name: walked(args.agents, args.seconds, settings)
-                  for name, settings in (("base", {}), ("set", overrides))}
+        crowds = {name: walked(args.agents, args.seconds, *options)
+                  for name, options in (("base", ({}, {})), ("set", (overrides, plugin)))}
     except InvalidValueError as error:  # a crowd too small for the smallest default city, a setting's own check
         parser.error(str(error))
     grid = InterCollision.label()
@@ -94,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     timings = interleaved({name: variant(name) for name in crowds}, rounds=args.rounds)
     ratio, low, high = paired_ratio(timings["set"], timings["base"])
     for name, (world, quality) in crowds.items():
-        report.add(crowd=name, settings=" ".join(args.overrides) if name == "set" else "defaults",
+        report.add(crowd=name, settings=" ".join(args.overrides + args.plugin) if name == "set" else "defaults",
                    agents=args.agents, walked_s=args.seconds,
                    threads=threads_for(args.agents, world.parallel_from),
                    simulate_ms=timings[name].median, spread_ms=timings[name].spread,

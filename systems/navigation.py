@@ -36,7 +36,7 @@ from systems.goals.kernels import MAX_COST_RATIO
 from systems.heightmap_avoidance import HeightmapAvoidance
 from systems.inter_collision import CollisionGrid, InterCollision
 from systems.locomotion import Gait, Locomotion
-from systems.navigation_settings import NavigationSettings
+from systems.navigation_settings import NavigationSettings, overrides_of
 from systems.spatial_sort import SpatialSort
 
 
@@ -57,12 +57,22 @@ class NavigationPlugin:
     goals: int = 8
     goal_points: np.ndarray | None = None  # (k, 2) local xz; given: these goals instead of ``goals`` picked ones
     flow_factor: int = 1
-    grid_cell: float = 1.0
+    grid_cell: float = 1.0  # m: the inter-collision grid's cells. The crowd depends on it only through the cells
+    # wholly behind that the steering skips and the order agents are met in. 2 m cells step 1M agents in 0.93x the
+    # time of 1 m ones at the same quality in the city (docs/report/settings_ab_grid_cell_1m.txt), but the 40-a-side
+    # counterflow then jams on 3 of 10 seeds (docs/report/scenarios_grid_cell_2.txt): kept at 1 m
     wall_reach: float = 1.0  # m: radius plus swept length one wall-grid cell answers (longer ones scan rings)
     wall_keep: float = 1.0
     wall_cost: float = 2.0
     cycle_length: float = 1.3
     settings: NavigationSettings = field(default_factory=NavigationSettings)
+
+    @classmethod
+    def overrides(cls, items: list[str]) -> dict:
+        """``NAME=VALUE`` strings (a command line's ``--plugin``) as overrides of the plugin's numbers
+        (``grid_cell``, ``wall_cost``, ...); :class:`InvalidValueError` names an unknown name or a bad value (the
+        values themselves are checked when the plugin builds)."""
+        return overrides_of(cls, items, "--plugin", (int, float))
 
     def build(self, world: World) -> None:
         dearest = (1.0 + self.wall_cost) * (1.0 + (MAX_SLOWDOWN - 1.0) * self.settings.congestion)

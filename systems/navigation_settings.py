@@ -142,16 +142,7 @@ class NavigationSettings:
     def overrides(cls, items: list[str]) -> dict:
         """``NAME=VALUE`` strings (a command line's ``--set``) as overrides of the defaults, each of its default's
         type (str, int or float); :class:`InvalidValueError` names an unknown name or a bad value."""
-        defaults, out = cls(), {}
-        for item in items:
-            name, _, value = item.partition("=")
-            if name not in {f.name for f in fields(cls)}:
-                raise InvalidValueError(f"--set {item}: NavigationSettings has no {name!r}")
-            kind = type(getattr(defaults, name))
-            try:
-                out[name] = kind(value)
-            except ValueError:
-                raise InvalidValueError(f"--set {item}: {name} takes {kind.__name__} values") from None
+        out = overrides_of(cls, items, "--set", (str, int, float))
         cls(**out)  # the values' own checks
         return out
 
@@ -162,3 +153,22 @@ class NavigationSettings:
     def clamp_dt(self, dt: float) -> float:
         """The ``dt`` the navigation systems use: ``min(dt, max_dt)``."""
         return min(float(dt), self.max_dt)
+
+
+def overrides_of(cls, items: list[str], option: str, kinds: tuple[type, ...]) -> dict:
+    """``NAME=VALUE`` strings (a command line's ``option``) as overrides of the dataclass ``cls``'s fields whose
+    defaults are of one of ``kinds``, each converted to its default's type; :class:`InvalidValueError` names an
+    unknown name or a bad value (the values' own checks are the caller's)."""
+    defaults, out = cls(), {}
+    names = {f.name for f in fields(cls) if isinstance(getattr(defaults, f.name), kinds)}
+    for item in items:
+        name, _, value = item.partition("=")
+        if name not in names:
+            raise InvalidValueError(f"{option} {item}: {cls.__name__} has no {name!r} to set (it has "
+                                    f"{', '.join(sorted(names))})")
+        kind = type(getattr(defaults, name))
+        try:
+            out[name] = kind(value)
+        except ValueError:
+            raise InvalidValueError(f"{option} {item}: {name} takes {kind.__name__} values") from None
+    return out

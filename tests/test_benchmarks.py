@@ -10,6 +10,7 @@ import pytest
 
 from benchmarks.protocol import Report, Timing, differs, interleaved, paired_ratio, ratio_text
 from engine.errors import InvalidValueError
+from systems.inter_collision import CollisionGrid
 
 
 def test_interleaved_runs_variants_in_turn_and_needs_three_rounds():
@@ -117,11 +118,16 @@ def test_the_reroute_ab_compares_one_batch_of_two_commits(tmp_path):
         reroute_ab.main(["--quick", "--against", "no-such-commit"])
 
 
-def test_the_scenarios_benchmark_measures_our_crowd_with_pedpy(tmp_path):
+def test_the_scenarios_benchmark_measures_our_crowd_with_pedpy(tmp_path, capsys):
     """The quick run of the standard scenarios (ours only: ORCA and JuPedSim are the bench extra's), with
     plausible physics: slower when denser, more flow through a wider door, everyone through the counterflow
-    corridor (nobody turning back at its far end) in more order than a shuffled crowd."""
+    corridor (nobody turning back at its far end) in more order than a shuffled crowd. An unknown --plugin number
+    is refused by name before anything runs."""
     from benchmarks import scenarios
+
+    with pytest.raises(SystemExit):
+        scenarios.main(["--quick", "--plugin", "warp=1"])
+    assert "NavigationPlugin has no 'warp'" in capsys.readouterr().err
 
     path = tmp_path / "scenarios.json"
     assert scenarios.main(["--quick", "--methods", "ours", "--json", str(path), "--plots", str(tmp_path)]) == 0
@@ -211,8 +217,10 @@ def test_the_settings_ab_times_two_crowds_in_turn_and_refuses_bad_settings(tmp_p
     assert other.resource(NavigationSettings).resteer == 1 and base.resource(NavigationSettings).resteer != 1
     assert not np.array_equal(base.agents["position"], other.agents["position"])
     assert 0 <= quality["stuck"] <= 500 and math.isfinite(quality["mean_progress"])
-    base.close()
-    other.close()
+    cells, _ = settings_ab.walked(500, 0.0, {}, {"grid_cell": 1.5})  # a plugin number: the collision grid's cell
+    assert cells.resource(CollisionGrid).cell == 1.5 != base.resource(CollisionGrid).cell
+    for world in (base, other, cells):
+        world.close()
     path = tmp_path / "settings_ab.json"
     assert settings_ab.main(["--quick", "--set", "resteer=1", "--json", str(path)]) == 0
     rows = json.loads(path.read_text())["rows"]
@@ -221,10 +229,25 @@ def test_the_settings_ab_times_two_crowds_in_turn_and_refuses_bad_settings(tmp_p
     assert 0 < rows[1]["ratio_low"] <= rows[1]["ratio_set_over_base"] <= rows[1]["ratio_high"]
     for argv, says in (([], "give at least one --set"), (["--set", "warp=2"], "has no 'warp'"),
                        (["--set", "resteer=1.5"], "resteer takes int values"),
+                       (["--plugin", "city=x"], "NavigationPlugin has no 'city'"),
+                       (["--plugin", "grid_cell=wide"], "grid_cell takes float values"),
+                       (["--plugin", "grid_cell=0"], "collision grid needs cell > 0"),
                        (["--set", "resteer=2", "--agents", "10"], "must hold at least one")):
         with pytest.raises(SystemExit):
             settings_ab.main(["--quick", *argv] if "--agents" not in argv else argv)
         assert says in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, says", [(["--plugin", "warp=1"], "NavigationPlugin has no 'warp'"),
+                                         (["--plugin", "grid_cell=wide"], "grid_cell takes float values"),
+                                         (["--set", "sight=-1"], "sight must be a positive number")])
+def test_the_navigation_benchmark_refuses_unknown_or_bad_overrides_by_name(argv, says, capsys):
+    """--set (NavigationSettings) and --plugin (NavigationPlugin's numbers) are checked before any crowd is built."""
+    from benchmarks import navigation
+
+    with pytest.raises(SystemExit):
+        navigation.main(["--quick", *argv])
+    assert says in capsys.readouterr().err
 
 
 def test_the_threads_benchmark_times_one_thread_against_all_and_states_what_a_world_does(tmp_path, capsys):

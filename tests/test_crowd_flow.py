@@ -16,6 +16,7 @@ from engine import World
 from engine.city.heightmap import Heightmap
 from engine.city.model import City, load_city
 from engine.city.procedural import make_city
+from systems.inter_collision import CollisionGrid
 from systems.navigation import NavigationPlugin
 from systems.navigation_metrics import CrowdMetrics, Footprints
 from systems.navigation_settings import NavigationSettings
@@ -25,11 +26,11 @@ def box(x0, z0, x1, z1):
     return np.array([(x0, z0), (x1, z0), (x1, z1), (x0, z1)], float)
 
 
-def walled_world(footprints, bounds, goal, settings=None, cell=0.25, capacity=100):
+def walled_world(footprints, bounds, goal, settings=None, cell=0.25, capacity=100, **plugin_options):
     city = City(footprints, np.full(len(footprints), 3.0), bounds)
     world = World(seed=0, capacity=capacity)
     plugin = NavigationPlugin(city=city, cell=cell, goal_points=np.array([goal], float),
-                              settings=settings or NavigationSettings())
+                              settings=settings or NavigationSettings(), **plugin_options)
     world.add_plugin(plugin)
     return world, plugin
 
@@ -77,11 +78,16 @@ def test_a_thin_wall_holds_the_fastest_agents_at_the_largest_dt():
     world.close()
 
 
-def test_agents_larger_than_a_grid_cell_never_overlap():
-    world, plugin = walled_world([box(30, 30, 31, 31)], [-20, -20, 40, 40], (15.0, 15.0), cell=0.5)
+@pytest.mark.parametrize("grid_cell, radius", [(None, 1.5), (2.0, 2.5)])
+def test_agents_larger_than_a_grid_cell_never_overlap(grid_cell, radius):
+    """Twelve bodies wider than the collision grid's cells (3 m across on the default 1 m cells, 5 m on 2 m ones)
+    walking at each other: never an overlap, a wall crossing or a centre in the building."""
+    options = {} if grid_cell is None else {"grid_cell": grid_cell}
+    world, plugin = walled_world([box(30, 30, 31, 31)], [-20, -20, 40, 40], (15.0, 15.0), cell=0.5, **options)
+    assert radius > world.resource(CollisionGrid).cell
     angles = np.linspace(0, 2 * np.pi, 12, endpoint=False)
     start = np.c_[15 + 12 * np.sin(angles), np.zeros(12), 15 + 12 * np.cos(angles)]
-    plugin.place(world, start, radius=1.5)  # 3 m across: three of the 1 m collision cells
+    plugin.place(world, start, radius=radius)
     world.agents["heading"] = np.mod(angles + np.pi, 2 * np.pi).astype(np.float32)  # all towards the centre
     metrics = CrowdMetrics(world)
     for _ in range(300):
@@ -279,6 +285,7 @@ import hashlib, sys
 import numpy as np
 from engine import World
 from engine.city.procedural import make_city
+from systems.inter_collision import CollisionGrid
 from systems.navigation import NavigationPlugin
 world = World(seed=4, capacity=800, parallel_from=0)  # all threads, though a crowd this small would step on one
 plugin = NavigationPlugin(city=make_city(seed=4, size=70.0))

@@ -11,6 +11,7 @@ import shapely
 from engine import InvalidValueError, World
 from engine.city.heightmap import Heightmap, walkable_mask
 from engine.city.model import City, load_city
+from engine.city.procedural import make_city
 from engine.testing import step_guarded
 from systems.goals import FlowField
 from systems.goals import kernels as goal_kernels
@@ -270,6 +271,17 @@ def processing_order(grid, position, keys_reverse):
     return order
 
 
+@pytest.mark.parametrize("cell", [0.0, -1.0, math.nan, math.inf])
+def test_a_collision_grid_cell_that_is_not_a_positive_length_is_refused_by_name(cell):
+    """Before it divides the map by it (a cell of 0 once raised ZeroDivisionError from the plugin's build)."""
+    hm = Heightmap(np.zeros((8, 8), np.float32), 0.0, 0.0, 0.5)
+    with pytest.raises(InvalidValueError, match="collision grid needs cell > 0"):
+        CollisionGrid.covering(hm, cell)
+    world = World(seed=0)
+    with pytest.raises(InvalidValueError, match="collision grid needs cell > 0"):
+        world.add_plugin(NavigationPlugin(city=make_city(seed=0, size=60.0), grid_cell=cell))
+
+
 def test_index_arrays_that_would_overflow_int32_are_refused_before_anything_changes(monkeypatch):
     """The cell lists' indices are int32: a collision grid of 2^31 cells (its tiles padded), a crowd of 2^31 rows
     and a wall grid listing 2^31 walls are refused by name before anything is allocated, and a refused fit leaves
@@ -347,11 +359,11 @@ def two_goal_field(walls):
 
 
 def steer_both(walls, position, velocity, planned, radius, steering, kept, phase, every=2, max_neighbours=64,
-               relax=1.0):
-    """One steering step by the kernel (``steering`` updated in place) and by the reference (from ``kept``):
-    (kernel's steps, reference's steps, reference's kept choices)."""
+               relax=1.0, cell=1.0):
+    """One steering step by the kernel (``steering`` updated in place, on a grid of ``cell`` m) and by the
+    reference (from ``kept``): (kernel's steps, reference's steps, reference's kept choices)."""
     settings = NavigationSettings()
-    grid = grid_for_test(walls)
+    grid = grid_for_test(walls, cell)
     n = len(position)
     goal = np.zeros(n, np.int32)
     goal[n // 2:] = 1
@@ -371,7 +383,8 @@ def steer_both(walls, position, velocity, planned, radius, steering, kept, phase
     return got, want, kept
 
 
-def test_steer_matches_reference():
+@pytest.mark.parametrize("cell", [1.0, 2.0])
+def test_steer_matches_reference(cell):
     for seed in (3, 4):
         walls, position, step, velocity, radius = steer_scene(seed)
         n = len(position)
@@ -380,7 +393,8 @@ def test_steer_matches_reference():
         kept = None
         planned = step.copy()
         for phase in (0, 1):  # every other agent looks round; then the others, the first half keeping its look
-            got, want, kept = steer_both(walls, position, velocity, planned, radius, steering, kept, phase)
+            got, want, kept = steer_both(walls, position, velocity, planned, radius, steering, kept, phase,
+                                         cell=cell)
             np.testing.assert_allclose(got, want, atol=2e-5)
             np.testing.assert_allclose(steering, kept, atol=2e-5)
             assert (np.abs(got - planned) > 1e-4).any(), "some steps were turned or slowed"
@@ -435,6 +449,38 @@ def test_steer_sees_a_neighbour_at_the_edge_of_sight(me, other, axis):
     unseen, want, _ = steer_both(walls, position, velocity, planned, radius, none, None, 0, every=1)
     np.testing.assert_allclose(unseen, want, atol=2e-5)
     np.testing.assert_array_equal(unseen[0], planned[0])
+
+
+@pytest.mark.parametrize("coming", [True, False])
+def test_steer_weighs_a_nearer_neighbour_beyond_a_full_block_of_cells(coming):
+    """On 2 m cells, standing 5 cm inside my cell's corner, the 3 x 3 block round it holds 17 others (more than
+    the cap of 16) 2.8-3.3 m off behind me, while one just outside the block, 2.25 m ahead, comes at me fast: it is
+    nearer than the furthest held, so it is weighed (as the reference, which weighs the nearest 16 of all seen, does)
+    and I give way; the kernel once kept the block's 16 when the block alone filled the list and walked into it.
+    Without it (``coming`` False) the way ahead is free and I walk as planned."""
+    walls = random_walls(seed=0, k=0, size=20.0)
+    me = np.array([10.05, 10.05])
+    arcs = [(2.8, np.radians(np.linspace(-20, 76, 9))), (3.3, np.radians(np.linspace(-16, 68, 8)))]
+    behind = [me + r * np.stack([np.cos(a), np.sin(a)], axis=1) for r, a in arcs]
+    xz = np.concatenate([[me], *behind] + ([[me - [2.25, 0.0]]] if coming else []))
+    n = len(xz)
+    position = np.zeros((n, 3), np.float32)
+    position[:, 0], position[:, 2] = xz[:, 0], xz[:, 1]
+    block = ((position[:, [0, 2]] >= 8.0) & (position[:, [0, 2]] < 14.0)).all(axis=1)
+    assert block[1:18].all() and not block[18:].any(), "17 in my 3 x 3 block of 2 m cells, the one coming outside"
+    planned = np.zeros((n, 3), np.float32)
+    planned[0, 0] = -0.045  # I walk along -x, towards the one coming; the others have no plan (not steered)
+    velocity = np.zeros((n, 2), np.float32)
+    velocity[18:, 0] = 6.0
+    radius = np.full(n, 0.25, np.float32)
+    none = np.zeros((0, 3), np.float32)
+    got, want, _ = steer_both(walls, position, velocity, planned, radius, none, None, 0, every=1, max_neighbours=16,
+                              cell=2.0)
+    np.testing.assert_allclose(got, want, atol=2e-5)
+    if coming:
+        assert np.abs(got[0] - planned[0]).max() > 1e-3, "the nearer one beyond the block changes my step"
+    else:
+        np.testing.assert_array_equal(got[0], planned[0])
 
 
 def test_steer_in_a_dense_crowd_weighs_the_nearest_neighbours():

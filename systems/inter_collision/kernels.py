@@ -220,7 +220,8 @@ def _distance_at(distance, g, fx0, fz0, finv, x, z):
 BLOCK = 256  # rows per parallel task of the steering (its scratch is allocated once per block)
 DEEP = 0.5  # centres closer than half the sum of radii: only pushed apart, not weighed as neighbours
 WALK_ON = 0.7  # cos of the largest turn from the plan that still counts as walking on (about 45 deg)
-STREAM = 3  # those within 1 m going my way, less those coming at me, that make a queue or stream to speed up in
+STREAM = 3  # those within CLOSE going my way, less those coming at me, that make a queue or stream to speed up in
+CLOSE = 1.0  # m: the neighbours counted for STREAM are those nearer than this
 N_X, N_Z, N_C, N_DW, N_W2, N_WX, N_WZ, N_G = range(8)  # scratch rows: d, |d|^2 - l^2, d.w, |w|^2, w, unshifted gap
 
 
@@ -306,7 +307,7 @@ def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed, order, k0, k
         gap, slot = d2 - limit * limit, count
         wx, wz = np.float64(packed[k, 3]), np.float64(packed[k, 4])
         w_e = wx * ex + wz * ez  # > 0: moving my way
-        if d2 < 1.0:  # a close one moving my way (a queue, a stream) or against me
+        if d2 < CLOSE * CLOSE:  # a close one moving my way (a queue, a stream) or against me
             along += 1 if w_e > 0.0 else (-1 if w_e < 0.0 else 0)
         if count == max_neighbours:  # full (a dense crowd): it takes the place of the furthest, if nearer
             slot, worst = -1, gap
@@ -327,6 +328,28 @@ def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed, order, k0, k
         scratch[N_WX, slot], scratch[N_WZ, slot] = wx, wz
         count = max(count, slot + 1)
     return count, px, pz, along
+
+
+@nb.njit(cache=True, inline="always")
+def _nearest_held(scratch, count, x, z, ci, cj, cell, gx0, gz0, reach):
+    """Whether the ``count`` neighbours held (gathered from the 3 x 3 cells round cell (ci, cj)) are the nearest
+    of all: nobody outside those cells is within ``CLOSE`` or ``reach`` (r_i + r_max) of (x, z), which the stream count
+    and the push apart see, nor nearer by |d|^2 - l^2 (l at most ``reach``) than the furthest held.
+
+    Outside the 3 x 3 cells a neighbour is at least ``margin`` away (from
+    (x, z) to the block's nearest side; at the grid's edge the block reaches
+    further, as off-grid agents count in the edge cells, so that is a bound
+    too, less a micrometre for the rounding of the cell a point is put in),
+    so its gap is at least margin^2 - reach^2.
+    """
+    margin = min(x - (gx0 + (cj - 1) * cell), gx0 + (cj + 2) * cell - x,
+                 z - (gz0 + (ci - 1) * cell), gz0 + (ci + 2) * cell - z) - 1e-6  # a micrometre for rounding
+    if not margin >= max(CLOSE, reach):  # also NaN
+        return False
+    worst = scratch[N_G, 0]
+    for q in range(1, count):
+        worst = max(worst, scratch[N_G, q])
+    return worst < margin * margin - reach * reach
 
 
 @nb.njit(cache=True, inline="always")
@@ -431,9 +454,11 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     Neighbours are gathered from the 3 x 3 cells around first, then the
     rest of the cells that may hold someone within sight plus the sum of
     radii (the box of that reach round the agent; not the cells wholly
-    behind) while fewer than ``max_neighbours`` are held; a full list
-    keeps the nearest (by |d|^2 - l^2), so in a dense crowd the ones I
-    touch are never left out.
+    behind); a full list keeps the nearest (by |d|^2 - l^2), so in a dense
+    crowd the ones I touch are never left out. The rest are not read when
+    the 3 x 3 cells alone fill the list and nobody beyond them could be
+    nearer than the furthest held (:func:`_nearest_held`): the list is the
+    nearest ``max_neighbours`` of all seen either way, whatever the cell.
 
     ``steering`` (m, 3) float32 holds each row's last choice (cos and sin
     of its turn from the planned direction, its speed; written here; m = 0:
@@ -488,8 +513,9 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             for near in range(2):  # the 3 x 3 cells around first, so a crowd fills the list with its nearest
                 if near == 0:
                     i0, i1, j0, j1 = max(ci - 1, 0), min(ci + 1, nz - 1), max(cj - 1, 0), min(cj + 1, nx - 1)
-                elif count >= max_neighbours:
-                    break
+                elif count >= max_neighbours and _nearest_held(scratch, count, x, z, ci, cj, cell, gx0, gz0,
+                                                               ri + r_max):
+                    break  # nobody further out could take a place in the list: the rest need not be read
                 else:  # the cells that may hold someone within sight + r_i + r_j (and a micrometre)
                     i0, i1, j0, j1 = _window(x, z, sight + ri + r_max + 1e-6, gx0, gz0, inv, nz, nx)
                 for i in range(i0, i1 + 1):

@@ -57,9 +57,8 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
     that people look ahead: a neighbour outside the 3 x 3 cells around
     whose cell's centre lies more than ``0.71 cell + r_i + r_max`` behind
     is not seen (a faster one catching up from behind is its own to avoid).
-    ``max_neighbours`` (None: no cap): only the nearest that many (by
-    |d|^2 - l^2) are weighed, taken from the 3 x 3 cells alone when those
-    hold that many. ``relax``: the share of the way from the last speed
+    ``max_neighbours`` (None: no cap): only the nearest that many of all
+    seen (by |d|^2 - l^2) are weighed. ``relax``: the share of the way from the last speed
     (``steering``'s third column) to v0 one step may speed up by (walking
     on, within ``WALK_ON`` of the plan, not pushed apart, in a queue:
     ``STREAM`` more of the neighbours read within 1 m moving along the plan
@@ -89,7 +88,7 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
             continue
         plan = e
         push = np.zeros(2)
-        around = []  # (gap, d, w, limit, in the 3 x 3, within 1 m: +1 going my way, -1 against)
+        around = []  # (gap, d, w, limit, within 1 m: +1 going my way, -1 against)
         for o in range(len(pos)):
             if o == r:
                 continue
@@ -112,14 +111,11 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
             if np.dot(vel[o], e) < 0.0:
                 shift = passing * min(max(dist / limit - 1.0, 0.0), 1.0) * limit
                 d = d + shift * np.array([e[1], -e[0]])
-            around.append((gap, d, vel[o], limit, max(abs(oi - ci), abs(oj - cj)) <= 1, along))
-        if max_neighbours is not None:  # the 3 x 3 cells' alone when they hold that many (the rest are not read)
-            close = [a for a in around if a[4]]
-            around = close if len(close) >= max_neighbours else around
-        stream = sum(a[5] for a in around)
+            around.append((gap, d, vel[o], limit, along))
+        stream = sum(a[4] for a in around)
         if max_neighbours is not None:
             around = sorted(around, key=lambda a: a[0])[:max_neighbours]
-        near = [(d, w, limit) for _, d, w, limit, _, _ in around]
+        near = [(d, w, limit) for _, d, w, limit, _ in around]
         if push.any():
             e = e + push
             e = e / np.hypot(*e)

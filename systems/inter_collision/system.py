@@ -156,6 +156,8 @@ class CollisionGrid:
     @classmethod
     def covering(cls, hm: Heightmap, cell: float, **options) -> CollisionGrid:
         """A grid over the heightmap's area."""
+        if not (isinstance(cell, (int, float)) and math.isfinite(cell) and cell > 0):  # before dividing by it
+            raise InvalidValueError(f"collision grid needs cell > 0 and a positive size, got cell {cell!r}")
         nz, nx = hm.shape
         return cls(hm.x0, hm.z0, cell, max(1, math.ceil(nz * hm.cell / cell)),
                    max(1, math.ceil(nx * hm.cell / cell)), **options)
