@@ -271,6 +271,13 @@ def processing_order(grid, position, keys_reverse):
     return order
 
 
+@pytest.mark.parametrize("cap", [0, -3, 2.5])
+def test_a_collision_grid_that_would_weigh_no_neighbour_is_refused_by_name(cap):
+    """max_neighbours sizes the steering's scratch (an empty one would be read out of bounds): at least 1."""
+    with pytest.raises(InvalidValueError, match="max_neighbours must be an integer >= 1"):
+        CollisionGrid(0.0, 0.0, 1.0, 20, 20, max_neighbours=cap)
+
+
 @pytest.mark.parametrize("cell", [0.0, -1.0, math.nan, math.inf])
 def test_a_collision_grid_cell_that_is_not_a_positive_length_is_refused_by_name(cell):
     """Before it divides the map by it (a cell of 0 once raised ZeroDivisionError from the plugin's build)."""

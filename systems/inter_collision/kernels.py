@@ -346,8 +346,8 @@ def _nearest_held(scratch, count, x, z, ci, cj, cell, gx0, gz0, reach):
                  z - (gz0 + (ci - 1) * cell), gz0 + (ci + 2) * cell - z) - 1e-6  # a micrometre for rounding
     if not margin >= max(CLOSE, reach):  # also NaN
         return False
-    worst = scratch[N_G, 0]
-    for q in range(1, count):
+    worst = -math.inf
+    for q in range(count):
         worst = max(worst, scratch[N_G, q])
     return worst < margin * margin - reach * reach
 

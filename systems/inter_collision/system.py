@@ -106,6 +106,9 @@ class CollisionGrid:
         if not (math.isfinite(self.cell) and self.cell > 0) or self.nz < 1 or self.nx < 1:
             raise InvalidValueError(f"collision grid needs cell > 0 and a positive size, got {self.cell}, "
                                     f"{self.nz} x {self.nx}")
+        if not (isinstance(self.max_neighbours, int) and self.max_neighbours >= 1):
+            raise InvalidValueError(f"collision grid's max_neighbours must be an integer >= 1, got "
+                                    f"{self.max_neighbours!r}")
         if not self.tile >= 4.0:
             raise InvalidValueError(f"collision tiles must be at least 4 m (agents interact over ~2 m), got {self.tile}")
         self.sidestep = np.asarray(self.sidestep, np.float64).reshape(-1)
