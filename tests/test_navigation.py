@@ -276,9 +276,10 @@ def test_a_collision_grid_that_would_weigh_no_neighbour_is_refused_by_name(cap):
     """max_neighbours sizes the steering's scratch (an empty one would be read out of bounds): at least 1."""
     with pytest.raises(InvalidValueError, match="max_neighbours must be an integer >= 1"):
         CollisionGrid(0.0, 0.0, 1.0, 20, 20, max_neighbours=cap)
+    assert CollisionGrid(0.0, 0.0, np.float32(1.0), 20, 20, max_neighbours=np.int64(16)).max_neighbours == 16
 
 
-@pytest.mark.parametrize("cell", [0.0, -1.0, math.nan, math.inf])
+@pytest.mark.parametrize("cell", [0.0, -1.0, math.nan, math.inf, "2"])
 def test_a_collision_grid_cell_that_is_not_a_positive_length_is_refused_by_name(cell):
     """Before it divides the map by it (a cell of 0 once raised ZeroDivisionError from the plugin's build)."""
     hm = Heightmap(np.zeros((8, 8), np.float32), 0.0, 0.0, 0.5)

@@ -54,6 +54,14 @@ XZ = np.array([0, 2])  # the step's horizontal columns
 INDEX = np.int32  # the cell list's keys, starts and rows: half the bytes of int64 for the kernels' lookups
 
 
+def positive_length(value) -> bool:
+    """Whether ``value`` is a finite number > 0 (numpy scalars too; anything else, NaN and inf: False)."""
+    try:
+        return math.isfinite(value) and value > 0
+    except TypeError:
+        return False
+
+
 @nb.njit(cache=True)
 def longest(values, columns):
     """Largest Euclidean norm over ``columns`` of the rows of ``values`` (n, k) (0 when empty)."""
@@ -103,10 +111,11 @@ class CollisionGrid:
     starts: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.cell) and self.cell > 0) or self.nz < 1 or self.nx < 1:
+        if not positive_length(self.cell) or self.nz < 1 or self.nx < 1:
             raise InvalidValueError(f"collision grid needs cell > 0 and a positive size, got {self.cell}, "
                                     f"{self.nz} x {self.nx}")
-        if not (isinstance(self.max_neighbours, int) and self.max_neighbours >= 1):
+        if not (isinstance(self.max_neighbours, (int, np.integer)) and not isinstance(self.max_neighbours, bool)
+                and self.max_neighbours >= 1):
             raise InvalidValueError(f"collision grid's max_neighbours must be an integer >= 1, got "
                                     f"{self.max_neighbours!r}")
         if not self.tile >= 4.0:
@@ -159,7 +168,7 @@ class CollisionGrid:
     @classmethod
     def covering(cls, hm: Heightmap, cell: float, **options) -> CollisionGrid:
         """A grid over the heightmap's area."""
-        if not (isinstance(cell, (int, float)) and math.isfinite(cell) and cell > 0):  # before dividing by it
+        if not positive_length(cell):  # before dividing by it
             raise InvalidValueError(f"collision grid needs cell > 0 and a positive size, got cell {cell!r}")
         nz, nx = hm.shape
         return cls(hm.x0, hm.z0, cell, max(1, math.ceil(nz * hm.cell / cell)),
