@@ -57,10 +57,10 @@ class NavigationPlugin:
     goals: int = 8
     goal_points: np.ndarray | None = None  # (k, 2) local xz; given: these goals instead of ``goals`` picked ones
     flow_factor: int = 1
-    grid_cell: float = 1.0  # m: the inter-collision grid's cells. The crowd depends on it only through the cells
-    # wholly behind that the steering skips and the order agents are met in. 2 m cells step 1M agents in 0.93x the
-    # time of 1 m ones at the same quality in the city (docs/report/settings_ab_grid_cell_1m.txt), but the 40-a-side
-    # counterflow then jams on 3 of 10 seeds (docs/report/scenarios_grid_cell_2.txt): kept at 1 m
+    grid_cell: float = 2.0  # m: the inter-collision grid's cells. The crowd depends on it only through the order
+    # steps are resolved in (the steering is the same on any cell). 2 m cells step 1M agents in 0.88x the time of
+    # 1 m ones at the same quality in the city (docs/report/settings_ab_grid_cell_1m_look_behind.txt), and the 40-a-side
+    # counterflow jams on 3 of 40 seeds with them, 4 with 1 m cells (docs/report/counterflow_seeds.txt)
     wall_reach: float = 1.0  # m: radius plus swept length one wall-grid cell answers (longer ones scan rings)
     wall_keep: float = 1.0
     wall_cost: float = 2.0

@@ -44,6 +44,15 @@ class NavigationSettings:
         d_max). 3: 2.4 m jams the 40-a-side counterflow scenario on one seed
         of seven and 2 m on five of ten, and both pass fewer through the
         0.7 m door (``docs/report/scenarios_sight.txt``).
+    look_behind : m, how far behind (along its planned direction) an agent
+        sees its neighbours: those further behind are not weighed nor
+        counted in a stream (unless they overlap it), as people look
+        ahead. A rule on the neighbour's place, so the steering is the
+        same on any collision-grid cell (before it, the steering skipped
+        the grid's cells wholly behind: it saw up to about 1.8 m behind
+        on 1 m cells and 3.2 m on 2 m ones). 1 m: the 40-a-side
+        counterflow jams on 3 of 40 seeds (the old rule: 7 to 8; 0.5 to
+        3 m: 5 to 11, ``docs/report/counterflow_seeds.txt``).
     congestion : weight of the crowd's slowdown in the routes' costs
         (:mod:`systems.congestion`; 0: static shortest paths). 9 (it was
         3) also thins a crowd queueing for one door, so the 0.7 m door of
@@ -106,6 +115,7 @@ class NavigationSettings:
     repulsion: float = 2.0
     passing: float = 0.5
     sight: float = 3.0
+    look_behind: float = 1.0
     congestion: float = 9.0
     reroute: float = 4.0
     reroute_batch: int = 2
@@ -118,7 +128,7 @@ class NavigationSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InvalidValueError(f"NavigationSettings.{name} must be a positive number, got {value!r}")
-        for name in ("arrival_spread", "repulsion", "congestion", "relaxation"):
+        for name in ("arrival_spread", "repulsion", "congestion", "relaxation", "look_behind"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise InvalidValueError(f"NavigationSettings.{name} must be a number >= 0, got {value!r}")

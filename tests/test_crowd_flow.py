@@ -78,9 +78,9 @@ def test_a_thin_wall_holds_the_fastest_agents_at_the_largest_dt():
     world.close()
 
 
-@pytest.mark.parametrize("grid_cell, radius", [(None, 1.5), (2.0, 2.5)])
+@pytest.mark.parametrize("grid_cell, radius", [(None, 2.5), (1.0, 1.5)])
 def test_agents_larger_than_a_grid_cell_never_overlap(grid_cell, radius):
-    """Twelve bodies wider than the collision grid's cells (3 m across on the default 1 m cells, 5 m on 2 m ones)
+    """Twelve bodies wider than the collision grid's cells (5 m across on the default 2 m cells, 3 m on 1 m ones)
     walking at each other: never an overlap, a wall crossing or a centre in the building."""
     options = {} if grid_cell is None else {"grid_cell": grid_cell}
     world, plugin = walled_world([box(30, 30, 31, 31)], [-20, -20, 40, 40], (15.0, 15.0), cell=0.5, **options)

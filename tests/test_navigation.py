@@ -367,10 +367,10 @@ def two_goal_field(walls):
 
 
 def steer_both(walls, position, velocity, planned, radius, steering, kept, phase, every=2, max_neighbours=64,
-               relax=1.0, cell=1.0):
+               relax=1.0, cell=1.0, settings=None):
     """One steering step by the kernel (``steering`` updated in place, on a grid of ``cell`` m) and by the
     reference (from ``kept``): (kernel's steps, reference's steps, reference's kept choices)."""
-    settings = NavigationSettings()
+    settings = settings or NavigationSettings()
     grid = grid_for_test(walls, cell)
     n = len(position)
     goal = np.zeros(n, np.int32)
@@ -383,11 +383,12 @@ def steer_both(walls, position, velocity, planned, radius, steering, kept, phase
     got = planned.copy()
     grid_kernels.steer(position, velocity, got, radius, float(radius.max()), order, grid.starts,
                        *grid.layout, grid.cpt, 1 / 30, settings.sight, settings.headway, settings.repulsion,
-                       settings.passing, grid.angles, grid.sides, *walls.grid[:8], wall_sight, goal, distance,
-                       0.0, 0.0, 2.0, max_neighbours, grid.free_time, steering, ids, every, phase, relax)
+                       settings.passing, settings.look_behind, grid.angles, grid.sides, *walls.grid[:8],
+                       wall_sight, goal, distance, 0.0, 0.0, 2.0, max_neighbours, grid.free_time, steering, ids,
+                       every, phase, relax)
     want, kept = inter_reference.steer(position, velocity, planned, radius, goal, field, walls.segments,
                                        1 / 30, settings, grid.angles, grid.sides, wall_sight, grid.free_time,
-                                       (grid.x0, grid.z0, grid.cell), kept, ids, every, phase, max_neighbours, relax)
+                                       kept, ids, every, phase, max_neighbours, relax)
     return got, want, kept
 
 
@@ -411,6 +412,48 @@ def test_steer_matches_reference(cell):
         assert (steering[looked, :2] != 0).any(axis=1).mean() > 0.5, "most choices are kept"
         slowed = looked & (steering[:, 2] < 0.045 * 30 - 1e-3)  # walking slower than planned: kept too
         assert (steering[slowed, :2] != 0).any(axis=1).any(), "a walker slowed by the crowd keeps its look too"
+
+
+@pytest.mark.parametrize("scene", ["sparse", "dense"])
+def test_steering_is_the_same_on_any_cell_size(scene):
+    """Who is seen is a rule on the neighbours' places (within sight, not more than ``look_behind`` behind), not on
+    their cells, and a full list keeps the nearest: the steps and kept looks are the same on cells of 0.5, 1, 2
+    and 3.5 m (to the rounding of the push-apart sums, which follow the order the cells are read in); the
+    reference agrees on each."""
+    walls, position, step, velocity, radius = steer_scene(3) if scene == "sparse" else dense_scene(queue=True)
+    runs = []
+    for cell in (0.5, 1.0, 2.0, 3.5):
+        steering = np.zeros((len(position), 3), np.float32)
+        got, want, _ = steer_both(walls, position, velocity, step, radius, steering, None, 0, every=1,
+                                  max_neighbours=16, cell=cell)
+        np.testing.assert_allclose(got, want, atol=2e-5)
+        runs.append((got, steering))
+    for got, steering in runs[1:]:
+        np.testing.assert_allclose(got, runs[0][0], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(steering, runs[0][1], rtol=0, atol=1e-6)
+    assert (np.abs(runs[0][0] - step) > 1e-4).any(), "the crowd changes some steps"
+
+
+@pytest.mark.parametrize("behind, look_behind, seen", [(0.8, 1.0, True), (1.2, 1.0, False), (1.2, 1.5, True)])
+def test_a_neighbour_further_behind_than_look_behind_is_not_seen(behind, look_behind, seen):
+    """One coming fast from behind me along my way: within ``look_behind`` (along my plan) it changes my step, as
+    in the reference; further behind I walk as planned (people look ahead; the one behind is its own to avoid)."""
+    walls = random_walls(seed=0, k=0, size=20.0)
+    position = np.zeros((2, 3), np.float32)
+    position[:, 0], position[:, 2] = [10.25, 10.25 - behind], 10.25
+    planned = np.zeros((2, 3), np.float32)
+    planned[0, 0] = 0.045  # I walk along +x at 1.35 m/s; it has no plan (not steered)
+    velocity = np.zeros((2, 2), np.float32)
+    velocity[1, 0] = 6.0  # it comes at me from behind, fast
+    radius = np.full(2, 0.25, np.float32)
+    none = np.zeros((0, 3), np.float32)
+    got, want, _ = steer_both(walls, position, velocity, planned, radius, none, None, 0, every=1,
+                              settings=NavigationSettings(look_behind=look_behind))
+    np.testing.assert_allclose(got, want, atol=2e-5)
+    if seen:
+        assert np.abs(got[0] - planned[0]).max() > 1e-3, "the one close behind changes my step"
+    else:
+        np.testing.assert_array_equal(got[0], planned[0])
 
 
 def dense_scene(queue, seed=11):
@@ -462,20 +505,22 @@ def test_steer_sees_a_neighbour_at_the_edge_of_sight(me, other, axis):
 @pytest.mark.parametrize("coming", [True, False])
 def test_steer_weighs_a_nearer_neighbour_beyond_a_full_block_of_cells(coming):
     """On 2 m cells, standing 5 cm inside my cell's corner, the 3 x 3 block round it holds 17 others (more than
-    the cap of 16) 2.8-3.3 m off behind me, while one just outside the block, 2.25 m ahead, comes at me fast: it is
+    the cap of 16) 2.6-3.4 m off to my left (none more than 1 m behind: all seen), while one just outside the block,
+    2.25 m ahead, comes at me fast: it is
     nearer than the furthest held, so it is weighed (as the reference, which weighs the nearest 16 of all seen, does)
     and I give way; the kernel once kept the block's 16 when the block alone filled the list and walked into it.
     Without it (``coming`` False) the way ahead is free and I walk as planned."""
     walls = random_walls(seed=0, k=0, size=20.0)
     me = np.array([10.05, 10.05])
-    arcs = [(2.8, np.radians(np.linspace(-20, 76, 9))), (3.3, np.radians(np.linspace(-16, 68, 8)))]
-    behind = [me + r * np.stack([np.cos(a), np.sin(a)], axis=1) for r, a in arcs]
-    xz = np.concatenate([[me], *behind] + ([[me - [2.25, 0.0]]] if coming else []))
+    arcs = [(2.6, np.linspace(68, 140, 6)), (3.0, np.linspace(71, 131, 6)), (3.4, np.linspace(73, 126, 5))]
+    aside = [me + r * np.stack([np.cos(np.radians(a)), np.sin(np.radians(a))], axis=1) for r, a in arcs]
+    xz = np.concatenate([[me], *aside] + ([[me - [2.25, 0.0]]] if coming else []))
     n = len(xz)
     position = np.zeros((n, 3), np.float32)
     position[:, 0], position[:, 2] = xz[:, 0], xz[:, 1]
     block = ((position[:, [0, 2]] >= 8.0) & (position[:, [0, 2]] < 14.0)).all(axis=1)
     assert block[1:18].all() and not block[18:].any(), "17 in my 3 x 3 block of 2 m cells, the one coming outside"
+    assert (position[1:18, 0] - me[0] < NavigationSettings().look_behind).all(), "none of the 17 is out of sight"
     planned = np.zeros((n, 3), np.float32)
     planned[0, 0] = -0.045  # I walk along -x, towards the one coming; the others have no plan (not steered)
     velocity = np.zeros((n, 2), np.float32)

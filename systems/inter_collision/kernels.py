@@ -277,11 +277,12 @@ def _ahead_run(lo, hi, cell, gx0, x, ex, rz, least):
 
 
 @nb.njit(cache=True, inline="always")
-def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed, order, k0, k1, scratch, count,
+def _gather(r, x, z, ri, ex, ez, sight, look_behind, passing, repulsion, packed, order, k0, k1, scratch, count,
             max_neighbours, px, pz, along):
-    """Take the rows order[k0:k1] within sight into ``scratch`` (the nearest ``max_neighbours``) and add the push apart
-    of those overlapping agent ``r`` to (px, pz), and to ``along`` the count of those within 1 m moving my way (along
-    e) less those moving against it; returns (count, px, pz, along). ``packed`` (n, 5) float32 holds each
+    """Take the rows order[k0:k1] within sight and no more than ``look_behind`` behind (along e) into ``scratch``
+    (the nearest ``max_neighbours``) and add the push apart of those overlapping agent ``r`` (wherever they are) to
+    (px, pz), and to ``along`` the count of those within 1 m moving my way (along e) less those moving against it;
+    returns (count, px, pz, along). ``packed`` (n, 5) float32 holds each
     listed row's x, z, radius and velocity in the cell list's order (a cell's neighbours in consecutive memory)."""
     for k in range(k0, k1):
         o = order[k]
@@ -291,6 +292,8 @@ def _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed, order, k0, k
         d2 = dx * dx + dz * dz
         limit = ri + np.float64(packed[k, 2])
         if d2 > (sight + limit) ** 2:
+            continue
+        if dx * ex + dz * ez < -look_behind and d2 >= limit * limit:  # behind me and apart: not seen
             continue
         if d2 < limit * limit:  # overlapping (spawned in one spot): push apart
             d = math.sqrt(d2)
@@ -397,9 +400,9 @@ def _free_along_many(scratch, count, ex, ez, cosines, sines, first, v0, horizon,
 
 @nb.njit(cache=True, parallel=True)
 def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv, nz, nx, keymap, cpt, dt,
-          sight, headway, repulsion, passing, angles, sides, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
-          wnx, wall_sight, goal, distance, fx0, fz0, finv, max_neighbours, free_time, steering, ids, every, phase,
-          relax):
+          sight, headway, repulsion, passing, look_behind, angles, sides, walls_starts, walls_items, segments, wx0,
+          wz0, winv, wnz, wnx, wall_sight, goal, distance, fx0, fz0, finv, max_neighbours, free_time, steering, ids,
+          every, phase, relax):
     """Choose each agent's direction and speed among its neighbours (reads start positions; writes ``step``).
 
     After the heuristic of Moussaid, Helbing and Theraulaz (2011): agent i,
@@ -425,7 +428,11 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     crowd queueing for a corner pass it wide when that is nearly as short.
     ``goal`` (n,) int32; an empty array or a bad goal: no field. An oncoming
     neighbour is seen ``passing`` sums of radii to its left of where it is,
-    so head-on meetings keep right and counter-flows form lanes. Agents
+    so head-on meetings keep right and counter-flows form lanes. People
+    look ahead: a neighbour more than ``look_behind`` behind me along e
+    (and not overlapping me) is not seen (a faster one catching up from
+    behind is its own to avoid), a rule on the neighbour's place, not on
+    its cell's, so the steering is the same on any cell size. Agents
     closer than their radii (spawned in one spot) push apart instead, with
     ``repulsion`` times the overlap over the sum of radii (a pair at one
     point along a direction fixed by the pair), and are not weighed as
@@ -453,9 +460,10 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
 
     Neighbours are gathered from the 3 x 3 cells around first, then the
     rest of the cells that may hold someone within sight plus the sum of
-    radii (the box of that reach round the agent; not the cells wholly
-    behind); a full list keeps the nearest (by |d|^2 - l^2), so in a dense
-    crowd the ones I touch are never left out. The rest are not read when
+    radii (the box of that reach round the agent; not the cells whose
+    centre lies more than 0.71 cell + max(``look_behind``, r_i + r_max)
+    behind, which hold nobody seen); a full list keeps the nearest (by
+    |d|^2 - l^2), so in a dense crowd the ones I touch are never left out. The rest are not read when
     the 3 x 3 cells alone fill the list and nobody beyond them could be
     nearer than the furthest held (:func:`_nearest_held`): the list is the
     nearest ``max_neighbours`` of all seen either way, whatever the cell.
@@ -509,7 +517,8 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             px, pz = 0.0, 0.0
             ci = clamped_index((z - gz0) * inv, nz)
             cj = clamped_index((x - gx0) * inv, nx)
-            behind = 0.71 * cell + ri + r_max  # a cell whose centre is further behind holds nobody I can meet
+            behind = 0.71 * cell + max(look_behind, ri + r_max)  # a cell whose centre is further behind holds
+            # nobody I see: nobody within look_behind behind me, nor anyone overlapping me
             for near in range(2):  # the 3 x 3 cells around first, so a crowd fills the list with its nearest
                 if near == 0:
                     i0, i1, j0, j1 = max(ci - 1, 0), min(ci + 1, nz - 1), max(cj - 1, 0), min(cj + 1, nx - 1)
@@ -532,9 +541,9 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                         end = min(hi, j - j % cpt + cpt - 1)  # and the rest of its tile's row: the keys follow on
                         if near == 1 and abs(i - ci) <= 1 and j < cj - 1:
                             end = min(end, cj - 2)  # up to the 3 x 3, done
-                        count, px, pz, along = _gather(r, x, z, ri, ex, ez, sight, passing, repulsion, packed,
-                                                       order, starts[key], starts[key + end - j + 1], scratch,
-                                                       count, max_neighbours, px, pz, along)
+                        count, px, pz, along = _gather(r, x, z, ri, ex, ez, sight, look_behind, passing, repulsion,
+                                                       packed, order, starts[key], starts[key + end - j + 1],
+                                                       scratch, count, max_neighbours, px, pz, along)
                         j = end + 1
             if px != 0.0 or pz != 0.0:
                 ex, ez = ex + px, ez + pz

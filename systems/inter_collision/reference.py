@@ -48,15 +48,13 @@ def wall_contact(walls, p, u, radius, horizon):
 
 
 def steer(position, velocity, step, radius, goal, field, segments, dt, settings, angles, sides, wall_sight,
-          free_time, cells=(0.0, 0.0, 1.0), steering=None, ids=None, every=1, phase=0, max_neighbours=None,
+          free_time, steering=None, ids=None, every=1, phase=0, max_neighbours=None,
           relax=1.0):
     """The steering of :func:`systems.inter_collision.kernels.steer`, agent by agent; returns the new step and
     the new ``steering`` (n, 3) (the kept choices; ``steering`` None: none kept before).
 
-    ``cells`` (x0, z0, cell): the cell list's grid, for the kernel's rule
-    that people look ahead: a neighbour outside the 3 x 3 cells around
-    whose cell's centre lies more than ``0.71 cell + r_i + r_max`` behind
-    is not seen (a faster one catching up from behind is its own to avoid).
+    People look ahead: a neighbour more than ``settings.look_behind``
+    behind along the planned direction, and not overlapping, is not seen.
     ``max_neighbours`` (None: no cap): only the nearest that many of all
     seen (by |d|^2 - l^2) are weighed. ``relax``: the share of the way from the last speed
     (``steering``'s third column) to v0 one step may speed up by (walking
@@ -65,8 +63,6 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
     than against it); compounded over ``every`` steps, 1 - (1 - relax)^every,
     after a kept look.
     """
-    gx0, gz0, cell = cells
-    behind_by = 0.71 * cell + float(radius.max())
     walls = shapely.multilinestrings([[(a, b), (c, d)] for a, b, c, d in segments])
     pos = position[:, [0, 2]].astype(np.float64)
     vel = velocity.astype(np.float64)
@@ -97,10 +93,7 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
             dist = float(np.hypot(*d))
             if dist > sight + limit:
                 continue
-            ci, cj = math.floor((pos[r, 1] - gz0) / cell), math.floor((pos[r, 0] - gx0) / cell)
-            oi, oj = math.floor((pos[o, 1] - gz0) / cell), math.floor((pos[o, 0] - gx0) / cell)
-            centre = np.array([gx0 + (oj + 0.5) * cell, gz0 + (oi + 0.5) * cell])
-            if max(abs(oi - ci), abs(oj - cj)) > 1 and np.dot(centre - pos[r], e) < -(behind_by + ri):
+            if dist >= limit and np.dot(d, e) < -settings.look_behind:
                 continue
             if dist < limit:
                 push -= settings.repulsion * (limit - dist) / limit * d / dist

@@ -1,6 +1,7 @@
 """Inter-collision grid: agents make way for each other and never overlap.
 
 The thesis' inter-collision map, a grid of cells about a body wide, here
+of cells several bodies wide (``NavigationPlugin.grid_cell``, 2 m)
 holding any number of agents per cell (a cell list rebuilt each step by
 one counting sort), searched as far as the largest radius and the
 longest step need (so any radius works). Two passes:
@@ -16,7 +17,9 @@ longest step need (so any radius works). Two passes:
    in a queue or a stream speeding up takes
    ``NavigationSettings.relaxation`` (slowing down, side-steps and steps
    among people coming the other way do not); in a dense crowd the
-   nearest ``max_neighbours`` are weighed; each agent looks round only
+   nearest ``max_neighbours`` are weighed, none further than
+   ``NavigationSettings.look_behind`` behind (so the choice is the same
+   on any cell size); each agent looks round only
    every ``NavigationSettings.resteer`` steps (4: 0.13 s at 30 steps a
    second) and keeps its last turn and speed in between (the
    ``steering`` column), unless it was pushed apart or stepping aside;
@@ -86,7 +89,7 @@ class CollisionGrid:
         (first, 0) towards the right (> 0) and left (< 0); ``sides``: the
         ways a blocked agent may step aside.
     max_neighbours : neighbours the steering weighs per agent, the nearest
-        cells' first (a cap on its scratch and its cost).
+        of all it sees (a cap on its scratch and its cost).
     free_time : s of walking straight ahead that, free, keep a planned
         direction without comparing others; also how far ahead in time the
         compared directions are scored (how far the time gap lets one walk
@@ -215,7 +218,7 @@ class InterCollision(System):
         clock.append(time.perf_counter())
         if dt > 0.0:
             steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, grid.cpt, dt,
-                  s.sight, s.headway, s.repulsion, s.passing, grid.angles, grid.sides, *walls.grid[:8],
+                  s.sight, s.headway, s.repulsion, s.passing, s.look_behind, grid.angles, grid.sides, *walls.grid[:8],
                   max(walls.reach - r_max, 0.0), *self._field(), grid.max_neighbours, grid.free_time,
                   agents["steering"], agents.ids, s.resteer, self.world.frame, s.speed_up(dt))
         clock.append(time.perf_counter())

@@ -1,0 +1,111 @@
+"""How often the counterflow corridor jams: the 40-a-side scenario of ``benchmarks.scenarios`` on many seeds.
+
+One seed of a counterflow says little: two groups meeting head-on in a
+4 m corridor either form lanes and pass or lock, and which happens turns
+on small differences (a change that moves no figure of the other
+scenarios can turn one seed's 80 of 80 into 47). This runs our shipped
+SIMULATE systems on seeds 0 .. N-1 (each seed places the crowd anew) and
+counts the seeds that jam: fewer than ``THROUGH`` of the agents leave the
+corridor in its 60 s. With ``--set`` / ``--plugin`` the same seeds run
+again with those overrides in the same process, the defaults the
+baseline: per seed passed by both, and the variant's time per step over
+the defaults'.
+
+    python -m benchmarks.counterflow_seeds [--seeds N] [--per-side K] [--set NAME=VALUE] [--plugin NAME=VALUE]
+                                           [--json PATH] [--quick]
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks import scenarios  # noqa: E402
+from benchmarks.protocol import Report, arguments  # noqa: E402
+from engine.errors import InvalidValueError  # noqa: E402
+from systems.navigation import NavigationPlugin  # noqa: E402
+from systems.navigation_settings import NavigationSettings  # noqa: E402
+
+THROUGH = 0.95  # a seed jams when fewer than this share of its agents leave the corridor
+
+
+def census(seeds: range, per_side: int, settings: dict, plugin: dict) -> list[tuple[int, int, float]]:
+    """(passed, agents, ms a step) of ours on each seed's counterflow, with ``settings`` / ``plugin`` overrides."""
+    scenarios.OURS.clear()
+    scenarios.OURS_PLUGIN.clear()
+    scenarios.OURS.update(settings)
+    scenarios.OURS_PLUGIN.update(plugin)
+    try:
+        rows = []
+        for seed in seeds:
+            run = scenarios.run_ours(scenarios.counterflow(seed, per_side))
+            rows.append((run.agents - len(run.frames[-1][0]), run.agents, run.step_ms))
+        return rows
+    finally:
+        scenarios.OURS.clear()
+        scenarios.OURS_PLUGIN.clear()
+
+
+def jammed(rows: list[tuple[int, int, float]]) -> list[int]:
+    """The indices of the rows where fewer than ``THROUGH`` of the agents passed."""
+    return [k for k, (passed, agents, _) in enumerate(rows) if passed < THROUGH * agents]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = arguments("the 40-a-side counterflow on many seeds: how many jam, defaults against overrides")
+    parser.add_argument("--seeds", type=int, default=40, help="seeds 0 .. N-1 (default 40)")
+    parser.add_argument("--per-side", type=int, default=40, help="agents starting at each end (default 40)")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="the variant: one of our NavigationSettings overridden")
+    parser.add_argument("--plugin", action="append", default=[], metavar="NAME=VALUE",
+                        help="the variant: one of our NavigationPlugin's numbers (grid_cell, ...) overridden")
+    args = parser.parse_args(argv)
+    if args.seeds < 1 or args.per_side < 1:
+        parser.error(f"--seeds and --per-side must be at least 1, got {args.seeds} and {args.per_side}")
+    try:
+        variant = NavigationSettings.overrides(args.set), NavigationPlugin.overrides(args.plugin)
+    except InvalidValueError as error:
+        parser.error(str(error))
+    seeds = range(2 if args.quick else args.seeds)
+    per_side = 10 if args.quick else args.per_side
+    runs = {"defaults": ({}, {})}
+    if any(variant):
+        runs[" ".join(args.set + args.plugin)] = variant
+    started = time.perf_counter()
+    try:  # the variant first, so a value its own check refuses (a 0 m cell) is reported before the long part
+        results = {name: census(seeds, per_side, *runs[name]) for name in reversed(runs)}
+    except InvalidValueError as error:
+        parser.error(str(error))
+    report = Report("benchmarks.counterflow_seeds")
+    names = list(runs)
+    print(f"counterflow corridor, {per_side} a side, seeds 0-{seeds[-1]}: agents through in 60 s "
+          f"(jammed: fewer than {THROUGH:.0%})")
+    print(f"{'seed':>4} " + " ".join(f"{name:>24}" for name in names))
+    for k, seed in enumerate(seeds):
+        cells = [f"{results[n][k][0]:>3}/{results[n][k][1]:<3}" + (" jammed" if k in jammed(results[n]) else "")
+                 for n in names]
+        print(f"{seed:>4} " + " ".join(f"{c:>24}" for c in cells))
+    base_ms = np.mean([ms for _, _, ms in results["defaults"]])
+    print()
+    for name in names:
+        rows = results[name]
+        ms = float(np.mean([ms for _, _, ms in rows]))
+        stuck = jammed(rows)
+        print(f"{name}: jammed on {len(stuck)} of {len(rows)} seeds {[seeds[k] for k in stuck]}, "
+              f"{sum(p for p, _, _ in rows)} of {sum(a for _, a, _ in rows)} through, {ms:.3f} ms a step "
+              f"({ms / base_ms:.2f}x the defaults')")
+        for seed, (passed, agents, step_ms) in zip(seeds, rows):
+            report.add(variant=name, seed=seed, per_side=per_side, passed=passed, agents=agents,
+                       jammed=passed < THROUGH * agents, step_ms=step_ms, time_ratio=ms / base_ms)
+    print(f"\n{time.perf_counter() - started:.0f} s")
+    report.write(args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
