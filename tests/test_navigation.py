@@ -434,10 +434,12 @@ def test_steering_is_the_same_on_any_cell_size(scene):
     assert (np.abs(runs[0][0] - step) > 1e-4).any(), "the crowd changes some steps"
 
 
-@pytest.mark.parametrize("behind, look_behind, seen", [(0.8, 1.0, True), (1.2, 1.0, False), (1.2, 1.5, True)])
+@pytest.mark.parametrize("behind, look_behind, seen", [(0.8, 1.0, True), (1.2, 1.0, False), (1.2, 1.5, True),
+                                                        (0.3, 0.0, True)])
 def test_a_neighbour_further_behind_than_look_behind_is_not_seen(behind, look_behind, seen):
     """One coming fast from behind me along my way: within ``look_behind`` (along my plan) it changes my step, as
-    in the reference; further behind I walk as planned (people look ahead; the one behind is its own to avoid)."""
+    in the reference; further behind I walk as planned (people look ahead; the one behind is its own to avoid).
+    One overlapping me (0.3 m apart, radii 0.25) pushes me whatever ``look_behind``, 0 included."""
     walls = random_walls(seed=0, k=0, size=20.0)
     position = np.zeros((2, 3), np.float32)
     position[:, 0], position[:, 2] = [10.25, 10.25 - behind], 10.25
