@@ -83,11 +83,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     report = Report("benchmarks.counterflow_seeds")
     names = list(runs)
+    stuck = {name: set(jammed(results[name])) for name in names}
     print(f"counterflow corridor, {per_side} a side, seeds 0-{seeds[-1]}: agents through in 60 s "
           f"(jammed: fewer than {THROUGH:.0%})")
     print(f"{'seed':>4} " + " ".join(f"{name:>24}" for name in names))
     for k, seed in enumerate(seeds):
-        cells = [f"{results[n][k][0]:>3}/{results[n][k][1]:<3}" + (" jammed" if k in jammed(results[n]) else "")
+        cells = [f"{results[n][k][0]:>3}/{results[n][k][1]:<3}" + (" jammed" if k in stuck[n] else "")
                  for n in names]
         print(f"{seed:>4} " + " ".join(f"{c:>24}" for c in cells))
     base_ms = np.mean([ms for _, _, ms in results["defaults"]])
@@ -95,13 +96,12 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         rows = results[name]
         ms = float(np.mean([ms for _, _, ms in rows]))
-        stuck = jammed(rows)
-        print(f"{name}: jammed on {len(stuck)} of {len(rows)} seeds {[seeds[k] for k in stuck]}, "
+        print(f"{name}: jammed on {len(stuck[name])} of {len(rows)} seeds {[seeds[k] for k in sorted(stuck[name])]}, "
               f"{sum(p for p, _, _ in rows)} of {sum(a for _, a, _ in rows)} through, {ms:.3f} ms a step "
               f"({ms / base_ms:.2f}x the defaults')")
-        for seed, (passed, agents, step_ms) in zip(seeds, rows):
+        for k, (seed, (passed, agents, step_ms)) in enumerate(zip(seeds, rows)):
             report.add(variant=name, seed=seed, per_side=per_side, passed=passed, agents=agents,
-                       jammed=passed < THROUGH * agents, step_ms=step_ms, time_ratio=ms / base_ms)
+                       jammed=k in stuck[name], step_ms=step_ms, time_ratio=ms / base_ms)
     print(f"\n{time.perf_counter() - started:.0f} s")
     report.write(args.json)
     return 0

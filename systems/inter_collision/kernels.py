@@ -463,8 +463,8 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     radii (the box of that reach round the agent; not the cells whose
     centre lies more than 0.71 cell + max(``look_behind``, r_i + r_max)
     behind, which hold nobody seen); a full list keeps the nearest (by
-    |d|^2 - l^2), so in a dense crowd the ones I touch are never left out. The rest are not read when
-    the 3 x 3 cells alone fill the list and nobody beyond them could be
+    |d|^2 - l^2), so in a dense crowd the ones I touch are never left out.
+    The rest are not read when the 3 x 3 cells alone fill the list and nobody beyond them could be
     nearer than the furthest held (:func:`_nearest_held`): the list is the
     nearest ``max_neighbours`` of all seen either way, whatever the cell.
 
