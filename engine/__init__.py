@@ -5,12 +5,18 @@ numba's OpenMP threads then sleep instead of spinning while they wait, so
 a process sharing the CPU costs a navigation step 1.6-2.0x (three runs)
 instead of 2.4-2.5x (unset), for about 12% more time alone (2 cores,
 5,000 agents: ``python -m benchmarks.navigation --contention``, with
-``OMP_WAIT_POLICY`` set or not).
+``OMP_WAIT_POLICY`` set or not). It also keys numba's cache of compiled
+kernels by the sources (:mod:`engine.jit_cache`), so a kernel never runs
+code compiled from an older version of a file it inlines.
 """
 
 import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before numba starts its OpenMP threads
+
+from engine.jit_cache import use_keyed_cache  # noqa: E402
+
+use_keyed_cache()  # before any kernel is defined: compiled kernels cached per version of the sources
 
 from engine.errors import (
     AssetWarning,

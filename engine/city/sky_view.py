@@ -220,7 +220,7 @@ def content_key(hm: Heightmap, directions: int) -> str:
 def cached_ambient_map(hm: Heightmap, directions: int = DIRECTIONS, folder: str | os.PathLike | None = None,
                        progress: bool = True) -> AmbientMap:
     """The heightmap's ambient map from the cache folder (computed and stored on a miss or a bad file)."""
-    from engine.impostor.cache import cache_dir
+    from engine.paths import cache_dir
 
     path = Path(folder or cache_dir()) / f"ambient-{content_key(hm, directions)}.npy"
     if path.exists():

@@ -20,11 +20,7 @@ from engine.character.model import CharacterModel
 from engine.impostor.baker import BAKER_VERSION, BakeParams, bake
 from engine.impostor.database import VERSION, DatabaseError, ImpostorDatabase
 from engine.impostor.layouts import LatLongLayout, ViewLayout
-
-
-def cache_dir() -> Path:
-    """Folder of cached databases."""
-    return Path(os.environ.get("THRONG_CACHE_DIR") or Path.home() / ".cache" / "throng")
+from engine.paths import cache_dir
 
 
 def bake_key(model: CharacterModel, layout: ViewLayout, params: BakeParams) -> str:

@@ -42,7 +42,7 @@ import numpy as np
 
 from engine.atomic import atomic_write
 from engine.errors import InvalidValueError
-from engine.impostor.cache import cache_dir
+from engine.paths import cache_dir
 from engine.render import block_compression
 
 _RGBA = 0x1908

@@ -1,0 +1,111 @@
+"""The compiled-kernel cache is keyed by the sources, so a kernel never runs code compiled from an older version of
+a file it inlines (numba's own cache checks only the kernel's own file)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numba
+
+from engine.jit_cache import OWN_MARK, prune, sources_key, use_keyed_cache
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def write_package(root: Path, value: int) -> None:
+    """A helper inlined into a kernel of another file, returning ``value``."""
+    root.mkdir(exist_ok=True)
+    (root / "helper.py").write_text(textwrap.dedent(f"""
+        import numba as nb
+
+        @nb.njit(cache=True, inline="always")
+        def value():
+            return {value}
+        """))
+    kernel = root / "kernel.py"
+    if not kernel.exists():  # written once: its own time stamp and size never change
+        kernel.write_text(textwrap.dedent("""
+            import numba as nb
+            from helper import value
+
+            @nb.njit(cache=True)
+            def answer():
+                return value() * 10
+            """))
+
+
+def run_kernel(package: Path, cache: Path) -> str:
+    """The kernel's answer in a fresh interpreter that keys the cache by ``package``."""
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path[:0] = [{str(ROOT)!r}, {str(package)!r}]
+        from engine.jit_cache import use_keyed_cache
+        use_keyed_cache(roots=[{str(package)!r}], folder={str(cache)!r})
+        import kernel
+        print(kernel.answer())
+        """)
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", OWN_MARK)}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+def test_a_kernel_sees_a_change_in_a_file_it_inlines(tmp_path):
+    package, cache = tmp_path / "package", tmp_path / "cache"
+    write_package(package, 1)
+    assert run_kernel(package, cache) == "10"
+    assert list(cache.rglob("*.nbi")), "the kernel was cached"
+    assert run_kernel(package, cache) == "10"  # unchanged: loaded
+    write_package(package, 2)  # only the inlined helper's file changes
+    assert run_kernel(package, cache) == "20"
+
+
+def test_the_key_follows_every_byte_and_name_of_the_sources(tmp_path):
+    a, b = tmp_path / "a" / "pkg", tmp_path / "b" / "pkg"
+    for root in (a, b):
+        (root / "sub").mkdir(parents=True)
+        (root / "one.py").write_text("x = 1\n")
+        (root / "sub" / "two.py").write_text("y = 2\n")
+        (root / "notes.txt").write_text("not a source")
+    assert sources_key([a]) == sources_key([b])  # the same tree anywhere
+    (b / "notes.txt").write_text("still not a source")
+    assert sources_key([a]) == sources_key([b])
+    (b / "sub" / "two.py").write_text("y = 3\n")
+    assert sources_key([a]) != sources_key([b])
+    (b / "sub" / "two.py").write_text("y = 2\n")
+    (b / "sub" / "two.py").rename(b / "sub" / "three.py")
+    assert sources_key([a]) != sources_key([b])
+
+
+def test_pruning_keeps_the_most_recently_used_folders(tmp_path):
+    now = time.time()
+    for k in range(7):
+        folder = tmp_path / f"key{k}"
+        folder.mkdir()
+        (folder / "kernel.nbi").write_bytes(b"x")
+        os.utime(folder, (now - 100 * k, now - 100 * k))  # key0 newest
+    prune(tmp_path, keep=3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["key0", "key1", "key2"]
+
+
+def test_importing_the_engine_keys_the_cache_under_the_cache_folder(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", OWN_MARK)}
+    env["THRONG_CACHE_DIR"] = str(tmp_path)
+    script = f"import sys; sys.path.insert(0, {str(ROOT)!r}); import engine, numba; print(numba.config.CACHE_DIR)"
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert Path(done.stdout.strip()) == tmp_path / "numba" / sources_key()[:16]
+
+
+def test_a_users_own_numba_cache_folder_is_left_alone(tmp_path, monkeypatch):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
+    monkeypatch.delenv(OWN_MARK, raising=False)
+    before = numba.config.CACHE_DIR
+    assert use_keyed_cache(folder=tmp_path / "ours") is None
+    assert numba.config.CACHE_DIR == before
+    assert not (tmp_path / "ours").exists()
