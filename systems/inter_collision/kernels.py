@@ -619,6 +619,7 @@ def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, 
     """No neighbour now apart (r_i + r_j or more, to a millionth) comes closer than that to the path
     (x, z)..(qx, qz); pairs that overlap already (spawned in one spot) are free to part any way."""
     i0, i1, j0, j1 = _window(x, z, reach, gx0, gz0, inv, nz, nx)
+    span = math.sqrt((qx - x) ** 2 + (qz - z) ** 2)
     for i in range(i0, i1 + 1):
         for j in range(j0, j1 + 1):
             key = keymap[i * nx + j]
@@ -631,9 +632,13 @@ def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, 
                     ox, oz = ox + step[o, 0], oz + step[o, 2]
                 px, pz = np.float64(ox), np.float64(oz)
                 limit = ri + np.float64(radius[o])
+                start = (px - x) ** 2 + (pz - z) ** 2
+                far = (limit + span) * (1.0 + 1e-6) + 1e-6  # further from the start: further than limit from the
+                if start > far * far:  # whole path (the triangle inequality, a margin over the rounding)
+                    continue
                 swept = point_segment_d2(px, pz, x, z, qx, qz)
                 if swept < limit * limit * (1.0 - 1e-9):
-                    if (px - x) ** 2 + (pz - z) ** 2 >= limit * limit * (1.0 - 1e-6):  # apart (to rounding): stay so
+                    if start >= limit * limit * (1.0 - 1e-6):  # apart (to rounding): stay so
                         return False
     return True
 
