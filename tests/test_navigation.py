@@ -258,12 +258,21 @@ def grid_for_test(walls, cell=1.0):
     return CollisionGrid.covering(hm, cell)
 
 
-def processing_order(grid, position, keys_reverse):
-    """The kernel's order, independently: rows by (tile rank, cell in tile, row), reversed within a tile."""
+def cells_of(grid, position):
+    """Each row's cell (row, column), independently of the kernels (off the grid: the nearest edge cell)."""
     i = np.clip(((position[:, 2] - grid.z0) / grid.cell).astype(int), 0, grid.nz - 1)
     j = np.clip(((position[:, 0] - grid.x0) / grid.cell).astype(int), 0, grid.nx - 1)
-    cpt = grid.cpt
-    rank = grid.tile_rank[(i // cpt) * grid.ntx + j // cpt]
+    return i, j
+
+
+def processing_order(grid, position, keys_reverse):
+    """The step resolution's order, independently: rows by (tile's rank: colour, then row-major; cell in its tile,
+    row-major; row), reversed within a tile."""
+    i, j = cells_of(grid, position)
+    cpt, ntx = grid.cpt, grid.ntx
+    tile = (i // cpt) * ntx + j // cpt
+    colour = (i // cpt % 2) * 2 + (j // cpt) % 2
+    rank = colour * grid.ntz * ntx + tile  # colour first, then row-major
     key = rank * cpt * cpt + (i % cpt) * cpt + j % cpt
     order = np.lexsort((np.arange(len(position)), key))
     if keys_reverse:
@@ -291,21 +300,21 @@ def test_a_collision_grid_cell_that_is_not_a_positive_length_is_refused_by_name(
 
 
 def test_index_arrays_that_would_overflow_int32_are_refused_before_anything_changes(monkeypatch):
-    """The cell lists' indices are int32: a collision grid of 2^31 cells (its tiles padded), a crowd of 2^31 rows
-    and a wall grid listing 2^31 walls are refused by name before anything is allocated, and a refused fit leaves
-    the grid as it was."""
+    """The cell lists' indices are int32: a collision grid of 2^31 cells, a crowd of 2^31 rows and a wall grid
+    listing 2^31 walls are refused by name before anything is allocated, and a refused fit leaves the grid as it
+    was; tiles of any size are fine (the cell list does not depend on them)."""
     with pytest.raises(InvalidValueError, match="collision grid of 4,000,000,000 cells"):
         CollisionGrid(0.0, 0.0, 0.01, 40_000, 100_000, tile=8.0)
     grid = CollisionGrid(0.0, 0.0, 1.0, 20, 20)
-    layout = (grid.cpt, grid.tile, grid.starts.copy(), grid.keymap.copy())
+    layout = (grid.cpt, grid.tile, grid.starts.copy(), grid.order.copy())
     with pytest.raises(InvalidValueError, match="at most 2\\^31 - 1 rows"):
         grid.fit(2**31, 0.0)
-    with pytest.raises(InvalidValueError, match="too large"):  # 10 x 10 cells in one tile of 50 km a side
-        grid.fit(10, 49_999.0)
-    assert grid.starts.dtype == grid.keymap.dtype == grid.order.dtype == INDEX == np.int32
-    assert (grid.cpt, grid.tile) == layout[:2], "the refused layout changed nothing"
+    assert grid.starts.dtype == grid.order.dtype == INDEX == np.int32
+    assert (grid.cpt, grid.tile) == layout[:2], "the refused fit changed nothing"
     np.testing.assert_array_equal(grid.starts, layout[2])
-    np.testing.assert_array_equal(grid.keymap, layout[3])
+    np.testing.assert_array_equal(grid.order, layout[3])
+    grid.fit(10, 49_999.0)  # a tile of 50 km: the whole grid one tile, the cell list as it was
+    assert (grid.ntz, grid.ntx, len(grid.tiles)) == (1, 1, 1) and len(grid.starts) == 20 * 20 + 1
     import engine.city.walls as walls_module
 
     walls = random_walls(seed=1, k=4, size=10.0)
@@ -332,7 +341,8 @@ def test_register_puts_every_row_in_its_cell(cell, sort):
         for k in np.flatnonzero(np.diff(grid.starts)):
             assert (keys[order[grid.starts[k]:grid.starts[k + 1]]] == k).all()
         finite = np.isfinite(position).all(axis=1)
-        want = processing_order(grid, position[finite], False)
+        i, j = cells_of(grid, position[finite])
+        want = np.lexsort((np.arange(int(finite.sum())), i * grid.nx + j))  # by row-major cell, then by row
         np.testing.assert_array_equal(np.flatnonzero(finite)[want], order[np.isin(order, np.flatnonzero(finite))])
 
 
@@ -382,7 +392,7 @@ def steer_both(walls, position, velocity, planned, radius, steering, kept, phase
     ids = np.arange(n, dtype=np.int64) + 1000
     got = planned.copy()
     grid_kernels.steer(position, velocity, got, radius, float(radius.max()), order, grid.starts,
-                       *grid.layout, grid.cpt, 1 / 30, settings.sight, settings.headway, settings.repulsion,
+                       *grid.layout, 1 / 30, settings.sight, settings.headway, settings.repulsion,
                        settings.passing, settings.look_behind, grid.angles, grid.sides, *walls.grid[:8],
                        wall_sight, goal, distance, 0.0, 0.0, 2.0, max_neighbours, grid.free_time, steering, ids,
                        every, phase, relax)
@@ -644,7 +654,7 @@ def test_resolve_matches_reference_and_leaves_no_overlap():
         got = step.copy()
         reach = 2 * float(radius.max()) + 2 * 0.36 + 1e-3
         cancelled = grid_kernels.resolve(position, got, radius, done, order, grid.starts, *grid.layout,
-                                         grid.cpt ** 2, grid.colour_starts, reach, *walls.grid, grid.sidestep, reverse)
+                                         *grid.tiling, reach, *walls.grid, grid.sidestep, reverse)
         want, want_cancelled = inter_reference.resolve(position, step, radius, walls.segments, grid.sidestep,
                                                        processing_order(grid, position, reverse))
         np.testing.assert_array_equal(got, want)

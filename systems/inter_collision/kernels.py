@@ -1,9 +1,10 @@
 """Numba kernels of the inter-collision grid: a cell list, steering, and the step resolution.
 
-The cell list is one counting sort of the rows by a key that orders the
-cells tile by tile, the tiles by colour (so the rows of one tile, and of
-one cell, are contiguous, and the tiles of one colour are a run of keys);
-``keymap`` (nz * nx,) holds each cell's key (:func:`cell_keys`).
+The cell list is one counting sort of the rows by their cell's row-major
+index (i * nx + j), so the rows of one cell, and of a run of cells along
+a grid row, are contiguous: the steering reads each grid row of its
+window as one run, and the step resolution a tile as one run per grid
+row.
 """
 
 from __future__ import annotations
@@ -19,20 +20,11 @@ from engine.city.walls import point_segment_d2, step_clear
 GOLDEN = 0.6180339887498949
 
 
-@nb.njit(cache=True)
-def cell_keys(nz, nx, cpt, ntx, tile_rank, out):
-    """Key (nz * nx,) of each cell: its tile's rank (tiles ordered by colour) times cells per tile, plus the
-    cell's place in its tile."""
-    for i in range(nz):
-        for j in range(nx):
-            out[i * nx + j] = tile_rank[(i // cpt) * ntx + j // cpt] * cpt * cpt + (i % cpt) * cpt + j % cpt
-
-
 SCAN_CHUNKS = 64  # parallel tasks of the sums over the cells: several per thread, so a busy core delays less
 PARALLEL_CELLS = 1 << 18  # grids of fewer cells sort on one thread (waking the others would cost more)
 
 
-def register(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
+def register(position, gx0, gz0, inv, nz, nx, keys, starts, order):
     """Sort rows into cells: ``order[starts[k]:starts[k + 1]]`` are the rows in the cell of key k.
 
     position (n, 3) float32; a position off the grid (or NaN) counts in the
@@ -48,15 +40,15 @@ def register(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
     and the sum run in parallel; the same output either way.
     """
     sort = _register_parallel if starts.shape[0] - 1 >= PARALLEL_CELLS else _register_serial
-    sort(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order)
+    sort(position, gx0, gz0, inv, nz, nx, keys, starts, order)
 
 
 @nb.njit(cache=True, inline="always")
-def _cell_key(position, r, gx0, gz0, inv, nz, nx, keymap):
-    """The key of the cell holding row r (off the grid or NaN: the nearest edge cell)."""
+def _cell_key(position, r, gx0, gz0, inv, nz, nx):
+    """The row-major index of the cell holding row r (off the grid or NaN: the nearest edge cell)."""
     i = clamped_index((np.float64(position[r, 2]) - gz0) * inv, nz)
     j = clamped_index((np.float64(position[r, 0]) - gx0) * inv, nx)
-    return keymap[i * nx + j]
+    return i * nx + j
 
 
 @nb.njit(cache=True, inline="always")
@@ -87,10 +79,10 @@ def _place(keys, starts, order):
 
 
 @nb.njit(cache=True)
-def _register_serial(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
+def _register_serial(position, gx0, gz0, inv, nz, nx, keys, starts, order):
     """:func:`register` on one thread."""
     for r in range(position.shape[0]):
-        keys[r] = _cell_key(position, r, gx0, gz0, inv, nz, nx, keymap)
+        keys[r] = _cell_key(position, r, gx0, gz0, inv, nz, nx)
     starts[:] = 0
     _count(keys, starts)
     _sum_cells(starts, 0, starts.shape[0] - 1, 0)
@@ -98,11 +90,11 @@ def _register_serial(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, orde
 
 
 @nb.njit(cache=True, parallel=True)
-def _register_parallel(position, gx0, gz0, inv, nz, nx, keymap, keys, starts, order):
+def _register_parallel(position, gx0, gz0, inv, nz, nx, keys, starts, order):
     """:func:`register` with the keys, the zeroing and the sum over the cells in parallel."""
     cells = starts.shape[0] - 1
     for r in nb.prange(position.shape[0]):
-        keys[r] = _cell_key(position, r, gx0, gz0, inv, nz, nx, keymap)
+        keys[r] = _cell_key(position, r, gx0, gz0, inv, nz, nx)
     chunks = min(SCAN_CHUNKS, cells)
     size = (cells + chunks - 1) // chunks
     starts[0] = 0
@@ -399,7 +391,7 @@ def _free_along_many(scratch, count, ex, ez, cosines, sines, first, v0, horizon,
 
 
 @nb.njit(cache=True, parallel=True)
-def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv, nz, nx, keymap, cpt, dt,
+def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv, nz, nx, dt,
           sight, headway, repulsion, passing, look_behind, angles, sides, walls_starts, walls_items, segments, wx0,
           wz0, winv, wnz, wnx, wall_sight, goal, distance, fx0, fz0, finv, max_neighbours, free_time, steering, ids,
           every, phase, relax):
@@ -482,7 +474,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
 
     position (n, 3) float32, velocity (n, 2) float32 (m/s, x z), step (n, 3)
     float32, radius (n,) float32, r_max its largest; order/starts from
-    :func:`register`; ``cpt`` the cells a side of the grid's tiles (:func:`cell_keys`).
+    :func:`register`.
     """
     n = position.shape[0]
     cell = 1.0 / inv
@@ -532,19 +524,16 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                     if near == 1:  # the cells not wholly behind: a run of the row (the test is monotone in j)
                         rz = ((i + 0.5) * cell + gz0 - z) * ez
                         lo, hi = _ahead_run(lo, hi, cell, gx0, x, ex, rz, -behind)
-                    j = lo
-                    while j <= hi:
-                        if near == 1 and abs(i - ci) <= 1 and abs(j - cj) <= 1:
-                            j = cj + 2  # the 3 x 3 are done
-                            continue
-                        key = keymap[i * nx + j]
-                        end = min(hi, j - j % cpt + cpt - 1)  # and the rest of its tile's row: the keys follow on
-                        if near == 1 and abs(i - ci) <= 1 and j < cj - 1:
-                            end = min(end, cj - 2)  # up to the 3 x 3, done
-                        count, px, pz, along = _gather(r, x, z, ri, ex, ez, sight, look_behind, passing, repulsion,
-                                                       packed, order, starts[key], starts[key + end - j + 1],
-                                                       scratch, count, max_neighbours, px, pz, along)
-                        j = end + 1
+                    if near == 1 and abs(i - ci) <= 1:  # the 3 x 3 are done: the run's parts either side of them
+                        runs = ((lo, min(hi, cj - 2)), (max(lo, cj + 2), hi))
+                    else:  # the run of the row's cells lo..hi (the second empty)
+                        runs = ((lo, hi), (hi + 1, hi))
+                    for a, b in runs:
+                        if a <= b:  # the cells' rows follow on in the cell list
+                            count, px, pz, along = _gather(r, x, z, ri, ex, ez, sight, look_behind, passing,
+                                                           repulsion, packed, order, starts[i * nx + a],
+                                                           starts[i * nx + b + 1], scratch, count, max_neighbours,
+                                                           px, pz, along)
             if px != 0.0 or pz != 0.0:
                 ex, ez = ex + px, ez + pz
                 norm = math.sqrt(ex * ex + ez * ez)
@@ -615,15 +604,14 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
 
 @nb.njit(cache=True, inline="always")
 def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx,
-                      keymap, reach):
+                      reach):
     """No neighbour now apart (r_i + r_j or more, to a millionth) comes closer than that to the path
     (x, z)..(qx, qz); pairs that overlap already (spawned in one spot) are free to part any way."""
     i0, i1, j0, j1 = _window(x, z, reach, gx0, gz0, inv, nz, nx)
     span = math.sqrt((qx - x) ** 2 + (qz - z) ** 2)
     for i in range(i0, i1 + 1):
         for j in range(j0, j1 + 1):
-            key = keymap[i * nx + j]
-            for k in range(starts[key], starts[key + 1]):
+            for k in range(starts[i * nx + j], starts[i * nx + j + 1]):
                 o = order[k]
                 if o == r:
                     continue
@@ -644,7 +632,7 @@ def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, 
 
 
 @nb.njit(cache=True, inline="always")
-def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, keymap, reach,
+def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, reach,
                  walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, cosines, sines):
     """Accept, turn, shorten or cancel the step of row ``r``; returns 1 when cancelled (see :func:`resolve`)."""
     sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
@@ -667,7 +655,7 @@ def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, 
                           ri):
             continue
         if not _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
-                                 nx, keymap, reach):
+                                 nx, reach):
             continue
         step[r, 0], step[r, 2] = dx32, dz32
         return 0
@@ -676,34 +664,40 @@ def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, 
 
 
 @nb.njit(cache=True, parallel=True)
-def resolve(position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, keymap, per_tile, colour_starts,
+def resolve(position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, cpt, ntx, tiles, colour_starts,
             reach, walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, sidestep, reverse):
     """Accept, turn, shorten or cancel each step so no pair overlaps and no disc crosses a wall; returns cancelled.
 
-    Agents are taken one at a time within a tile (backwards when
-    ``reverse``), the tiles of one colour in parallel (a tile apart, their
-    agents cannot interact), the four colours one after another, so each
-    agent sees every step accepted before it. A step is accepted when the
+    Agents are taken one at a time within a tile (its cells row by row,
+    each cell's rows in order; all of it backwards when ``reverse``), the
+    tiles of one colour in parallel (a tile apart, their agents cannot
+    interact), the four colours one after another, so each agent sees
+    every step accepted before it. A step is accepted when the
     disc's sweep is clear of the walls (:func:`engine.city.walls.step_clear`)
     and brings no neighbour that is apart closer to the path than
     r_i + r_j, tested on the float32 end point locomotion will store;
     else the step turned by each ``sidestep`` angle (right first), then all
     of them at half length, are tried; failing all, it is cancelled.
     ``reach`` must cover r_i + r_max + the longest step + this step (cells
-    further away cannot hold a neighbour it could touch); the rows of tile
-    rank t are those of keys t * per_tile .. (t + 1) * per_tile. done (n,)
-    uint8 is scratch.
+    further away cannot hold a neighbour it could touch). Tiles are
+    ``cpt`` cells a side, ``ntx`` a grid row; ``tiles`` holds their
+    row-major indices by colour, colour c's at
+    ``colour_starts[c]:colour_starts[c + 1]``. done (n,) uint8 is scratch.
     """
     cosines, sines = np.cos(sidestep), np.sin(sidestep)
     done[:] = 0
-    tiles = colour_starts[4]
-    cancelled = np.zeros(tiles, np.int64)
+    cancelled = np.zeros(tiles.shape[0], np.int64)
     for colour in range(4):
-        for t in nb.prange(colour_starts[colour], colour_starts[colour + 1]):
-            lo, hi = starts[t * per_tile], starts[(t + 1) * per_tile]
-            for k in range(hi - lo):
-                r = order[hi - 1 - k] if reverse else order[lo + k]
-                cancelled[t] += _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx,
-                                             keymap, reach, walls_starts, walls_items, segments, wx0,
-                                             wz0, winv, wnz, wnx, wreach, cosines, sines)
+        for q in nb.prange(colour_starts[colour], colour_starts[colour + 1]):
+            ti, tj = tiles[q] // ntx, tiles[q] % ntx
+            rows = min(cpt, nz - ti * cpt)
+            j0, j1 = tj * cpt, min(tj * cpt + cpt, nx)  # the tile's cells of a grid row: one run of the cell list
+            for a in range(rows):
+                i = ti * cpt + (rows - 1 - a if reverse else a)
+                lo, hi = starts[i * nx + j0], starts[i * nx + j1]
+                for k in range(hi - lo):
+                    r = order[hi - 1 - k] if reverse else order[lo + k]
+                    cancelled[q] += _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
+                                                 nx, reach, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
+                                                 wnx, wreach, cosines, sines)
     return cancelled.sum()

@@ -49,7 +49,7 @@ from engine.errors import InvalidValueError
 from engine.system import Phase, System, optional
 from systems.goals import FlowField
 from systems.heightmap_avoidance import HeightmapAvoidance
-from systems.inter_collision.kernels import cell_keys, register, resolve, steer
+from systems.inter_collision.kernels import register, resolve, steer
 from systems.navigation_settings import NavigationSettings
 
 
@@ -79,8 +79,9 @@ def longest(values, columns):
 
 @dataclass
 class CollisionGrid:
-    """Cell list over (nz, nx) cells of ``cell`` metres from (x0, z0), ordered tile by tile (``INDEX`` integers:
-    a grid of 2^31 cells or more, or a crowd of 2^31 rows, is refused).
+    """Cell list over (nz, nx) cells of ``cell`` metres from (x0, z0), in row-major cell order (``INDEX``
+    integers: a grid of 2^31 cells or more, or a crowd of 2^31 rows, is refused), and the tiles the step
+    resolution runs in parallel.
 
     tile : m, side of the tiles resolved in parallel (grown when a step's
         reach needs more, so tiles of one colour never interact).
@@ -128,29 +129,25 @@ class CollisionGrid:
         self.sides = np.asarray(self.sides, np.float64).reshape(-1)
         if self.angles.size == 0 or self.angles[0] != 0.0 or not (np.abs(self.angles) <= np.pi).all():
             raise InvalidValueError(f"steering angles must start with 0 and lie in -pi..pi, got {self.angles}")
+        cells = self.nz * self.nx
+        if cells > np.iinfo(INDEX).max:  # refused before anything is allocated
+            raise InvalidValueError(f"a collision grid of {cells:,} cells is too large (at most 2^31 - 1): take a "
+                                    f"larger cell")
         self.keys = np.empty(0, INDEX)
         self.order = np.empty(0, INDEX)
         self.done = np.empty(0, np.uint8)
+        self.starts = np.zeros(cells + 1, INDEX)
         self._layout(self.tile)
 
     def _layout(self, tile: float) -> None:
-        """Tiles of ``cpt`` cells a side, ranked by colour then row-major index."""
+        """Tiles of ``cpt`` cells a side, listed by colour then row-major index (``tiles``, ``colour_starts``)."""
         cpt = max(1, math.ceil(tile / self.cell))
-        ntz, ntx = math.ceil(self.nz / cpt), math.ceil(self.nx / cpt)
-        keys = ntz * ntx * cpt * cpt  # one a cell, the tiles padded to whole tiles
-        if keys > np.iinfo(INDEX).max:  # refused before anything changes
-            raise InvalidValueError(f"a collision grid of {keys:,} cells in {cpt * self.cell:g} m tiles is too "
-                                    f"large (at most 2^31 - 1): take a larger cell")
-        self.cpt, self.tile, self.ntz, self.ntx = cpt, cpt * self.cell, ntz, ntx
+        self.cpt, self.tile = cpt, cpt * self.cell
+        self.ntz, self.ntx = math.ceil(self.nz / cpt), math.ceil(self.nx / cpt)
         ti, tj = np.divmod(np.arange(self.ntz * self.ntx), self.ntx)
         colour = (ti % 2) * 2 + tj % 2
-        by_colour = np.argsort(colour, kind="stable")
-        self.tile_rank = np.empty(len(by_colour), np.int64)
-        self.tile_rank[by_colour] = np.arange(len(by_colour))
-        self.colour_starts = np.searchsorted(colour[by_colour], np.arange(5)).astype(np.int64)
-        self.starts = np.zeros(keys + 1, INDEX)
-        self.keymap = np.empty(self.nz * self.nx, INDEX)
-        cell_keys(self.nz, self.nx, self.cpt, self.ntx, self.tile_rank, self.keymap)
+        self.tiles = np.argsort(colour, kind="stable").astype(np.int64)
+        self.colour_starts = np.searchsorted(colour[self.tiles], np.arange(5)).astype(np.int64)
 
     def fit(self, capacity: int, reach: float) -> None:
         """Scratch for ``capacity`` rows; tiles wider than ``reach`` (the farthest one agent looks)."""
@@ -165,8 +162,14 @@ class CollisionGrid:
 
     @property
     def layout(self) -> tuple:
-        """The cell-list arguments the kernels take: x0, z0, 1 / cell, nz, nx, the cells' keys."""
-        return self.x0, self.z0, 1.0 / self.cell, self.nz, self.nx, self.keymap
+        """The cell-list arguments the kernels take: x0, z0, 1 / cell, nz, nx."""
+        return self.x0, self.z0, 1.0 / self.cell, self.nz, self.nx
+
+    @property
+    def tiling(self) -> tuple:
+        """The step resolution's tile arguments: cells a tile side, tiles a grid row, tiles by colour, colour
+        starts."""
+        return self.cpt, self.ntx, self.tiles, self.colour_starts
 
     @classmethod
     def covering(cls, hm: Heightmap, cell: float, **options) -> CollisionGrid:
@@ -182,7 +185,7 @@ class InterCollision(System):
     """Steer planned steps around neighbours, then keep only steps that overlap nobody and no wall.
 
     ``parts``: ms of the last run's cell list sort (``register``), steering (``steer``) and step resolution
-    (``resolve``, with the scan for the longest step and the rare re-sort when the tiles must grow).
+    (``resolve``, with the scan for the longest step and the rare widening of the tiles).
     """
 
     phase = Phase.SIMULATE
@@ -217,16 +220,15 @@ class InterCollision(System):
         register(position, *grid.layout, keys, grid.starts, order)
         clock.append(time.perf_counter())
         if dt > 0.0:
-            steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, grid.cpt, dt,
+            steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, dt,
                   s.sight, s.headway, s.repulsion, s.passing, s.look_behind, grid.angles, grid.sides, *walls.grid[:8],
                   max(walls.reach - r_max, 0.0), *self._field(), grid.max_neighbours, grid.free_time,
                   agents["steering"], agents.ids, s.resteer, self.world.frame, s.speed_up(dt))
         clock.append(time.perf_counter())
         reach = 2.0 * r_max + 2.0 * longest(step, XZ) + 1e-3
         if not reach < grid.tile:
-            grid.fit(agents.capacity, reach)
-            register(position, *grid.layout, keys, grid.starts, order)
-        grid.cancelled = resolve(position, step, radius, done, order, grid.starts, *grid.layout, grid.cpt ** 2,
-                                 grid.colour_starts, reach, *walls.grid, grid.sidestep, self.world.frame % 2 == 1)
+            grid.fit(agents.capacity, reach)  # wider tiles; the cell list is the same
+        grid.cancelled = resolve(position, step, radius, done, order, grid.starts, *grid.layout, *grid.tiling,
+                                 reach, *walls.grid, grid.sidestep, self.world.frame % 2 == 1)
         clock.append(time.perf_counter())
         self.parts = {name: (b - a) * 1e3 for name, a, b in zip(("register", "steer", "resolve"), clock, clock[1:])}
