@@ -643,10 +643,15 @@ def test_the_cells_ahead_of_an_agent_are_one_run_found_as_the_per_cell_test_find
         a, b = grid_kernels._ahead_run(lo, hi, cell, gx0, x, ex, rz, least)
         assert list(range(a, b + 1)) == want, (h, lo, hi)
 
-def test_resolve_matches_reference_and_leaves_no_overlap():
+@pytest.mark.parametrize("shift", [0.0, 1.0e5 - 0.3])  # 100 km away the float32 end points round by millimetres
+def test_resolve_matches_reference_and_leaves_no_overlap(shift):
     for reverse in (False, True):
         walls, position, step, _, radius = steer_scene(5, n=200)
         step *= 8.0  # long steps: many conflicts
+        if shift:
+            walls = Walls(walls.segments + shift, walls.x0 + shift, walls.z0 + shift, walls.width, walls.depth,
+                          walls.cell, walls.reach)
+            position[:, [0, 2]] += np.float32(shift)
         grid = grid_for_test(walls)
         n = len(position)
         keys, order, done = np.empty(n, INDEX), np.empty(n, INDEX), np.empty(n, np.uint8)

@@ -609,25 +609,25 @@ def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, 
     (x, z)..(qx, qz); pairs that overlap already (spawned in one spot) are free to part any way."""
     i0, i1, j0, j1 = _window(x, z, reach, gx0, gz0, inv, nz, nx)
     span = math.sqrt((qx - x) ** 2 + (qz - z) ** 2)
+    beyond = reach + 1e-6 * (abs(x) + abs(z)) + 1e-6  # further now, it cannot come within r_i + r_j of the path
     for i in range(i0, i1 + 1):
-        for j in range(j0, j1 + 1):
-            for k in range(starts[i * nx + j], starts[i * nx + j + 1]):
-                o = order[k]
-                if o == r:
-                    continue
-                ox, oz = position[o, 0], position[o, 2]
-                if done[o]:  # already resolved this step: at its new place, computed as locomotion will
-                    ox, oz = ox + step[o, 0], oz + step[o, 2]
-                px, pz = np.float64(ox), np.float64(oz)
-                limit = ri + np.float64(radius[o])
-                start = (px - x) ** 2 + (pz - z) ** 2
-                far = (limit + span) * (1.0 + 1e-6) + 1e-6  # further from the start: further than limit from the
-                if start > far * far:  # whole path (the triangle inequality, a margin over the rounding)
-                    continue
-                swept = point_segment_d2(px, pz, x, z, qx, qz)
-                if swept < limit * limit * (1.0 - 1e-9):
-                    if start >= limit * limit * (1.0 - 1e-6):  # apart (to rounding): stay so
-                        return False
+        for k in range(starts[i * nx + j0], starts[i * nx + j1 + 1]):  # the row's cells follow on in the list
+            o = order[k]
+            ox, oz = position[o, 0], position[o, 2]
+            if (np.float64(ox) - x) ** 2 + (np.float64(oz) - z) ** 2 > beyond * beyond or o == r:
+                continue
+            if done[o]:  # already resolved this step: at its new place, computed as locomotion will
+                ox, oz = ox + step[o, 0], oz + step[o, 2]
+            px, pz = np.float64(ox), np.float64(oz)
+            limit = ri + np.float64(radius[o])
+            start = (px - x) ** 2 + (pz - z) ** 2
+            far = (limit + span) * (1.0 + 1e-6) + 1e-6  # further from the start: further than limit from the
+            if start > far * far:  # whole path (the triangle inequality, a margin over the rounding)
+                continue
+            swept = point_segment_d2(px, pz, x, z, qx, qz)
+            if swept < limit * limit * (1.0 - 1e-9):
+                if start >= limit * limit * (1.0 - 1e-6):  # apart (to rounding): stay so
+                    return False
     return True
 
 
