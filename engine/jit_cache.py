@@ -57,13 +57,13 @@ def use_keyed_cache(roots=PACKAGES, folder: Path | None = None) -> Path | None:
     chosen = os.environ.get("NUMBA_CACHE_DIR")
     if chosen and chosen != os.environ.get(OWN_MARK):
         return None
-    base = Path(folder) if folder is not None else cache_dir() / "numba"
-    keyed = base / sources_key(roots)[:16]
     try:
+        base = Path(folder) if folder is not None else cache_dir() / "numba"
+        keyed = base / sources_key(roots)[:16]
         keyed.mkdir(parents=True, exist_ok=True)
         os.utime(keyed)  # the most recently used, so pruning keeps it
         prune(base)
-    except OSError:  # an unwritable cache: numba keeps its own rule
+    except (OSError, RuntimeError):  # an unwritable cache, no home folder: numba keeps its own rule
         return None
     import numba
 

@@ -109,3 +109,13 @@ def test_a_users_own_numba_cache_folder_is_left_alone(tmp_path, monkeypatch):
     assert use_keyed_cache(folder=tmp_path / "ours") is None
     assert numba.config.CACHE_DIR == before
     assert not (tmp_path / "ours").exists()
+
+
+def test_an_unwritable_cache_folder_leaves_numba_as_it_was(tmp_path, monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.delenv(OWN_MARK, raising=False)
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("a file where the cache folder would go")
+    before = numba.config.CACHE_DIR
+    assert use_keyed_cache(folder=blocker) is None
+    assert numba.config.CACHE_DIR == before and "NUMBA_CACHE_DIR" not in os.environ
