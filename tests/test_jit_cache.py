@@ -39,6 +39,13 @@ def write_package(root: Path, value: int) -> None:
             """))
 
 
+def fresh_env(**extra: str) -> dict:
+    """This process's environment without the numba cache folder importing the engine set (a child keys its
+    own), plus ``extra``."""
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", OWN_MARK)}
+    return {**env, **extra}
+
+
 def run_kernel(package: Path, cache: Path) -> str:
     """The kernel's answer in a fresh interpreter that keys the cache by ``package``."""
     script = textwrap.dedent(f"""
@@ -49,8 +56,8 @@ def run_kernel(package: Path, cache: Path) -> str:
         import kernel
         print(kernel.answer())
         """)
-    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", OWN_MARK)}
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=fresh_env(),
+                          timeout=300)
     assert done.returncode == 0, done.stderr
     return done.stdout.strip()
 
@@ -94,8 +101,7 @@ def test_pruning_keeps_the_most_recently_used_folders(tmp_path):
 
 
 def test_importing_the_engine_keys_the_cache_under_the_cache_folder(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", OWN_MARK)}
-    env["THRONG_CACHE_DIR"] = str(tmp_path)
+    env = fresh_env(THRONG_CACHE_DIR=str(tmp_path))
     script = f"import sys; sys.path.insert(0, {str(ROOT)!r}); import engine, numba; print(numba.config.CACHE_DIR)"
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr

@@ -324,6 +324,20 @@ def test_index_arrays_that_would_overflow_int32_are_refused_before_anything_chan
         random_walls(seed=1, k=4, size=10.0)
 
 
+def test_register_refuses_arrays_of_the_wrong_size_before_the_kernel():
+    """A starts array not of nz * nx + 1, or keys / order not of one per row, would be written out of bounds by
+    the counting sort: refused by name, nothing written."""
+    grid = grid_for_test(random_walls(), 1.0)
+    position = np.zeros((5, 3), np.float32)
+    good = np.empty(5, INDEX)
+    for keys, order, starts in ((good, good.copy(), grid.starts[:-1].copy()), (np.empty(4, INDEX), good, grid.starts),
+                                (good, np.empty(6, INDEX), grid.starts)):
+        before = starts.copy()
+        with pytest.raises(InvalidValueError, match="register needs keys and order of 5 rows"):
+            grid_kernels.register(position, *grid.layout, keys, starts, order)
+        np.testing.assert_array_equal(starts, before)
+
+
 @pytest.mark.parametrize("sort", ["_register_serial", "_register_parallel"])  # register picks one by grid size
 @pytest.mark.parametrize("cell", [1.0, 40.0])  # hundreds of cells (many chunks of the parallel sums), and one
 def test_register_puts_every_row_in_its_cell(cell, sort):

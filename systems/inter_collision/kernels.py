@@ -16,6 +16,7 @@ import numpy as np
 
 from engine.city.heightmap import clamped_index
 from engine.city.walls import point_segment_d2, step_clear
+from engine.errors import InvalidValueError
 
 GOLDEN = 0.6180339887498949
 
@@ -25,13 +26,15 @@ PARALLEL_CELLS = 1 << 18  # grids of fewer cells sort on one thread (waking the 
 
 
 def register(position, gx0, gz0, inv, nz, nx, keys, starts, order):
-    """Sort rows into cells: ``order[starts[k]:starts[k + 1]]`` are the rows in the cell of key k.
+    """Sort rows into cells: ``order[starts[k]:starts[k + 1]]`` are the rows in cell k = i * nx + j.
 
     position (n, 3) float32; a position off the grid (or NaN) counts in the
-    nearest edge cell. keys (n,) and order (n,) are written; starts (K + 1,)
-    is overwritten (the grid's are int32,
+    nearest edge cell. keys (n,) and order (n,) are written; starts
+    (nz * nx + 1,) is overwritten (the grid's are int32,
     :data:`systems.inter_collision.system.INDEX`; any integer type that
-    holds n and K works). A cell's rows are in row order.
+    holds n and nz * nx works); other sizes are refused
+    (:class:`InvalidValueError`) before the kernel writes out of bounds.
+    A cell's rows are in row order.
     One counting sort: the keys, a count per cell, the prefix sum over the
     cells, then the rows placed with ``starts[k + 1]`` as cell k's cursor
     (it ends as the cell's end: no copy of ``starts``). On a grid of
@@ -39,6 +42,10 @@ def register(position, gx0, gz0, inv, nz, nx, keys, starts, order):
     passes over the cells cost more than the rows) the keys, the zeroing
     and the sum run in parallel; the same output either way.
     """
+    n = position.shape[0]
+    if keys.shape[0] != n or order.shape[0] != n or starts.shape[0] != nz * nx + 1:
+        raise InvalidValueError(f"register needs keys and order of {n} rows and starts of {nz * nx + 1} (nz * nx + 1), "
+                                f"got {keys.shape[0]}, {order.shape[0]} and {starts.shape[0]}")
     sort = _register_parallel if starts.shape[0] - 1 >= PARALLEL_CELLS else _register_serial
     sort(position, gx0, gz0, inv, nz, nx, keys, starts, order)
 
