@@ -14,7 +14,8 @@ round cancels the drift. Only the kernels file is
 taken from REV (its imports resolve in this tree). Arguments are passed
 by name, so a kernel with fewer of them (an older signature) gets its
 own; one that needs an argument this tree's does not have cannot be
-compared (an error says which). The error columns compare the two
+compared (an error says which: kernels before the cell list, the walls,
+the goal field and the rules became named tuples took them one by one). The error columns compare the two
 kernels' outputs on the same inputs: the largest difference in the steps
 (m) and whether steps and kept looks are the same bit for bit, which an
 exact change must give. ``--kernel register`` times the cell list's sort
@@ -45,8 +46,24 @@ from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # 
 from benchmarks.revisions import module_at  # noqa: E402
 
 KERNELS = "systems/inter_collision/kernels.py"
-WRITES = {"steer": ("step", "steering"), "register": ("keys", "starts", "order")}  # fresh copies for every call
+WRITES = {"steer": ("step", "steering"), "register": ("keys", "cells")}  # fresh copies for every call
 WRITTEN = WRITES["steer"]
+
+
+def fresh(value):
+    """A copy of an array, or of a named tuple's arrays (the cell list's order and starts), else ``value``."""
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, tuple) and hasattr(value, "_fields"):
+        return type(value)(*(fresh(field) for field in value))
+    return value
+
+
+def same(a, b) -> bool:
+    """Whether two outputs (arrays, or named tuples of them) are equal bit for bit."""
+    if isinstance(a, tuple):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    return bool(np.array_equal(a, b)) if isinstance(a, np.ndarray) else a == b
 
 
 def kernel_at(rev: str, name: str = "steer"):
@@ -67,7 +84,7 @@ def captured_inputs(agents: int, seconds: float) -> tuple[dict, int]:
     real, captured = inter_collision.steer, {}
 
     def capture(*args):
-        captured["args"] = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
+        captured["args"] = tuple(fresh(a) for a in args)
         return real(*args)
 
     inter_collision.steer = capture
@@ -93,7 +110,7 @@ def compare(inputs: dict, kernels: dict, rounds: int,
         def run() -> float:
             call = {key: inputs[key] for key in names}
             for key in written:
-                call[key] = inputs[key].copy()
+                call[key] = fresh(inputs[key])
             start = time.perf_counter()
             kernel(**call)
             ms = (time.perf_counter() - start) * 1e3
@@ -127,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ours, theirs = getattr(kernels, args.kernel), kernel_at(args.against, args.kernel)
     inputs, threads = captured_inputs(args.agents, args.seconds)
-    inputs["keys"] = np.empty_like(inputs["order"])  # register's scratch (steer takes none)
+    inputs["keys"] = np.empty_like(inputs["cells"].order)  # register's scratch (steer takes none)
     wanted = list(inspect.signature(getattr(theirs, "py_func", theirs)).parameters)
     missing = [name for name in wanted if name not in inputs]
     if missing:
@@ -136,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     written = WRITES[args.kernel]
     timings, outputs = compare(inputs, {"rev": theirs, "tree": ours}, args.rounds, written)
     ratio, low, high = paired_ratio(timings["tree"], timings["rev"])
-    same = all(np.array_equal(outputs["rev"][key], outputs["tree"][key]) for key in written)
+    identical = all(same(outputs["rev"][key], outputs["tree"][key]) for key in written)
     differs = {}
     if args.kernel == "steer":
         step_rev = outputs["rev"]["step"].astype(np.float64)
@@ -146,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     report.add(kernel=args.kernel, agents=args.agents, walked_s=args.seconds, against=args.against,
                threads=threads, ms_rev=timings["rev"].median, ms_tree=timings["tree"].median,
                spread_rev_ms=timings["rev"].spread, spread_tree_ms=timings["tree"].spread,
-               ratio_tree_over_rev=ratio, ratio_low=low, ratio_high=high, **differs, identical=same)
+               ratio_tree_over_rev=ratio, ratio_low=low, ratio_high=high, **differs, identical=identical)
     report.print()
     report.write(args.json)
     return 0

@@ -173,11 +173,11 @@ def test_goal_steer_matches_reference():
     waited = RNG.choice([0.0, 0.5, 1.45], 500).astype(np.float32)
     arrived = np.zeros(500, np.uint8)
     got, got_waited = heading.copy(), waited.copy()
-    goal_kernels.steer(position, got, goal, ids, goals, field, hm.x0, hm.z0, 1 / hm.cell, 3.0, 6.0, 0.3, arrived,
-                       velocity, speed, got_waited, 0.1, 1.5, 0.4)
-    want, want_arrived, want_waited = goal_reference.steer(position, heading, goal, ids, goals, field, hm.x0, hm.z0,
-                                                           1 / hm.cell, 3.0, 6.0, 0.3, velocity, speed, waited, 0.1,
-                                                           1.5, 0.4)
+    headings = goal_kernels.HeadingField(field, hm.x0, hm.z0, 1 / hm.cell)
+    rules = goal_kernels.GoalRules(arrival=3.0, spread=6.0, max_turn=0.3, dt=0.1, patience=1.5, slow=0.4)
+    goal_kernels.steer(position, got, goal, ids, goals, headings, rules, arrived, velocity, speed, got_waited)
+    want, want_arrived, want_waited = goal_reference.steer(position, heading, goal, ids, goals, headings, rules,
+                                                           velocity, speed, waited)
     np.testing.assert_array_equal(arrived, want_arrived)
     np.testing.assert_allclose(got, want, atol=2e-6)
     np.testing.assert_allclose(got_waited, want_waited, atol=1e-6)
@@ -219,7 +219,7 @@ def test_wall_tests_match_shapely():
     want_distance = np.minimum(shapely.distance(shapely.points(p), lines), walls.reach)
     np.testing.assert_allclose(got_distance, want_distance, atol=1e-9)
     for k in range(400):
-        got = step_clear(*walls.grid, p[k, 0], p[k, 1], d[k, 0], d[k, 1], r[k])
+        got = step_clear(walls.grid, p[k, 0], p[k, 1], d[k, 0], d[k, 1], r[k])
         path = shapely.LineString([p[k], p[k] + d[k]])
         start = shapely.distance(shapely.Point(p[k]), lines)
         swept = shapely.distance(path, lines)
@@ -244,7 +244,7 @@ def test_avoid_walls_matches_reference(look_ahead):
     step = np.zeros((n, 3), np.float32)
     got = heading.copy()
     args = (0.1, math.radians(15), 25, 0.4, look_ahead)
-    avoid_kernels.avoid_walls(position, got, speed, radius, step, *walls.grid, *args)
+    avoid_kernels.avoid_walls(position, got, speed, radius, step, walls.grid, *args)
     want_step = avoid_reference.avoid_walls(position, heading, speed, radius, walls.segments, *args)
     np.testing.assert_array_equal(got, heading)  # the heading is the goals system's
     np.testing.assert_allclose(step, want_step, atol=1e-6)
@@ -256,6 +256,11 @@ def test_avoid_walls_matches_reference(look_ahead):
 def grid_for_test(walls, cell=1.0):
     hm = Heightmap(np.zeros((int(walls.depth / 0.5), int(walls.width / 0.5)), np.float32), walls.x0, walls.z0, 0.5)
     return CollisionGrid.covering(hm, cell)
+
+
+def cell_list(grid, order, starts=None):
+    """The grid's cell list over the rows of ``order`` (and ``starts``, else the grid's)."""
+    return grid.cells(0)._replace(order=order, starts=grid.starts if starts is None else starts)
 
 
 def cells_of(grid, position):
@@ -334,7 +339,7 @@ def test_register_refuses_arrays_of_the_wrong_size_before_the_kernel():
                                 (good, np.empty(6, INDEX), grid.starts)):
         before = starts.copy()
         with pytest.raises(InvalidValueError, match="register needs keys and order of 5 rows"):
-            grid_kernels.register(position, *grid.layout, keys, starts, order)
+            grid_kernels.register(position, cell_list(grid, order, starts), keys)
         np.testing.assert_array_equal(starts, before)
 
 
@@ -349,7 +354,7 @@ def test_register_puts_every_row_in_its_cell(cell, sort):
             position[0] = [np.nan, 0, np.inf]
         keys, order = np.empty(n, INDEX), np.empty(n, INDEX)
         grid.starts[:] = -7  # whatever the last step left: overwritten
-        getattr(grid_kernels, sort)(position, *grid.layout, keys, grid.starts, order)
+        getattr(grid_kernels, sort)(position, cell_list(grid, order), keys)
         assert sorted(order.tolist()) == list(range(n))
         np.testing.assert_array_equal(grid.starts, np.searchsorted(np.sort(keys), np.arange(len(grid.starts))))
         for k in np.flatnonzero(np.diff(grid.starts)):
@@ -401,15 +406,16 @@ def steer_both(walls, position, velocity, planned, radius, steering, kept, phase
     goal[n // 2:] = 1
     distance, field = two_goal_field(walls)
     keys, order = np.empty(n, INDEX), np.empty(n, INDEX)
-    grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
+    cells = cell_list(grid, order)
+    grid_kernels.register(position, cells, keys)
     wall_sight = walls.reach - float(radius.max())
     ids = np.arange(n, dtype=np.int64) + 1000
     got = planned.copy()
-    grid_kernels.steer(position, velocity, got, radius, float(radius.max()), order, grid.starts,
-                       *grid.layout, 1 / 30, settings.sight, settings.headway, settings.repulsion,
-                       settings.passing, settings.look_behind, grid.angles, grid.sides, *walls.grid[:8],
-                       wall_sight, goal, distance, 0.0, 0.0, 2.0, max_neighbours, grid.free_time, steering, ids,
-                       every, phase, relax)
+    rules = grid_kernels.SteerRules(settings.sight, settings.headway, settings.repulsion, settings.passing,
+                                    settings.look_behind, grid.angles, grid.sides, wall_sight, max_neighbours,
+                                    grid.free_time, every, phase, relax)
+    grid_kernels.steer(position, velocity, got, radius, float(radius.max()), cells, walls.grid,
+                       grid_kernels.GoalField(goal, distance, 0.0, 0.0, 2.0), rules, steering, ids, 1 / 30)
     want, kept = inter_reference.steer(position, velocity, planned, radius, goal, field, walls.segments,
                                        1 / 30, settings, grid.angles, grid.sides, wall_sight, grid.free_time,
                                        kept, ids, every, phase, max_neighbours, relax)
@@ -669,11 +675,12 @@ def test_resolve_matches_reference_and_leaves_no_overlap(shift):
         grid = grid_for_test(walls)
         n = len(position)
         keys, order, done = np.empty(n, INDEX), np.empty(n, INDEX), np.empty(n, np.uint8)
-        grid_kernels.register(position, *grid.layout, keys, grid.starts, order)
+        cells = cell_list(grid, order)
+        grid_kernels.register(position, cells, keys)
         got = step.copy()
         reach = 2 * float(radius.max()) + 2 * 0.36 + 1e-3
-        cancelled = grid_kernels.resolve(position, got, radius, done, order, grid.starts, *grid.layout,
-                                         *grid.tiling, reach, *walls.grid, grid.sidestep, reverse)
+        cancelled = grid_kernels.resolve(position, got, radius, done, cells, grid.tiling, reach, walls.grid,
+                                         grid.sidestep, reverse)
         want, want_cancelled = inter_reference.resolve(position, step, radius, walls.segments, grid.sidestep,
                                                        processing_order(grid, position, reverse))
         np.testing.assert_array_equal(got, want)

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -70,11 +71,30 @@ def segments_d2(px, pz, qx, qz, ax, az, bx, bz):
                min(point_segment_d2(ax, az, px, pz, qx, qz), point_segment_d2(bx, bz, px, pz, qx, qz)))
 
 
+class WallGrid(NamedTuple):
+    """The wall grid as the kernels take it (:attr:`Walls.grid`): one argument, so no two of its numbers can
+    be swapped. Cell c = i * nx + j (cells of 1 / ``inv`` m from (x0, z0)) lists the walls
+    ``items[starts[c]:starts[c + 1]]``, rows of ``segments`` (m, 4) float64 ``ax az bx bz``; each cell lists
+    every wall within ``reach`` m of it."""
+
+    starts: np.ndarray  # (nz * nx + 1,) int32
+    items: np.ndarray  # int32
+    segments: np.ndarray
+    x0: float
+    z0: float
+    inv: float
+    nz: int
+    nx: int
+    reach: float
+
+
 @nb.njit(cache=True, inline="always")
-def _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, radius, limit):
+def _scan(walls, x, z, dx, dz, radius, limit):
     """(squared distance to the nearest wall, capped at max(limit, reach)^2; whether the disc's sweep by
     (dx, dz) is refused), over the walls within reach of the sweep and of ``limit``. Off the grid: (0, True)."""
-    fi, fj = (z - gz0) * inv, (x - gx0) * inv
+    nz, nx, inv, reach = walls.nz, walls.nx, walls.inv, walls.reach
+    starts, items, segments = walls.starts, walls.items, walls.segments
+    fi, fj = (z - walls.z0) * inv, (x - walls.x0) * inv
     if not (fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx):
         return 0.0, True
     ci, cj = int(fi), int(fj)
@@ -99,20 +119,21 @@ def _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, r
 
 
 @nb.njit(cache=True, inline="always")
-def step_clear(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, radius):
-    """Whether a disc of ``radius`` at (x, z) may move by (dx, dz) (module docstring; numba, scalar, float64).
+def step_clear(walls, x, z, dx, dz, radius):
+    """Whether a disc of ``radius`` at (x, z) may move by (dx, dz) past the :class:`WallGrid` ``walls`` (module
+    docstring; numba, scalar, float64).
 
     A start off the grid (or NaN) is never clear.
     """
-    return not _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, radius, 0.0)[1]
+    return not _scan(walls, x, z, dx, dz, radius, 0.0)[1]
 
 
 @nb.njit(cache=True, inline="always")
-def wall_distance(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, limit):
-    """Distance from (x, z) to the nearest wall, exact up to max(``limit``, ``reach``) and capped there
-    (numba, scalar; 0 off the grid). Within ``reach`` the point's own cell lists every wall; further
-    limits scan the rings of cells around it."""
-    return math.sqrt(_scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, 0.0, 0.0, 0.0, limit)[0])
+def wall_distance(walls, x, z, limit):
+    """Distance from (x, z) to the nearest wall of the :class:`WallGrid` ``walls``, exact up to max(``limit``,
+    its reach) and capped there (numba, scalar; 0 off the grid). Within the reach the point's own cell lists
+    every wall; further limits scan the rings of cells around it."""
+    return math.sqrt(_scan(walls, x, z, 0.0, 0.0, 0.0, limit)[0])
 
 
 @nb.njit(cache=True)
@@ -139,10 +160,10 @@ def _bucket(segments, gx0, gz0, cell, nz, nx, reach, starts, items, fill):
 
 
 @nb.njit(cache=True, parallel=True)
-def wall_clearance(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, limit, out):
+def wall_clearance(walls, x, z, limit, out):
     """:func:`wall_distance` of points (n,) float64 into ``out`` (n,) float64."""
     for r in nb.prange(x.shape[0]):
-        out[r] = wall_distance(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x[r], z[r], limit)
+        out[r] = wall_distance(walls, x[r], z[r], limit)
 
 
 MOVES = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))  # bit k of a move mask
@@ -155,7 +176,7 @@ def move(k):
 
 
 @nb.njit(cache=True, parallel=True)
-def crossing_moves(starts, items, segments, gx0, gz0, inv, gnz, gnx, reach, x0, z0, cell, out):
+def crossing_moves(walls, x0, z0, cell, out):
     """Bit k of ``out[i, j]`` (nz, nx) uint8: the straight move between the centres of cell (i, j) and of its
     neighbour ``MOVES[k]`` (cells of ``cell`` m from (x0, z0)) crosses a wall (or touches one within 1 um)."""
     nz, nx = out.shape
@@ -165,8 +186,7 @@ def crossing_moves(starts, items, segments, gx0, gz0, inv, gnz, gnx, reach, x0, 
             mask = 0
             for k in range(8):
                 di, dj = move(k)
-                blocked = _scan(starts, items, segments, gx0, gz0, inv, gnz, gnx, reach, px, pz, dj * cell,
-                                di * cell, 1e-6, 0.0)[1]
+                blocked = _scan(walls, px, pz, dj * cell, di * cell, 1e-6, 0.0)[1]
                 if blocked:
                     mask |= 1 << k
             out[i, j] = mask
@@ -212,15 +232,15 @@ class Walls:
         self.starts = self.starts.astype(np.int32)  # half the bytes for every lookup of a cell's walls
 
     @property
-    def grid(self) -> tuple:
-        """The arguments :func:`step_clear` and :func:`wall_distance` take before the point."""
-        return (self.starts, self.items, self.segments, self.x0, self.z0, 1.0 / self.cell, self.nz, self.nx,
-                self.reach)
+    def grid(self) -> WallGrid:
+        """The walls as the kernels take them (:func:`step_clear`, :func:`wall_distance`)."""
+        return WallGrid(self.starts, self.items, self.segments, float(self.x0), float(self.z0), 1.0 / self.cell,
+                        self.nz, self.nx, float(self.reach))
 
     def moves(self, x0: float, z0: float, cell: float, shape: tuple[int, int]) -> np.ndarray:
         """:func:`crossing_moves` masks (nz, nx) uint8 of a grid of ``cell`` m from (x0, z0)."""
         out = np.zeros(shape, np.uint8)
-        crossing_moves(*self.grid, x0, z0, cell, out)
+        crossing_moves(self.grid, float(x0), float(z0), float(cell), out)
         return out
 
     def distance(self, x: np.ndarray, z: np.ndarray, up_to: float = 0.0) -> np.ndarray:
@@ -228,7 +248,7 @@ class Walls:
         there (0 off the map)."""
         x, z = np.ascontiguousarray(x, np.float64).ravel(), np.ascontiguousarray(z, np.float64).ravel()
         out = np.empty(len(x))
-        wall_clearance(*self.grid, x, z, float(up_to), out)
+        wall_clearance(self.grid, x, z, float(up_to), out)
         return out
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -13,6 +14,28 @@ TWO_PI = np.float32(2.0 * math.pi)
 PI = np.float32(math.pi)
 SQRT2 = math.sqrt(2.0)
 ARRIVED, GAVE_UP = 1, 2  # the codes :func:`steer` flags agents with
+
+
+class HeadingField(NamedTuple):
+    """The goals' headings as :func:`steer` takes them: ``heading`` (k, nz, nx) float32, rad (NaN: head straight
+    for the goal), on cells of 1 / ``inv`` m from (x0, z0)."""
+
+    heading: np.ndarray
+    x0: float
+    z0: float
+    inv: float
+
+
+class GoalRules(NamedTuple):
+    """:func:`steer`'s parameters: ``arrival`` and ``spread`` (m, :func:`arrival_distance`), ``max_turn`` (rad a
+    step), ``dt`` (s), ``patience`` (s) and ``slow`` (the share of an agent's speed below which it is held up)."""
+
+    arrival: float
+    spread: float
+    max_turn: float
+    dt: float
+    patience: float
+    slow: float
 
 
 MAX_COST_RATIO = 20_000.0  # the dearest walkable cell's cost over the cheapest's that the buckets take (56,572 of them)
@@ -190,26 +213,28 @@ def arrival_distance(agent_id, goal, arrival, spread):
 
 
 @nb.njit(cache=True, parallel=True)
-def steer(position, heading, goal, ids, goals_xz, field, x0, z0, inv_cell, arrival, spread, max_turn, arrived,
-          velocity, speed, waited, dt, patience, slow_fraction):
-    """Turn each agent towards its goal by at most ``max_turn`` rad; flag arrivals, and agents out of patience.
+def steer(position, heading, goal, ids, goals_xz, field, rules, arrived, velocity, speed, waited):
+    """Turn each agent towards its goal by at most ``max_turn`` rad; flag arrivals, and agents out of patience
+    (the parameters are ``rules``', :class:`GoalRules`).
 
     ``waited`` (n,) float32 (written) counts the seconds an agent has
-    walked slower than ``slow_fraction`` of its ``speed`` (n,) float32 (its
+    walked slower than ``slow`` of its ``speed`` (n,) float32 (its
     ``velocity`` (n, 2) float32, averaged over the last moments), 0 once
     it walks faster; past ``patience`` s it is flagged ``GAVE_UP`` (it gives up this
     goal for another, and its count restarts).
 
     position (n, 3) float32, heading (n,) float32 (written), goal (n,) int32,
     ids (n,) int64 (each agent's arrival distance, :func:`arrival_distance`),
-    goals_xz (k, 2) float64, field (k, nz, nx) float32 headings (NaN: head
-    straight for the goal), arrived (n,) uint8 (written: 0, ``ARRIVED`` within its
-    arrival distance, or ``GAVE_UP``; arrival first). An agent whose goal
+    goals_xz (k, 2) float64, field the goals' :class:`HeadingField`,
+    arrived (n,) uint8 (written: 0, ``ARRIVED`` within its arrival
+    distance, or ``GAVE_UP``; arrival first). An agent whose goal
     is outside 0..k-1 is left untouched; returns how many there were (the
     system refuses such goals before, so this is a last guard, never a read
     out of bounds).
     """
-    nz, nx = field.shape[1], field.shape[2]
+    headings, x0, z0, inv_cell = field
+    arrival, spread, max_turn, dt, patience, slow_fraction = rules
+    nz, nx = headings.shape[1], headings.shape[2]
     bad = 0
     for r in nb.prange(position.shape[0]):
         g = goal[r]
@@ -228,7 +253,7 @@ def steer(position, heading, goal, ids, goals_xz, field, x0, z0, inv_cell, arriv
         fi, fj = (z - z0) * inv_cell, (x - x0) * inv_cell
         desired = np.nan
         if fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx:  # floats first: int() of 1e19 overflows
-            desired = field[g, int(fi), int(fj)]
+            desired = headings[g, int(fi), int(fj)]
         if not math.isfinite(desired):
             desired = math.atan2(gx - x, gz - z)
             if desired < 0.0:

@@ -74,9 +74,11 @@ def arrival_distances(ids, goal, arrival, spread):
     return arrival + spread * u
 
 
-def steer(position, heading, goal, ids, goals_xz, field, x0, z0, inv_cell, arrival, spread, max_turn, velocity,
-          speed, waited, dt, patience, slow_fraction):
-    """Returns (new heading (n,) float32, arrived (n,) uint8 codes, waited (n,) float32)."""
+def steer(position, heading, goal, ids, goals_xz, headings, rules, velocity, speed, waited):
+    """The kernel's steering (``headings`` a HeadingField, ``rules`` GoalRules): returns (new heading (n,)
+    float32, arrived (n,) uint8 codes, waited (n,) float32)."""
+    field, x0, z0, inv_cell = headings
+    arrival, spread, max_turn, dt, patience, slow_fraction = rules
     x, z = position[:, 0].astype(np.float64), position[:, 2].astype(np.float64)
     gx, gz = goals_xz[goal, 0], goals_xz[goal, 1]
     reach = arrival_distances(ids, goal, arrival, spread)

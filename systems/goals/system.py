@@ -28,7 +28,7 @@ from engine.city.heightmap import Heightmap
 from engine.city.walls import Walls
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
-from systems.goals.kernels import GAVE_UP, MAX_COST_RATIO, flow_fields, steer
+from systems.goals.kernels import GAVE_UP, MAX_COST_RATIO, GoalRules, HeadingField, flow_fields, steer
 from systems.navigation_settings import NavigationSettings
 
 
@@ -162,10 +162,11 @@ class Goals(System):
             self._arrived = np.zeros(agents.capacity, np.uint8)
         arrived = self._arrived[: agents.count]
         max_turn = settings.turn_rate * settings.clamp_dt(dt)
-        bad = steer(agents["position"], agents["heading"], agents["goal"], agents.ids, field.goals_xz, field.heading,
-                    field.x0, field.z0, 1.0 / field.cell, settings.arrival, settings.arrival_spread, max_turn,
-                    arrived, agents["velocity"], agents["speed"], agents["waited"], settings.clamp_dt(dt),
-                    settings.patience, settings.slow)
+        headings = HeadingField(field.heading, float(field.x0), float(field.z0), 1.0 / field.cell)
+        rules = GoalRules(float(settings.arrival), float(settings.arrival_spread), float(max_turn),
+                          float(settings.clamp_dt(dt)), float(settings.patience), float(settings.slow))
+        bad = steer(agents["position"], agents["heading"], agents["goal"], agents.ids, field.goals_xz, headings, rules,
+                    arrived, agents["velocity"], agents["speed"], agents["waited"])
         if bad:
             goal = agents["goal"]
             rows = np.flatnonzero((goal < 0) | (goal >= field.count))

@@ -18,14 +18,14 @@ def turn_offset(t, turn_step):
 
 
 @nb.njit(cache=True, parallel=True)
-def avoid_walls(position, heading, speed, radius, step, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
-                wnx, wreach, dt, turn_step, turns, probe, look_ahead):
+def avoid_walls(position, heading, speed, radius, step, walls, dt, turn_step, turns, probe, look_ahead):
     """Plan each agent's step, turning away from walls before reaching them.
 
     position (n, 3) float32; heading (n,) float32 (the direction wanted,
     not changed: the goals system steers it again each step, so a turn
     kept here would fight it at a wall); speed, radius (n,) float32; step
-    (n, 3) float32 (written: the planned displacement, zero when boxed in).
+    (n, 3) float32 (written: the planned displacement, zero when boxed in);
+    walls: the :class:`engine.city.walls.WallGrid`.
     Directions ``heading + turn_offset(t)`` for t < ``turns`` are tried,
     first with the disc swept over the step plus ``look_ahead - 1`` probes
     of ``max(step, probe)`` m, then (none free) over the step alone; the
@@ -45,8 +45,7 @@ def avoid_walls(position, heading, speed, radius, step, walls_starts, walls_item
             for t in range(turns):
                 angle = np.float64(heading[r]) + turn_offset(t, turn_step)
                 sx, sz = math.sin(angle), math.cos(angle)
-                if step_clear(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, x, z,
-                              sweep * sx, sweep * sz, ri):
+                if step_clear(walls, x, z, sweep * sx, sweep * sz, ri):
                     step[r, 0] = np.float32(distance * sx)
                     step[r, 2] = np.float32(distance * sz)
                     found = True

@@ -44,4 +44,4 @@ class HeightmapAvoidance(System):
         s = self.world.resource(NavigationSettings)
         turns = 2 * int(math.pi / s.turn_step) + 1
         avoid_walls(agents["position"], agents["heading"], agents["speed"], agents["radius"], agents["step"],
-                    *walls.grid, s.clamp_dt(dt), s.turn_step, turns, s.probe, s.look_ahead)
+                    walls.grid, s.clamp_dt(dt), s.turn_step, turns, s.probe, s.look_ahead)

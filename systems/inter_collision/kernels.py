@@ -10,6 +10,7 @@ row.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -21,15 +22,71 @@ from engine.errors import InvalidValueError
 GOLDEN = 0.6180339887498949
 
 
+class CellList(NamedTuple):
+    """The cell list as the kernels take it: ``order[starts[k]:starts[k + 1]]`` are the rows in cell
+    k = i * nx + j, of 1 / ``inv`` m from (x0, z0); ``order`` (n,) and ``starts`` (nz * nx + 1,) integers
+    (:func:`register` writes both)."""
+
+    order: np.ndarray
+    starts: np.ndarray
+    x0: float
+    z0: float
+    inv: float
+    nz: int
+    nx: int
+
+
+class Tiling(NamedTuple):
+    """The step resolution's tiles: ``cpt`` cells a side, ``ntx`` a grid row; ``tiles`` (int64) their row-major
+    indices by colour, colour c's at ``colour_starts[c]:colour_starts[c + 1]``."""
+
+    cpt: int
+    ntx: int
+    tiles: np.ndarray
+    colour_starts: np.ndarray
+
+
+class GoalField(NamedTuple):
+    """What the steering scores directions by: each row's ``goal`` (n,) int32 and the goals' walking
+    ``distance`` (k, nz, nx) float32 on cells of 1 / ``inv`` m from (x0, z0); an empty ``goal``: no field."""
+
+    goal: np.ndarray
+    distance: np.ndarray
+    x0: float
+    z0: float
+    inv: float
+
+
+class SteerRules(NamedTuple):
+    """The steering's parameters (:func:`steer` says what each does): m, s, rad and counts as named there;
+    ``phase`` is the step number the look rota counts from, ``relax`` the share of the way to the preferred
+    speed one step may gain in a queue."""
+
+    sight: float
+    headway: float
+    repulsion: float
+    passing: float
+    look_behind: float
+    angles: np.ndarray
+    sides: np.ndarray
+    wall_sight: float
+    max_neighbours: int
+    free_time: float
+    every: int
+    phase: int
+    relax: float
+
+
 SCAN_CHUNKS = 64  # parallel tasks of the sums over the cells: several per thread, so a busy core delays less
 PARALLEL_CELLS = 1 << 18  # grids of fewer cells sort on one thread (waking the others would cost more)
 
 
-def register(position, gx0, gz0, inv, nz, nx, keys, starts, order):
-    """Sort rows into cells: ``order[starts[k]:starts[k + 1]]`` are the rows in cell k = i * nx + j.
+def register(position, cells, keys):
+    """Sort rows into the :class:`CellList` ``cells``: ``order[starts[k]:starts[k + 1]]`` are the rows in cell
+    k = i * nx + j.
 
     position (n, 3) float32; a position off the grid (or NaN) counts in the
-    nearest edge cell. keys (n,) and order (n,) are written; starts
+    nearest edge cell. keys (n,) and cells.order (n,) are written; cells.starts
     (nz * nx + 1,) is overwritten (the grid's are int32,
     :data:`systems.inter_collision.system.INDEX`; any integer type that
     holds n and nz * nx works); other sizes are refused
@@ -43,19 +100,20 @@ def register(position, gx0, gz0, inv, nz, nx, keys, starts, order):
     and the sum run in parallel; the same output either way.
     """
     n = position.shape[0]
+    order, starts, nz, nx = cells.order, cells.starts, cells.nz, cells.nx
     if keys.shape[0] != n or order.shape[0] != n or starts.shape[0] != nz * nx + 1:
         raise InvalidValueError(f"register needs keys and order of {n} rows and starts of {nz * nx + 1} (nz * nx + 1), "
                                 f"got {keys.shape[0]}, {order.shape[0]} and {starts.shape[0]}")
     sort = _register_parallel if starts.shape[0] - 1 >= PARALLEL_CELLS else _register_serial
-    sort(position, gx0, gz0, inv, nz, nx, keys, starts, order)
+    sort(position, cells, keys)
 
 
 @nb.njit(cache=True, inline="always")
-def _cell_key(position, r, gx0, gz0, inv, nz, nx):
+def _cell_key(position, r, cells):
     """The row-major index of the cell holding row r (off the grid or NaN: the nearest edge cell)."""
-    i = clamped_index((np.float64(position[r, 2]) - gz0) * inv, nz)
-    j = clamped_index((np.float64(position[r, 0]) - gx0) * inv, nx)
-    return i * nx + j
+    i = clamped_index((np.float64(position[r, 2]) - cells.z0) * cells.inv, cells.nz)
+    j = clamped_index((np.float64(position[r, 0]) - cells.x0) * cells.inv, cells.nx)
+    return i * cells.nx + j
 
 
 @nb.njit(cache=True, inline="always")
@@ -86,10 +144,11 @@ def _place(keys, starts, order):
 
 
 @nb.njit(cache=True)
-def _register_serial(position, gx0, gz0, inv, nz, nx, keys, starts, order):
+def _register_serial(position, cells, keys):
     """:func:`register` on one thread."""
+    starts, order = cells.starts, cells.order
     for r in range(position.shape[0]):
-        keys[r] = _cell_key(position, r, gx0, gz0, inv, nz, nx)
+        keys[r] = _cell_key(position, r, cells)
     starts[:] = 0
     _count(keys, starts)
     _sum_cells(starts, 0, starts.shape[0] - 1, 0)
@@ -97,37 +156,38 @@ def _register_serial(position, gx0, gz0, inv, nz, nx, keys, starts, order):
 
 
 @nb.njit(cache=True, parallel=True)
-def _register_parallel(position, gx0, gz0, inv, nz, nx, keys, starts, order):
+def _register_parallel(position, cells, keys):
     """:func:`register` with the keys, the zeroing and the sum over the cells in parallel."""
-    cells = starts.shape[0] - 1
+    starts, order = cells.starts, cells.order
+    count = starts.shape[0] - 1
     for r in nb.prange(position.shape[0]):
-        keys[r] = _cell_key(position, r, gx0, gz0, inv, nz, nx)
-    chunks = min(SCAN_CHUNKS, cells)
-    size = (cells + chunks - 1) // chunks
+        keys[r] = _cell_key(position, r, cells)
+    chunks = min(SCAN_CHUNKS, count)
+    size = (count + chunks - 1) // chunks
     starts[0] = 0
     for c in nb.prange(chunks):  # starts[k + 1] for the cells k of chunk c: no two chunks write one place
-        starts[c * size + 1:min((c + 1) * size, cells) + 1] = 0
+        starts[c * size + 1:min((c + 1) * size, count) + 1] = 0
     _count(keys, starts)
     total = np.zeros(chunks + 1, np.int64)  # rows in the cells of the chunks before
     for c in nb.prange(chunks):
         s = 0
-        for k in range(c * size, min((c + 1) * size, cells)):
+        for k in range(c * size, min((c + 1) * size, count)):
             s += starts[k + 1]
         total[c + 1] = s
     for c in range(chunks):
         total[c + 1] += total[c]
     for c in nb.prange(chunks):
-        _sum_cells(starts, c * size, min((c + 1) * size, cells), total[c])
+        _sum_cells(starts, c * size, min((c + 1) * size, count), total[c])
     _place(keys, starts, order)
 
 
 @nb.njit(cache=True, inline="always")
-def _window(x, z, reach, gx0, gz0, inv, nz, nx):
+def _window(cells, x, z, reach):
     """Cell rows and columns (i0, i1, j0, j1), inclusive, within ``reach`` of (x, z), clamped to the grid."""
-    i0 = clamped_index((z - reach - gz0) * inv, nz)
-    i1 = clamped_index((z + reach - gz0) * inv, nz)
-    j0 = clamped_index((x - reach - gx0) * inv, nx)
-    j1 = clamped_index((x + reach - gx0) * inv, nx)
+    i0 = clamped_index((z - reach - cells.z0) * cells.inv, cells.nz)
+    i1 = clamped_index((z + reach - cells.z0) * cells.inv, cells.nz)
+    j0 = clamped_index((x - reach - cells.x0) * cells.inv, cells.nx)
+    j1 = clamped_index((x + reach - cells.x0) * cells.inv, cells.nx)
     return i0, i1, j0, j1
 
 
@@ -140,24 +200,24 @@ def _pair_angle(a, b):
 
 
 @nb.njit(cache=True, inline="always")
-def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, first, m, radius,
-                 horizon):
+def wall_contact(walls, x, z, dirs, first, m, radius, horizon):
     """How far a disc at (x, z) moves along each unit direction (dirs[0, a], dirs[1, a]), a in first..m-1, before
-    touching a wall listed in its cell: written to dirs[4, a], ``horizon`` if never; 0 off the wall grid, or when
+    touching a wall listed in its cell of the :class:`engine.city.walls.WallGrid` ``walls``: written to dirs[4, a], ``horizon`` if never; 0 off the wall grid, or when
     it already touches a wall and moves into it (dirs[5] marks those as the walls are taken in turn).
 
     One pass over the cell's walls serves all the directions. Only the
     walls of the agent's own wall-grid cell are seen (those within the
     grid's reach), so ``horizon`` + radius should not exceed it.
     """
-    fi, fj = (z - wz0) * winv, (x - wx0) * winv
-    if not (fi >= 0.0 and fj >= 0.0 and fi < wnz and fj < wnx):
+    walls_starts, walls_items, segments = walls.starts, walls.items, walls.segments
+    fi, fj = (z - walls.z0) * walls.inv, (x - walls.x0) * walls.inv
+    if not (fi >= 0.0 and fj >= 0.0 and fi < walls.nz and fj < walls.nx):
         for a in range(first, m):
             dirs[4, a] = 0.0
         return
     for a in range(first, m):
         dirs[4, a], dirs[5, a] = horizon, 0.0
-    c = int(fi) * wnx + int(fj)
+    c = int(fi) * walls.nx + int(fj)
     r2 = radius * radius
     for k in range(walls_starts[c], walls_starts[c + 1]):
         s = walls_items[k]
@@ -207,9 +267,11 @@ def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, 
 
 
 @nb.njit(cache=True, inline="always")
-def _distance_at(distance, g, fx0, fz0, finv, x, z):
-    """Walking distance to goal ``g`` from the field cell holding (x, z); inf off the field or for a bad goal."""
-    fi, fj = (z - fz0) * finv, (x - fx0) * finv
+def _distance_at(field, g, x, z):
+    """Walking distance to goal ``g`` from the :class:`GoalField` cell holding (x, z); inf off the field or for a
+    bad goal."""
+    distance = field.distance
+    fi, fj = (z - field.z0) * field.inv, (x - field.x0) * field.inv
     if g < 0 or g >= distance.shape[0] or not (fi >= 0.0 and fj >= 0.0 and fi < distance.shape[1]
                                                 and fj < distance.shape[2]):
         return math.inf
@@ -276,13 +338,13 @@ def _ahead_run(lo, hi, cell, gx0, x, ex, rz, least):
 
 
 @nb.njit(cache=True, inline="always")
-def _gather(r, x, z, ri, ex, ez, sight, look_behind, passing, repulsion, packed, order, k0, k1, scratch, count,
-            max_neighbours, px, pz, along):
+def _gather(rules, r, x, z, ri, ex, ez, packed, order, k0, k1, scratch, count, px, pz, along):
     """Take the rows order[k0:k1] within sight and no more than ``look_behind`` behind (along e) into ``scratch``
-    (the nearest ``max_neighbours``) and add the push apart of those overlapping agent ``r`` (wherever they are) to
+    (the nearest ``max_neighbours``; :class:`SteerRules` ``rules``) and add the push apart of those overlapping agent ``r`` (wherever they are) to
     (px, pz), and to ``along`` the count of those within 1 m moving my way (along e) less those moving against it;
     returns (count, px, pz, along). ``packed`` (n, 5) float32 holds each
     listed row's x, z, radius and velocity in the cell list's order (a cell's neighbours in consecutive memory)."""
+    sight, look_behind, max_neighbours = rules.sight, rules.look_behind, rules.max_neighbours
     for k in range(k0, k1):
         o = order[k]
         if o == r:
@@ -301,7 +363,7 @@ def _gather(r, x, z, ri, ex, ez, sight, look_behind, passing, repulsion, packed,
                 ux, uz = math.sin(a), math.cos(a)
             else:
                 ux, uz = dx / d, dz / d
-            push = repulsion * (limit - d) / limit
+            push = rules.repulsion * (limit - d) / limit
             px -= push * ux
             pz -= push * uz
             if d2 < DEEP * DEEP * limit * limit:
@@ -320,7 +382,7 @@ def _gather(r, x, z, ri, ex, ez, sight, look_behind, passing, repulsion, packed,
                 continue
         scratch[N_G, slot] = gap
         if w_e < 0.0:  # oncoming: judged further to its left (not when close)
-            shift = passing * min(max(math.sqrt(d2) / limit - 1.0, 0.0), 1.0) * limit
+            shift = rules.passing * min(max(math.sqrt(d2) / limit - 1.0, 0.0), 1.0) * limit
             dx += shift * ez
             dz -= shift * ex
         scratch[N_X, slot], scratch[N_Z, slot] = dx, dz
@@ -398,10 +460,7 @@ def _free_along_many(scratch, count, ex, ez, cosines, sines, first, v0, horizon,
 
 
 @nb.njit(cache=True, parallel=True)
-def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv, nz, nx, dt,
-          sight, headway, repulsion, passing, look_behind, angles, sides, walls_starts, walls_items, segments, wx0,
-          wz0, winv, wnz, wnx, wall_sight, goal, distance, fx0, fz0, finv, max_neighbours, free_time, steering, ids,
-          every, phase, relax):
+def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, steering, ids, dt):
     """Choose each agent's direction and speed among its neighbours (reads start positions; writes ``step``).
 
     After the heuristic of Moussaid, Helbing and Theraulaz (2011): agent i,
@@ -416,8 +475,8 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     to the one ahead, whatever its speed, which shapes the fundamental
     diagram and the flow through openings), so in ``free_time`` s it gets
     h = min(f, g free_time / headway) along it. It takes the direction whose
-    point h ahead is nearest its goal along the goal's ``distance`` field
-    (k, nz, nx) float32 (cells of 1 / ``finv`` m from (fx0, fz0)), less
+    point h ahead is nearest its goal along the goal's walking distance
+    (the :class:`GoalField` ``field``), less
     0.05 h per radian turned (ties: the first in ``angles``). Scoring by
     how far the time gap lets one walk, not only by where one would touch
     a neighbour, makes a walker behind a slower one overtake where there is
@@ -425,7 +484,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     the slower pace: platoons). Scoring by the field rather than by a point
     ahead (Moussaid's rule, kept where the agent has no field) lets a
     crowd queueing for a corner pass it wide when that is nearly as short.
-    ``goal`` (n,) int32; an empty array or a bad goal: no field. An oncoming
+    An empty ``field.goal`` or a bad goal: no field. An oncoming
     neighbour is seen ``passing`` sums of radii to its left of where it is,
     so head-on meetings keep right and counter-flows form lanes. People
     look ahead: a neighbour more than ``look_behind`` behind me along e
@@ -480,10 +539,16 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
     ``ids`` (n,) int64: the rows' agent ids (rows beyond it always look).
 
     position (n, 3) float32, velocity (n, 2) float32 (m/s, x z), step (n, 3)
-    float32, radius (n,) float32, r_max its largest; order/starts from
-    :func:`register`.
+    float32, radius (n,) float32, r_max its largest; ``cells`` the
+    :class:`CellList` from :func:`register`; ``walls`` the
+    :class:`engine.city.walls.WallGrid`; the parameters named above are
+    ``rules``' (:class:`SteerRules`).
     """
     n = position.shape[0]
+    order, starts, gx0, gz0, inv, nz, nx = cells
+    sight, headway, look_behind, angles, sides = rules.sight, rules.headway, rules.look_behind, rules.angles, rules.sides
+    wall_sight, max_neighbours, free_time, every = rules.wall_sight, rules.max_neighbours, rules.free_time, rules.every
+    goal = field.goal
     cell = 1.0 / inv
     packed = np.empty((n, 5), np.float32)  # what the neighbours are read for, in cell order (the same float32s)
     for k in nb.prange(n):
@@ -504,7 +569,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             v0 = length / dt
             kept = (r < steering.shape[0] and r < ids.shape[0]
                     and (steering[r, 0] != 0.0 or steering[r, 1] != 0.0))
-            if kept and every > 1 and (ids[r] + phase) % every != 0:  # the last look's turn and speed
+            if kept and every > 1 and (ids[r] + rules.phase) % every != 0:  # the last look's turn and speed
                 ca, sa = np.float64(steering[r, 0]), np.float64(steering[r, 1])
                 speed = min(v0, np.float64(steering[r, 2]))
                 step[r, 0] = np.float32(speed * dt * (ex * ca - ez * sa))
@@ -525,7 +590,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                                                                ri + r_max):
                     break  # nobody further out could take a place in the list: the rest need not be read
                 else:  # the cells that may hold someone within sight + r_i + r_j (and a micrometre)
-                    i0, i1, j0, j1 = _window(x, z, sight + ri + r_max + 1e-6, gx0, gz0, inv, nz, nx)
+                    i0, i1, j0, j1 = _window(cells, x, z, sight + ri + r_max + 1e-6)
                 for i in range(i0, i1 + 1):
                     lo, hi = j0, j1
                     if near == 1:  # the cells not wholly behind: a run of the row (the test is monotone in j)
@@ -537,10 +602,9 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
                         runs = ((lo, hi), (hi + 1, hi))
                     for a, b in runs:
                         if a <= b:  # the cells' rows follow on in the cell list
-                            count, px, pz, along = _gather(r, x, z, ri, ex, ez, sight, look_behind, passing,
-                                                           repulsion, packed, order, starts[i * nx + a],
-                                                           starts[i * nx + b + 1], scratch, count, max_neighbours,
-                                                           px, pz, along)
+                            count, px, pz, along = _gather(rules, r, x, z, ri, ex, ez, packed, order,
+                                                           starts[i * nx + a], starts[i * nx + b + 1], scratch,
+                                                           count, px, pz, along)
             if px != 0.0 or pz != 0.0:
                 ex, ez = ex + px, ez + pz
                 norm = math.sqrt(ex * ex + ez * ez)
@@ -549,8 +613,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             g = goal[r] if r < goal.shape[0] else -1
             best_score, best_f, best_x, best_z = math.inf, 0.0, ex, ez
             dirs[0, 0], dirs[1, 0] = ex, ez
-            wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 0, 1, ri,
-                         wall_sight)
+            wall_contact(walls, x, z, dirs, 0, 1, ri, wall_sight)
             f = dirs[4, 0]
             moving, standing = _free_along(scratch, count, ex, ez, v0, sight)
             f = min(sight if f >= wall_sight else f, moving)
@@ -560,18 +623,16 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             else:  # compare the directions: how far each is free, then (loads in one run) the field there
                 _free_along_many(scratch, count, ex, ez, cos_a, sin_a, 1, v0, sight, dirs)
                 dirs[0, 0], dirs[1, 0], dirs[2, 0], dirs[6, 0] = ex, ez, f, standing
-                wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 1,
-                                  angles.shape[0], ri, wall_sight)
+                wall_contact(walls, x, z, dirs, 1, angles.shape[0], ri, wall_sight)
                 for a in range(1, angles.shape[0]):
                     f = dirs[4, a]
                     dirs[2, a] = min(sight if f >= wall_sight else f, dirs[2, a])
                 for a in range(angles.shape[0]):  # where I get along it: free, and at the time gap's pace
                     dirs[7, a] = dirs[6, a]
                     dirs[6, a] = min(dirs[2, a], dirs[6, a] * reach)
-                here = _distance_at(distance, g, fx0, fz0, finv, x, z)
+                here = _distance_at(field, g, x, z)
                 for a in range(angles.shape[0] if math.isfinite(here) else 0):
-                    dirs[3, a] = _distance_at(distance, g, fx0, fz0, finv, x + dirs[6, a] * dirs[0, a],
-                                              z + dirs[6, a] * dirs[1, a])
+                    dirs[3, a] = _distance_at(field, g, x + dirs[6, a] * dirs[0, a], z + dirs[6, a] * dirs[1, a])
                 for a in range(angles.shape[0]):
                     ux, uz, f, got = dirs[0, a], dirs[1, a], dirs[2, a], dirs[6, a]
                     if math.isfinite(here):  # progress along the goal's field, a little less for turning
@@ -586,8 +647,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             if blocked:  # blocked ahead: step aside into the freest way, right first, at half pace
                 v0 *= 0.5
                 _free_along_many(scratch, count, ex, ez, cos_s, sin_s, 0, v0, sight, dirs)
-                wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 0,
-                                  sides.shape[0], ri, wall_sight)
+                wall_contact(walls, x, z, dirs, 0, sides.shape[0], ri, wall_sight)
                 for a in range(sides.shape[0]):
                     ux, uz = dirs[0, a], dirs[1, a]
                     f = min(dirs[4, a], dirs[2, a])
@@ -599,7 +659,7 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
             if (speed > last and along >= STREAM and not blocked  # in a queue, speeding up on one's way takes time
                     and px == 0.0 and pz == 0.0 and plan_x * best_x + plan_z * best_z > WALK_ON):
                 # the share of each step since the last look: ``every`` steps after a kept one, 1 after one not kept
-                share = relax if every == 1 or not kept else 1.0 - (1.0 - relax) ** every
+                share = rules.relax if every == 1 or not kept else 1.0 - (1.0 - rules.relax) ** every
                 speed = min(speed, last + (v0 - last) * share)
             step[r, 0], step[r, 2] = np.float32(speed * dt * best_x), np.float32(speed * dt * best_z)
             if r < steering.shape[0]:
@@ -610,11 +670,11 @@ def steer(position, velocity, step, radius, r_max, order, starts, gx0, gz0, inv,
 
 
 @nb.njit(cache=True, inline="always")
-def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx,
-                      reach):
+def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, cells, reach):
     """No neighbour now apart (r_i + r_j or more, to a millionth) comes closer than that to the path
     (x, z)..(qx, qz); pairs that overlap already (spawned in one spot) are free to part any way."""
-    i0, i1, j0, j1 = _window(x, z, reach, gx0, gz0, inv, nz, nx)
+    order, starts, nx = cells.order, cells.starts, cells.nx
+    i0, i1, j0, j1 = _window(cells, x, z, reach)
     span = math.sqrt((qx - x) ** 2 + (qz - z) ** 2)
     beyond = reach + 1e-6 * (abs(x) + abs(z)) + 1e-6  # further now, it cannot come within r_i + r_j of the path
     for i in range(i0, i1 + 1):
@@ -639,8 +699,7 @@ def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, 
 
 
 @nb.njit(cache=True, inline="always")
-def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, reach,
-                 walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, cosines, sines):
+def _resolve_one(r, position, step, radius, done, cells, reach, walls, cosines, sines):
     """Accept, turn, shorten or cancel the step of row ``r``; returns 1 when cancelled (see :func:`resolve`)."""
     sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
     done[r] = 1
@@ -658,11 +717,9 @@ def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, 
         dx32 = np.float32(scale * (c * sx + s * sz))
         dz32 = np.float32(scale * (-s * sx + c * sz))
         qx, qz = np.float64(x32 + dx32), np.float64(z32 + dz32)  # the float32 sum locomotion stores
-        if not step_clear(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, x, z, qx - x, qz - z,
-                          ri):
+        if not step_clear(walls, x, z, qx - x, qz - z, ri):
             continue
-        if not _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
-                                 nx, reach):
+        if not _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, cells, reach):
             continue
         step[r, 0], step[r, 2] = dx32, dz32
         return 0
@@ -671,8 +728,7 @@ def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, 
 
 
 @nb.njit(cache=True, parallel=True)
-def resolve(position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, cpt, ntx, tiles, colour_starts,
-            reach, walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, sidestep, reverse):
+def resolve(position, step, radius, done, cells, tiling, reach, walls, sidestep, reverse):
     """Accept, turn, shorten or cancel each step so no pair overlaps and no disc crosses a wall; returns cancelled.
 
     Agents are taken one at a time within a tile (its cells row by row,
@@ -686,11 +742,13 @@ def resolve(position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, 
     else the step turned by each ``sidestep`` angle (right first), then all
     of them at half length, are tried; failing all, it is cancelled.
     ``reach`` must cover r_i + r_max + the longest step + this step (cells
-    further away cannot hold a neighbour it could touch). Tiles are
-    ``cpt`` cells a side, ``ntx`` a grid row; ``tiles`` holds their
-    row-major indices by colour, colour c's at
-    ``colour_starts[c]:colour_starts[c + 1]``. done (n,) uint8 is scratch.
+    further away cannot hold a neighbour it could touch). ``cells``: the
+    :class:`CellList`; ``tiling``: the :class:`Tiling` of its cells;
+    ``walls``: the :class:`engine.city.walls.WallGrid`. done (n,) uint8 is
+    scratch.
     """
+    order, starts, nz, nx = cells.order, cells.starts, cells.nz, cells.nx
+    cpt, ntx, tiles, colour_starts = tiling
     cosines, sines = np.cos(sidestep), np.sin(sidestep)
     done[:] = 0
     cancelled = np.zeros(tiles.shape[0], np.int64)
@@ -704,7 +762,5 @@ def resolve(position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, 
                 lo, hi = starts[i * nx + j0], starts[i * nx + j1]
                 for k in range(hi - lo):
                     r = order[hi - 1 - k] if reverse else order[lo + k]
-                    cancelled[q] += _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
-                                                 nx, reach, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
-                                                 wnx, wreach, cosines, sines)
+                    cancelled[q] += _resolve_one(r, position, step, radius, done, cells, reach, walls, cosines, sines)
     return cancelled.sum()

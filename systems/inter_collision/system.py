@@ -49,7 +49,7 @@ from engine.errors import InvalidValueError
 from engine.system import Phase, System, optional
 from systems.goals import FlowField
 from systems.heightmap_avoidance import HeightmapAvoidance
-from systems.inter_collision.kernels import register, resolve, steer
+from systems.inter_collision.kernels import CellList, GoalField, SteerRules, Tiling, register, resolve, steer
 from systems.navigation_settings import NavigationSettings
 
 
@@ -160,16 +160,15 @@ class CollisionGrid:
         if not reach < self.tile:
             self._layout(math.ceil(reach) + 1.0)
 
-    @property
-    def layout(self) -> tuple:
-        """The cell-list arguments the kernels take: x0, z0, 1 / cell, nz, nx."""
-        return self.x0, self.z0, 1.0 / self.cell, self.nz, self.nx
+    def cells(self, n: int) -> CellList:
+        """The cell list of the first ``n`` rows as the kernels take it (after :meth:`fit` for n rows)."""
+        return CellList(self.order[:n], self.starts, float(self.x0), float(self.z0), 1.0 / self.cell, self.nz,
+                        self.nx)
 
     @property
-    def tiling(self) -> tuple:
-        """The step resolution's tile arguments: cells a tile side, tiles a grid row, tiles by colour, colour
-        starts."""
-        return self.cpt, self.ntx, self.tiles, self.colour_starts
+    def tiling(self) -> Tiling:
+        """The step resolution's tiles."""
+        return Tiling(self.cpt, self.ntx, self.tiles, self.colour_starts)
 
     @classmethod
     def covering(cls, hm: Heightmap, cell: float, **options) -> CollisionGrid:
@@ -195,17 +194,24 @@ class InterCollision(System):
     needs = (Walls, NavigationSettings)
     needs_mut = (CollisionGrid,)
 
-    _no_field = (np.zeros(0, np.int32), np.zeros((0, 1, 1), np.float32), 0.0, 0.0, 1.0)
+    _no_field = GoalField(np.zeros(0, np.int32), np.zeros((0, 1, 1), np.float32), 0.0, 0.0, 1.0)
 
     def run_if(self) -> bool:
         return self.world.agents.count > 0
 
-    def _field(self) -> tuple:
+    def _field(self) -> GoalField:
         """Goals and walking distances the steering scores directions by (none without goals)."""
         if not (self.world.has(FlowField) and "goal" in self.world.agents):
             return self._no_field
         field = self.world.resource(FlowField)
-        return self.world.agents["goal"], field.distance, field.x0, field.z0, 1.0 / field.cell
+        return GoalField(self.world.agents["goal"], field.distance, float(field.x0), float(field.z0),
+                         1.0 / field.cell)
+
+    def _rules(self, s: NavigationSettings, grid: CollisionGrid, wall_sight: float, dt: float) -> SteerRules:
+        """The steering's parameters for this step."""
+        return SteerRules(float(s.sight), float(s.headway), float(s.repulsion), float(s.passing),
+                          float(s.look_behind), grid.angles, grid.sides, float(wall_sight), int(grid.max_neighbours),
+                          float(grid.free_time), int(s.resteer), int(self.world.frame), float(s.speed_up(dt)))
 
     def run(self, dt: float) -> None:
         agents, grid = self.world.agents, self.world.resource(CollisionGrid)
@@ -215,20 +221,19 @@ class InterCollision(System):
         n = agents.count
         r_max = float(radius.max())
         grid.fit(agents.capacity, 0.0)
-        keys, order, done = grid.keys[:n], grid.order[:n], grid.done[:n]
+        cells, keys, done = grid.cells(n), grid.keys[:n], grid.done[:n]
         clock = [time.perf_counter()]
-        register(position, *grid.layout, keys, grid.starts, order)
+        register(position, cells, keys)
         clock.append(time.perf_counter())
         if dt > 0.0:
-            steer(position, agents["velocity"], step, radius, r_max, order, grid.starts, *grid.layout, dt,
-                  s.sight, s.headway, s.repulsion, s.passing, s.look_behind, grid.angles, grid.sides, *walls.grid[:8],
-                  max(walls.reach - r_max, 0.0), *self._field(), grid.max_neighbours, grid.free_time,
-                  agents["steering"], agents.ids, s.resteer, self.world.frame, s.speed_up(dt))
+            rules = self._rules(s, grid, max(walls.reach - r_max, 0.0), dt)
+            steer(position, agents["velocity"], step, radius, r_max, cells, walls.grid, self._field(), rules,
+                  agents["steering"], agents.ids, dt)
         clock.append(time.perf_counter())
         reach = 2.0 * r_max + 2.0 * longest(step, XZ) + 1e-3
         if not reach < grid.tile:
             grid.fit(agents.capacity, reach)  # wider tiles; the cell list is the same
-        grid.cancelled = resolve(position, step, radius, done, order, grid.starts, *grid.layout, *grid.tiling,
-                                 reach, *walls.grid, grid.sidestep, self.world.frame % 2 == 1)
+        grid.cancelled = resolve(position, step, radius, done, cells, grid.tiling, reach, walls.grid, grid.sidestep,
+                                 self.world.frame % 2 == 1)
         clock.append(time.perf_counter())
         self.parts = {name: (b - a) * 1e3 for name, a, b in zip(("register", "steer", "resolve"), clock, clock[1:])}
