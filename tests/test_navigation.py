@@ -219,7 +219,7 @@ def test_wall_tests_match_shapely():
     want_distance = np.minimum(shapely.distance(shapely.points(p), lines), walls.reach)
     np.testing.assert_allclose(got_distance, want_distance, atol=1e-9)
     for k in range(400):
-        got = step_clear(walls.grid, p[k, 0], p[k, 1], d[k, 0], d[k, 1], r[k])
+        got = step_clear(*walls.grid, p[k, 0], p[k, 1], d[k, 0], d[k, 1], r[k])
         path = shapely.LineString([p[k], p[k] + d[k]])
         start = shapely.distance(shapely.Point(p[k]), lines)
         swept = shapely.distance(path, lines)
@@ -354,7 +354,8 @@ def test_register_puts_every_row_in_its_cell(cell, sort):
             position[0] = [np.nan, 0, np.inf]
         keys, order = np.empty(n, INDEX), np.empty(n, INDEX)
         grid.starts[:] = -7  # whatever the last step left: overwritten
-        getattr(grid_kernels, sort)(position, cell_list(grid, order), keys)
+        cells = cell_list(grid, order)
+        getattr(grid_kernels, sort)(position, cells.x0, cells.z0, cells.inv, cells.nz, cells.nx, keys, grid.starts, order)
         assert sorted(order.tolist()) == list(range(n))
         np.testing.assert_array_equal(grid.starts, np.searchsorted(np.sort(keys), np.arange(len(grid.starts))))
         for k in np.flatnonzero(np.diff(grid.starts)):
@@ -412,10 +413,11 @@ def steer_both(walls, position, velocity, planned, radius, steering, kept, phase
     ids = np.arange(n, dtype=np.int64) + 1000
     got = planned.copy()
     rules = grid_kernels.SteerRules(settings.sight, settings.headway, settings.repulsion, settings.passing,
-                                    settings.look_behind, grid.angles, grid.sides, wall_sight, max_neighbours,
-                                    grid.free_time, every, phase, relax)
+                                    settings.look_behind, wall_sight, max_neighbours, grid.free_time, every, phase,
+                                    relax)
     grid_kernels.steer(position, velocity, got, radius, float(radius.max()), cells, walls.grid,
-                       grid_kernels.GoalField(goal, distance, 0.0, 0.0, 2.0), rules, steering, ids, 1 / 30)
+                       grid_kernels.GoalField(goal, distance, 0.0, 0.0, 2.0), rules, grid.angles, grid.sides,
+                       steering, ids, 1 / 30)
     want, kept = inter_reference.steer(position, velocity, planned, radius, goal, field, walls.segments,
                                        1 / 30, settings, grid.angles, grid.sides, wall_sight, grid.free_time,
                                        kept, ids, every, phase, max_neighbours, relax)

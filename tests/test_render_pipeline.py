@@ -284,9 +284,11 @@ def test_selection_kernels_match_the_numpy_reference(layout, ortho):
     local, far, view = np.zeros((n, 3), np.float32), np.zeros(n, np.int8), np.zeros(n, np.int32)
     level = np.zeros(n, np.int32)
     hidden = (rng.random(n) < 0.2).astype(np.uint8)  # the culler's flags: occluded where inside the frustum
-    kernels.classify(position, heading, phase, eye, towards, planes, 0.9, 1.0, 45.0, lod, keyframes, kind, choice,
-                     local, far, np.full(templates, 0.01), np.full(templates, 3.0), 3, level, np.array([100.0, 900.0]),
-                     0.0, hidden, template, templates)
+    rules = kernels.SelectRules(centre_y=0.9, radius=1.0, activation=45.0, lod_d2=lod, mesh_d2=np.array([100.0, 900.0]),
+                                keyframes=keyframes, templates=templates, texel_ratio=np.full(templates, 0.01),
+                                ortho_ratio=np.full(templates, 3.0), max_level=3, ring_step=0.0)
+    kernels.classify(position, heading, phase, template, hidden, kernels.Eye(eye, towards, planes), rules, kind, choice,
+                     local, far, level)
     layout.encode_far(local, far, kind == kernels.IMPOSTOR, view)
     starts = np.zeros(2, np.int64), np.zeros(keyframes + 1, np.int64)
     imp_rows, poly_rows = np.zeros(n, np.int32), np.zeros(n, np.int32)
@@ -457,11 +459,14 @@ def test_the_thesis_group_rule_follows_the_elevation_ring():
     position[:, 0] = (-30.0 * np.cos(elevations)).astype(np.float32)  # the eye sees each agent from that elevation
     position[:, 1] = (-30.0 * np.sin(elevations) - 0.9).astype(np.float32)
     no_culling = np.zeros((6, 4))  # every plane test passes: 0 >= -radius
-    out = [np.zeros(n, np.int8), np.zeros(n, np.int32), np.zeros((n, 3), np.float32), np.zeros(n, np.int8)]
-    kernels.classify(position, np.zeros(n, np.float32), np.zeros(n, np.float32), eye, np.zeros(3),
-                     no_culling, 0.9, 1.0, 0.0, RenderSettings(group_rule="elevation").lod_d2(layout.lod_levels), 2, out[0], out[1], out[2], out[3],
-                     np.zeros(1), np.zeros(1), 0, np.zeros(n, np.int32), np.zeros(0), layout.elevation_ring_step(),
-                     np.zeros(0, np.uint8), np.zeros(0, np.int32), 1)
+    out = [np.zeros(n, np.int8), np.zeros(n, np.int32), np.zeros((n, 3), np.float32), np.zeros(n, np.int8),
+           np.zeros(n, np.int32)]
+    rules = kernels.SelectRules(centre_y=0.9, radius=1.0, activation=0.0,
+                                lod_d2=RenderSettings(group_rule="elevation").lod_d2(layout.lod_levels),
+                                mesh_d2=np.zeros(0), keyframes=2, templates=1, texel_ratio=np.zeros(1),
+                                ortho_ratio=np.zeros(1), max_level=0, ring_step=layout.elevation_ring_step())
+    kernels.classify(position, np.zeros(n, np.float32), np.zeros(n, np.float32), np.zeros(0, np.int32),
+                     np.zeros(0, np.uint8), kernels.Eye(eye, np.zeros(3), no_culling), rules, *out)
     assert out[3].tolist() == [3, 2, 1, 1, 0, 0], "ring 0: group 0 only; 1: 0-1; 2-3: 0-2; higher: all"
     assert OctahedralLayout(8).elevation_ring_step() == 0.0, "a layout without rings has no such rule"
 

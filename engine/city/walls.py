@@ -75,7 +75,16 @@ class WallGrid(NamedTuple):
     """The wall grid as the kernels take it (:attr:`Walls.grid`): one argument, so no two of its numbers can
     be swapped. Cell c = i * nx + j (cells of 1 / ``inv`` m from (x0, z0)) lists the walls
     ``items[starts[c]:starts[c + 1]]``, rows of ``segments`` (m, 4) float64 ``ax az bx bz``; each cell lists
-    every wall within ``reach`` m of it."""
+    every wall within ``reach`` m of it.
+
+    The kernels' rule for named tuples (``tests/test_named_tuples.py``):
+    read the fields by attribute (``walls.starts``) before the parallel
+    loop and hand them to the scalar helpers (:func:`step_clear`), as an
+    array taken out of a tuple inside the loop costs numba a reference
+    count, an atomic operation both threads contend for (the step
+    resolution, written so, was measurably slower); and write only plain
+    array arguments, as numba's parallel loops lose writes into a tuple's
+    arrays."""
 
     starts: np.ndarray  # (nz * nx + 1,) int32
     items: np.ndarray  # int32
@@ -89,12 +98,10 @@ class WallGrid(NamedTuple):
 
 
 @nb.njit(cache=True, inline="always")
-def _scan(walls, x, z, dx, dz, radius, limit):
+def _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, radius, limit):
     """(squared distance to the nearest wall, capped at max(limit, reach)^2; whether the disc's sweep by
     (dx, dz) is refused), over the walls within reach of the sweep and of ``limit``. Off the grid: (0, True)."""
-    nz, nx, inv, reach = walls.nz, walls.nx, walls.inv, walls.reach
-    starts, items, segments = walls.starts, walls.items, walls.segments
-    fi, fj = (z - walls.z0) * inv, (x - walls.x0) * inv
+    fi, fj = (z - gz0) * inv, (x - gx0) * inv
     if not (fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx):
         return 0.0, True
     ci, cj = int(fi), int(fj)
@@ -119,21 +126,21 @@ def _scan(walls, x, z, dx, dz, radius, limit):
 
 
 @nb.njit(cache=True, inline="always")
-def step_clear(walls, x, z, dx, dz, radius):
-    """Whether a disc of ``radius`` at (x, z) may move by (dx, dz) past the :class:`WallGrid` ``walls`` (module
-    docstring; numba, scalar, float64).
+def step_clear(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, radius):
+    """Whether a disc of ``radius`` at (x, z) may move by (dx, dz) (module docstring; numba, scalar, float64),
+    past the walls of a :class:`WallGrid` given field by field (``step_clear(*walls.grid, x, z, ...)``).
 
     A start off the grid (or NaN) is never clear.
     """
-    return not _scan(walls, x, z, dx, dz, radius, 0.0)[1]
+    return not _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, radius, 0.0)[1]
 
 
 @nb.njit(cache=True, inline="always")
-def wall_distance(walls, x, z, limit):
-    """Distance from (x, z) to the nearest wall of the :class:`WallGrid` ``walls``, exact up to max(``limit``,
-    its reach) and capped there (numba, scalar; 0 off the grid). Within the reach the point's own cell lists
+def wall_distance(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, limit):
+    """Distance from (x, z) to the nearest wall (a :class:`WallGrid` field by field), exact up to max(``limit``,
+    ``reach``) and capped there (numba, scalar; 0 off the grid). Within ``reach`` the point's own cell lists
     every wall; further limits scan the rings of cells around it."""
-    return math.sqrt(_scan(walls, x, z, 0.0, 0.0, 0.0, limit)[0])
+    return math.sqrt(_scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, 0.0, 0.0, 0.0, limit)[0])
 
 
 @nb.njit(cache=True)
@@ -161,9 +168,11 @@ def _bucket(segments, gx0, gz0, cell, nz, nx, reach, starts, items, fill):
 
 @nb.njit(cache=True, parallel=True)
 def wall_clearance(walls, x, z, limit, out):
-    """:func:`wall_distance` of points (n,) float64 into ``out`` (n,) float64."""
+    """:func:`wall_distance` of points (n,) float64 into ``out`` (n,) float64 (``walls`` a :class:`WallGrid`)."""
+    starts, items, segments = walls.starts, walls.items, walls.segments  # apart before the loop (WallGrid)
+    gx0, gz0, inv, nz, nx, reach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
     for r in nb.prange(x.shape[0]):
-        out[r] = wall_distance(walls, x[r], z[r], limit)
+        out[r] = wall_distance(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x[r], z[r], limit)
 
 
 MOVES = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))  # bit k of a move mask
@@ -178,7 +187,10 @@ def move(k):
 @nb.njit(cache=True, parallel=True)
 def crossing_moves(walls, x0, z0, cell, out):
     """Bit k of ``out[i, j]`` (nz, nx) uint8: the straight move between the centres of cell (i, j) and of its
-    neighbour ``MOVES[k]`` (cells of ``cell`` m from (x0, z0)) crosses a wall (or touches one within 1 um)."""
+    neighbour ``MOVES[k]`` (cells of ``cell`` m from (x0, z0)) crosses a wall (or touches one within 1 um);
+    ``walls`` a :class:`WallGrid`."""
+    starts, items, segments = walls.starts, walls.items, walls.segments
+    gx0, gz0, inv, gnz, gnx, reach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
     nz, nx = out.shape
     for i in nb.prange(nz):
         for j in range(nx):
@@ -186,7 +198,8 @@ def crossing_moves(walls, x0, z0, cell, out):
             mask = 0
             for k in range(8):
                 di, dj = move(k)
-                blocked = _scan(walls, px, pz, dj * cell, di * cell, 1e-6, 0.0)[1]
+                blocked = _scan(starts, items, segments, gx0, gz0, inv, gnz, gnx, reach, px, pz, dj * cell,
+                                di * cell, 1e-6, 0.0)[1]
                 if blocked:
                     mask |= 1 << k
             out[i, j] = mask

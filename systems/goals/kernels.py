@@ -232,8 +232,9 @@ def steer(position, heading, goal, ids, goals_xz, field, rules, arrived, velocit
     system refuses such goals before, so this is a last guard, never a read
     out of bounds).
     """
-    headings, x0, z0, inv_cell = field
-    arrival, spread, max_turn, dt, patience, slow_fraction = rules
+    headings, x0, z0, inv_cell = field.heading, field.x0, field.z0, field.inv
+    arrival, spread, max_turn, dt, patience = rules.arrival, rules.spread, rules.max_turn, rules.dt, rules.patience
+    slow_fraction = rules.slow
     nz, nx = headings.shape[1], headings.shape[2]
     bad = 0
     for r in nb.prange(position.shape[0]):

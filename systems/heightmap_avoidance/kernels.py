@@ -32,6 +32,8 @@ def avoid_walls(position, heading, speed, radius, step, walls, dt, turn_step, tu
     step goes along the first free one. An agent with no free direction
     plans no step.
     """
+    starts, items, segments = walls.starts, walls.items, walls.segments  # apart before the loop (WallGrid)
+    wx0, wz0, winv, wnz, wnx, wreach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
     for r in nb.prange(position.shape[0]):
         x, z = np.float64(position[r, 0]), np.float64(position[r, 2])
         distance = max(np.float64(speed[r]) * dt, 0.0)
@@ -45,7 +47,8 @@ def avoid_walls(position, heading, speed, radius, step, walls, dt, turn_step, tu
             for t in range(turns):
                 angle = np.float64(heading[r]) + turn_offset(t, turn_step)
                 sx, sz = math.sin(angle), math.cos(angle)
-                if step_clear(walls, x, z, sweep * sx, sweep * sz, ri):
+                if step_clear(starts, items, segments, wx0, wz0, winv, wnz, wnx, wreach, x, z, sweep * sx, sweep * sz,
+                              ri):
                     step[r, 0] = np.float32(distance * sx)
                     step[r, 2] = np.float32(distance * sz)
                     found = True

@@ -7,6 +7,7 @@ Between the two the view layout encodes the eye directions into samples
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -15,16 +16,47 @@ CULLED, IMPOSTOR, POLYGON = -1, 0, 1
 OCCLUDED = -2  # inside the frustum, hidden behind the city (the culling system's flag)
 
 
+class Eye(NamedTuple):
+    """The view :func:`classify` selects for: ``eye`` (3,) float64; ``towards`` (3,) float64 the direction
+    towards the eye of an orthographic view (zero for a perspective one, where it is eye - agent); ``planes``
+    (6, 4) the frustum's planes, camera-relative, inward."""
+
+    eye: np.ndarray
+    towards: np.ndarray
+    planes: np.ndarray
+
+
+class SelectRules(NamedTuple):
+    """What :func:`classify` decides by: the templates' bounding sphere ``centre_y`` above the feet with
+    ``radius`` (m); ``activation`` (m) the polygon distance; ``lod_d2`` and ``mesh_d2`` (increasing squared
+    distances, m^2) the impostors' azimuth groups and the polygons' meshes; ``keyframes`` per template and
+    ``templates``; ``texel_ratio`` and ``ortho_ratio`` ((templates,) float64) bake texels per screen pixel
+    per metre of distance (perspective) and flat (orthographic); ``max_level`` the last texture level;
+    ``ring_step`` (rad, > 0: the thesis' elevation-ring rule for the groups instead of distance)."""
+
+    centre_y: float
+    radius: float
+    activation: float
+    lod_d2: np.ndarray
+    mesh_d2: np.ndarray
+    keyframes: int
+    templates: int
+    texel_ratio: np.ndarray
+    ortho_ratio: np.ndarray
+    max_level: int
+    ring_step: float
+
+
+
 @nb.njit(cache=True, parallel=True)
-def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y, radius, activation, lod_d2,
-             keyframes, kind, choice, local, far, texel_ratio, ortho_ratio, max_level, level, mesh_d2, ring_step,
-             hidden, template, templates):
+def classify(position, heading, anim_phase, template, hidden, view, rules, kind, choice, local, far, level):
     """Per agent: frustum cull, then polygon or impostor, keyframe, and the eye direction in the agent frame.
 
-    position (n, 3) float32, heading, anim_phase (n,) float32; eye (3,)
-    float64; ``ortho_towards`` (3,) float64 is the direction towards the eye
-    of an orthographic view (zero for a perspective one, where it is
-    eye - agent); planes (6, 4) camera-relative, inward; the template's
+    position (n, 3) float32, heading, anim_phase (n,) float32; ``view`` the
+    :class:`Eye`, ``rules`` the :class:`SelectRules` (the names below are
+    theirs); kind, choice, local, far and level are written (plain arrays:
+    numba's parallel loops lose writes to arrays inside a tuple,
+    ``tests/test_named_tuples.py``). The template's
     bounding sphere sits ``centre_y`` above the feet with ``radius``.
     Agents nearer than ``activation`` (eye to sphere centre) are POLYGON,
     the others IMPOSTOR; ``choice`` gets the keyframe: ``template[r] *
@@ -47,6 +79,12 @@ def classify(position, heading, anim_phase, eye, ortho_towards, planes, centre_y
     empty: none) flags agents the culling system found occluded: inside the
     frustum they become OCCLUDED.
     """
+    eye, ortho_towards, planes = view.eye, view.towards, view.planes
+    centre_y, radius, activation, lod_d2, mesh_d2 = rules.centre_y, rules.radius, rules.activation, rules.lod_d2, \
+        rules.mesh_d2
+    keyframes, templates, texel_ratio, ortho_ratio = rules.keyframes, rules.templates, rules.texel_ratio, \
+        rules.ortho_ratio
+    max_level, ring_step = rules.max_level, rules.ring_step
     ortho = ortho_towards[0] != 0.0 or ortho_towards[1] != 0.0 or ortho_towards[2] != 0.0
     for r in nb.prange(position.shape[0]):
         x = np.float64(position[r, 0]) - eye[0]

@@ -23,7 +23,7 @@ from engine.render.crowd import CrowdTemplate, RenderSettings
 from engine.render.frame import View, Views
 from engine.render.instances import SELECTION_LOD, SELECTION_ROW, SELECTION_SAMPLE, InstanceLayout
 from engine.system import Phase, System
-from systems.impostor_select.kernels import CULLED, IMPOSTOR, OCCLUDED, classify, group, order_by_state
+from systems.impostor_select.kernels import CULLED, IMPOSTOR, OCCLUDED, Eye, SelectRules, classify, group, order_by_state
 
 
 class ImpostorSelect(System):
@@ -71,13 +71,14 @@ class ImpostorSelect(System):
         height_px = view.target.height if view.target else camera.height
         ratios = np.array([texel_ratios(m.db, camera, height_px) for m in template.members], np.float64)
         texel_ratio, ortho_ratio = np.ascontiguousarray(ratios[:, 0]), np.ascontiguousarray(ratios[:, 1])
-        classify(agents["position"], agents["heading"], agents["anim_phase"], eye, towards,
-                 camera.frustum_planes_rel(), centre_y, radius, activation, settings.lod_d2(layout.lod_levels),
-                 template.keyframes, kind, choice, local, far, texel_ratio, ortho_ratio,
-                 settings.texture_levels, out.lod[:n], settings.mesh_d2(template.mesh_levels),
-                 layout.elevation_ring_step() if settings.group_rule == "elevation" else 0.0,
-                 out.hidden[:n] if out.hidden.size >= n else out.hidden[:0], agents["template"],
-                 len(template.members))
+        rules = SelectRules(float(centre_y), float(radius), float(activation), settings.lod_d2(layout.lod_levels),
+                            settings.mesh_d2(template.mesh_levels), int(template.keyframes), len(template.members),
+                            texel_ratio, ortho_ratio, int(settings.texture_levels),
+                            float(layout.elevation_ring_step()) if settings.group_rule == "elevation" else 0.0)
+        classify(agents["position"], agents["heading"], agents["anim_phase"], agents["template"],
+                 out.hidden[:n] if out.hidden.size >= n else out.hidden[:0],
+                 Eye(eye, np.asarray(towards, np.float64), camera.frustum_planes_rel()), rules, kind, choice, local, far,
+                 out.lod[:n])
         out.frustum_culled = int(np.count_nonzero(kind == CULLED))  # before group() culls empty records
         layout.encode_far(local, far, kind == IMPOSTOR, samples)
         pages = len(db.albedo_pages)

@@ -58,17 +58,16 @@ class GoalField(NamedTuple):
 
 
 class SteerRules(NamedTuple):
-    """The steering's parameters (:func:`steer` says what each does): m, s, rad and counts as named there;
-    ``phase`` is the step number the look rota counts from, ``relax`` the share of the way to the preferred
-    speed one step may gain in a queue."""
+    """The steering's numbers (:func:`steer` says what each does): m, s and counts as named there; ``phase`` is
+    the step number the look rota counts from, ``relax`` the share of the way to the preferred speed one step
+    may gain in a queue. Numbers only, so the helpers in the parallel loop may take it whole (an array taken
+    out of a tuple there costs numba a reference count: :class:`engine.city.walls.WallGrid` states the rule)."""
 
     sight: float
     headway: float
     repulsion: float
     passing: float
     look_behind: float
-    angles: np.ndarray
-    sides: np.ndarray
     wall_sight: float
     max_neighbours: int
     free_time: float
@@ -105,15 +104,15 @@ def register(position, cells, keys):
         raise InvalidValueError(f"register needs keys and order of {n} rows and starts of {nz * nx + 1} (nz * nx + 1), "
                                 f"got {keys.shape[0]}, {order.shape[0]} and {starts.shape[0]}")
     sort = _register_parallel if starts.shape[0] - 1 >= PARALLEL_CELLS else _register_serial
-    sort(position, cells, keys)
+    sort(position, cells.x0, cells.z0, cells.inv, nz, nx, keys, starts, order)  # arrays it writes not in a tuple
 
 
 @nb.njit(cache=True, inline="always")
-def _cell_key(position, r, cells):
+def _cell_key(position, r, gx0, gz0, inv, nz, nx):
     """The row-major index of the cell holding row r (off the grid or NaN: the nearest edge cell)."""
-    i = clamped_index((np.float64(position[r, 2]) - cells.z0) * cells.inv, cells.nz)
-    j = clamped_index((np.float64(position[r, 0]) - cells.x0) * cells.inv, cells.nx)
-    return i * cells.nx + j
+    i = clamped_index((np.float64(position[r, 2]) - gz0) * inv, nz)
+    j = clamped_index((np.float64(position[r, 0]) - gx0) * inv, nx)
+    return i * nx + j
 
 
 @nb.njit(cache=True, inline="always")
@@ -144,11 +143,10 @@ def _place(keys, starts, order):
 
 
 @nb.njit(cache=True)
-def _register_serial(position, cells, keys):
+def _register_serial(position, gx0, gz0, inv, nz, nx, keys, starts, order):
     """:func:`register` on one thread."""
-    starts, order = cells.starts, cells.order
     for r in range(position.shape[0]):
-        keys[r] = _cell_key(position, r, cells)
+        keys[r] = _cell_key(position, r, gx0, gz0, inv, nz, nx)
     starts[:] = 0
     _count(keys, starts)
     _sum_cells(starts, 0, starts.shape[0] - 1, 0)
@@ -156,12 +154,11 @@ def _register_serial(position, cells, keys):
 
 
 @nb.njit(cache=True, parallel=True)
-def _register_parallel(position, cells, keys):
+def _register_parallel(position, gx0, gz0, inv, nz, nx, keys, starts, order):
     """:func:`register` with the keys, the zeroing and the sum over the cells in parallel."""
-    starts, order = cells.starts, cells.order
     count = starts.shape[0] - 1
     for r in nb.prange(position.shape[0]):
-        keys[r] = _cell_key(position, r, cells)
+        keys[r] = _cell_key(position, r, gx0, gz0, inv, nz, nx)
     chunks = min(SCAN_CHUNKS, count)
     size = (count + chunks - 1) // chunks
     starts[0] = 0
@@ -182,12 +179,12 @@ def _register_parallel(position, cells, keys):
 
 
 @nb.njit(cache=True, inline="always")
-def _window(cells, x, z, reach):
+def _window(x, z, reach, gx0, gz0, inv, nz, nx):
     """Cell rows and columns (i0, i1, j0, j1), inclusive, within ``reach`` of (x, z), clamped to the grid."""
-    i0 = clamped_index((z - reach - cells.z0) * cells.inv, cells.nz)
-    i1 = clamped_index((z + reach - cells.z0) * cells.inv, cells.nz)
-    j0 = clamped_index((x - reach - cells.x0) * cells.inv, cells.nx)
-    j1 = clamped_index((x + reach - cells.x0) * cells.inv, cells.nx)
+    i0 = clamped_index((z - reach - gz0) * inv, nz)
+    i1 = clamped_index((z + reach - gz0) * inv, nz)
+    j0 = clamped_index((x - reach - gx0) * inv, nx)
+    j1 = clamped_index((x + reach - gx0) * inv, nx)
     return i0, i1, j0, j1
 
 
@@ -200,24 +197,24 @@ def _pair_angle(a, b):
 
 
 @nb.njit(cache=True, inline="always")
-def wall_contact(walls, x, z, dirs, first, m, radius, horizon):
+def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, first, m, radius,
+                 horizon):
     """How far a disc at (x, z) moves along each unit direction (dirs[0, a], dirs[1, a]), a in first..m-1, before
-    touching a wall listed in its cell of the :class:`engine.city.walls.WallGrid` ``walls``: written to dirs[4, a], ``horizon`` if never; 0 off the wall grid, or when
+    touching a wall listed in its cell: written to dirs[4, a], ``horizon`` if never; 0 off the wall grid, or when
     it already touches a wall and moves into it (dirs[5] marks those as the walls are taken in turn).
 
     One pass over the cell's walls serves all the directions. Only the
     walls of the agent's own wall-grid cell are seen (those within the
     grid's reach), so ``horizon`` + radius should not exceed it.
     """
-    walls_starts, walls_items, segments = walls.starts, walls.items, walls.segments
-    fi, fj = (z - walls.z0) * walls.inv, (x - walls.x0) * walls.inv
-    if not (fi >= 0.0 and fj >= 0.0 and fi < walls.nz and fj < walls.nx):
+    fi, fj = (z - wz0) * winv, (x - wx0) * winv
+    if not (fi >= 0.0 and fj >= 0.0 and fi < wnz and fj < wnx):
         for a in range(first, m):
             dirs[4, a] = 0.0
         return
     for a in range(first, m):
         dirs[4, a], dirs[5, a] = horizon, 0.0
-    c = int(fi) * walls.nx + int(fj)
+    c = int(fi) * wnx + int(fj)
     r2 = radius * radius
     for k in range(walls_starts[c], walls_starts[c + 1]):
         s = walls_items[k]
@@ -267,11 +264,9 @@ def wall_contact(walls, x, z, dirs, first, m, radius, horizon):
 
 
 @nb.njit(cache=True, inline="always")
-def _distance_at(field, g, x, z):
-    """Walking distance to goal ``g`` from the :class:`GoalField` cell holding (x, z); inf off the field or for a
-    bad goal."""
-    distance = field.distance
-    fi, fj = (z - field.z0) * field.inv, (x - field.x0) * field.inv
+def _distance_at(distance, g, fx0, fz0, finv, x, z):
+    """Walking distance to goal ``g`` from the field cell holding (x, z); inf off the field or for a bad goal."""
+    fi, fj = (z - fz0) * finv, (x - fx0) * finv
     if g < 0 or g >= distance.shape[0] or not (fi >= 0.0 and fj >= 0.0 and fi < distance.shape[1]
                                                 and fj < distance.shape[2]):
         return math.inf
@@ -339,11 +334,12 @@ def _ahead_run(lo, hi, cell, gx0, x, ex, rz, least):
 
 @nb.njit(cache=True, inline="always")
 def _gather(rules, r, x, z, ri, ex, ez, packed, order, k0, k1, scratch, count, px, pz, along):
-    """Take the rows order[k0:k1] within sight and no more than ``look_behind`` behind (along e) into ``scratch``
-    (the nearest ``max_neighbours``; :class:`SteerRules` ``rules``) and add the push apart of those overlapping agent ``r`` (wherever they are) to
-    (px, pz), and to ``along`` the count of those within 1 m moving my way (along e) less those moving against it;
-    returns (count, px, pz, along). ``packed`` (n, 5) float32 holds each
-    listed row's x, z, radius and velocity in the cell list's order (a cell's neighbours in consecutive memory)."""
+    """Take the rows order[k0:k1] within sight and no more than ``look_behind`` behind (along e; the
+    :class:`SteerRules` ``rules``) into ``scratch`` (the nearest ``max_neighbours``) and add the push apart of
+    those overlapping agent ``r`` (wherever they are) to (px, pz), and to ``along`` the count of those within
+    1 m moving my way (along e) less those moving against it; returns (count, px, pz, along). ``packed`` (n, 5)
+    float32 holds each listed row's x, z, radius and velocity in the cell list's order (a cell's neighbours in
+    consecutive memory)."""
     sight, look_behind, max_neighbours = rules.sight, rules.look_behind, rules.max_neighbours
     for k in range(k0, k1):
         o = order[k]
@@ -460,7 +456,7 @@ def _free_along_many(scratch, count, ex, ez, cosines, sines, first, v0, horizon,
 
 
 @nb.njit(cache=True, parallel=True)
-def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, steering, ids, dt):
+def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, angles, sides, steering, ids, dt):
     """Choose each agent's direction and speed among its neighbours (reads start positions; writes ``step``).
 
     After the heuristic of Moussaid, Helbing and Theraulaz (2011): agent i,
@@ -541,14 +537,17 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, s
     position (n, 3) float32, velocity (n, 2) float32 (m/s, x z), step (n, 3)
     float32, radius (n,) float32, r_max its largest; ``cells`` the
     :class:`CellList` from :func:`register`; ``walls`` the
-    :class:`engine.city.walls.WallGrid`; the parameters named above are
-    ``rules``' (:class:`SteerRules`).
+    :class:`engine.city.walls.WallGrid`; ``angles`` and ``sides`` (rad)
+    float64; the numbers named above are ``rules``' (:class:`SteerRules`).
     """
     n = position.shape[0]
-    order, starts, gx0, gz0, inv, nz, nx = cells
-    sight, headway, look_behind, angles, sides = rules.sight, rules.headway, rules.look_behind, rules.angles, rules.sides
-    wall_sight, max_neighbours, free_time, every = rules.wall_sight, rules.max_neighbours, rules.free_time, rules.every
-    goal = field.goal
+    order, starts, gx0, gz0, inv, nz, nx = cells.order, cells.starts, cells.x0, cells.z0, cells.inv, cells.nz, cells.nx
+    walls_starts, walls_items, segments = walls.starts, walls.items, walls.segments
+    wx0, wz0, winv, wnz, wnx = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx
+    goal, distance, fx0, fz0, finv = field.goal, field.distance, field.x0, field.z0, field.inv
+    sight, headway, look_behind, wall_sight = rules.sight, rules.headway, rules.look_behind, rules.wall_sight
+    max_neighbours, free_time, every, phase, relax = (rules.max_neighbours, rules.free_time, rules.every,
+                                                      rules.phase, rules.relax)
     cell = 1.0 / inv
     packed = np.empty((n, 5), np.float32)  # what the neighbours are read for, in cell order (the same float32s)
     for k in nb.prange(n):
@@ -569,7 +568,7 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, s
             v0 = length / dt
             kept = (r < steering.shape[0] and r < ids.shape[0]
                     and (steering[r, 0] != 0.0 or steering[r, 1] != 0.0))
-            if kept and every > 1 and (ids[r] + rules.phase) % every != 0:  # the last look's turn and speed
+            if kept and every > 1 and (ids[r] + phase) % every != 0:  # the last look's turn and speed
                 ca, sa = np.float64(steering[r, 0]), np.float64(steering[r, 1])
                 speed = min(v0, np.float64(steering[r, 2]))
                 step[r, 0] = np.float32(speed * dt * (ex * ca - ez * sa))
@@ -590,7 +589,7 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, s
                                                                ri + r_max):
                     break  # nobody further out could take a place in the list: the rest need not be read
                 else:  # the cells that may hold someone within sight + r_i + r_j (and a micrometre)
-                    i0, i1, j0, j1 = _window(cells, x, z, sight + ri + r_max + 1e-6)
+                    i0, i1, j0, j1 = _window(x, z, sight + ri + r_max + 1e-6, gx0, gz0, inv, nz, nx)
                 for i in range(i0, i1 + 1):
                     lo, hi = j0, j1
                     if near == 1:  # the cells not wholly behind: a run of the row (the test is monotone in j)
@@ -613,7 +612,8 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, s
             g = goal[r] if r < goal.shape[0] else -1
             best_score, best_f, best_x, best_z = math.inf, 0.0, ex, ez
             dirs[0, 0], dirs[1, 0] = ex, ez
-            wall_contact(walls, x, z, dirs, 0, 1, ri, wall_sight)
+            wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 0, 1, ri,
+                         wall_sight)
             f = dirs[4, 0]
             moving, standing = _free_along(scratch, count, ex, ez, v0, sight)
             f = min(sight if f >= wall_sight else f, moving)
@@ -623,16 +623,18 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, s
             else:  # compare the directions: how far each is free, then (loads in one run) the field there
                 _free_along_many(scratch, count, ex, ez, cos_a, sin_a, 1, v0, sight, dirs)
                 dirs[0, 0], dirs[1, 0], dirs[2, 0], dirs[6, 0] = ex, ez, f, standing
-                wall_contact(walls, x, z, dirs, 1, angles.shape[0], ri, wall_sight)
+                wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 1,
+                                  angles.shape[0], ri, wall_sight)
                 for a in range(1, angles.shape[0]):
                     f = dirs[4, a]
                     dirs[2, a] = min(sight if f >= wall_sight else f, dirs[2, a])
                 for a in range(angles.shape[0]):  # where I get along it: free, and at the time gap's pace
                     dirs[7, a] = dirs[6, a]
                     dirs[6, a] = min(dirs[2, a], dirs[6, a] * reach)
-                here = _distance_at(field, g, x, z)
+                here = _distance_at(distance, g, fx0, fz0, finv, x, z)
                 for a in range(angles.shape[0] if math.isfinite(here) else 0):
-                    dirs[3, a] = _distance_at(field, g, x + dirs[6, a] * dirs[0, a], z + dirs[6, a] * dirs[1, a])
+                    dirs[3, a] = _distance_at(distance, g, fx0, fz0, finv, x + dirs[6, a] * dirs[0, a],
+                                              z + dirs[6, a] * dirs[1, a])
                 for a in range(angles.shape[0]):
                     ux, uz, f, got = dirs[0, a], dirs[1, a], dirs[2, a], dirs[6, a]
                     if math.isfinite(here):  # progress along the goal's field, a little less for turning
@@ -647,7 +649,8 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, s
             if blocked:  # blocked ahead: step aside into the freest way, right first, at half pace
                 v0 *= 0.5
                 _free_along_many(scratch, count, ex, ez, cos_s, sin_s, 0, v0, sight, dirs)
-                wall_contact(walls, x, z, dirs, 0, sides.shape[0], ri, wall_sight)
+                wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 0,
+                                  sides.shape[0], ri, wall_sight)
                 for a in range(sides.shape[0]):
                     ux, uz = dirs[0, a], dirs[1, a]
                     f = min(dirs[4, a], dirs[2, a])
@@ -659,7 +662,7 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, s
             if (speed > last and along >= STREAM and not blocked  # in a queue, speeding up on one's way takes time
                     and px == 0.0 and pz == 0.0 and plan_x * best_x + plan_z * best_z > WALK_ON):
                 # the share of each step since the last look: ``every`` steps after a kept one, 1 after one not kept
-                share = rules.relax if every == 1 or not kept else 1.0 - (1.0 - rules.relax) ** every
+                share = relax if every == 1 or not kept else 1.0 - (1.0 - relax) ** every
                 speed = min(speed, last + (v0 - last) * share)
             step[r, 0], step[r, 2] = np.float32(speed * dt * best_x), np.float32(speed * dt * best_z)
             if r < steering.shape[0]:
@@ -670,11 +673,11 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, s
 
 
 @nb.njit(cache=True, inline="always")
-def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, cells, reach):
+def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx,
+                      reach):
     """No neighbour now apart (r_i + r_j or more, to a millionth) comes closer than that to the path
     (x, z)..(qx, qz); pairs that overlap already (spawned in one spot) are free to part any way."""
-    order, starts, nx = cells.order, cells.starts, cells.nx
-    i0, i1, j0, j1 = _window(cells, x, z, reach)
+    i0, i1, j0, j1 = _window(x, z, reach, gx0, gz0, inv, nz, nx)
     span = math.sqrt((qx - x) ** 2 + (qz - z) ** 2)
     beyond = reach + 1e-6 * (abs(x) + abs(z)) + 1e-6  # further now, it cannot come within r_i + r_j of the path
     for i in range(i0, i1 + 1):
@@ -699,7 +702,8 @@ def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, cells, 
 
 
 @nb.njit(cache=True, inline="always")
-def _resolve_one(r, position, step, radius, done, cells, reach, walls, cosines, sines):
+def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, reach,
+                 walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, cosines, sines):
     """Accept, turn, shorten or cancel the step of row ``r``; returns 1 when cancelled (see :func:`resolve`)."""
     sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
     done[r] = 1
@@ -717,9 +721,11 @@ def _resolve_one(r, position, step, radius, done, cells, reach, walls, cosines, 
         dx32 = np.float32(scale * (c * sx + s * sz))
         dz32 = np.float32(scale * (-s * sx + c * sz))
         qx, qz = np.float64(x32 + dx32), np.float64(z32 + dz32)  # the float32 sum locomotion stores
-        if not step_clear(walls, x, z, qx - x, qz - z, ri):
+        if not step_clear(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, x, z, qx - x, qz - z,
+                          ri):
             continue
-        if not _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, cells, reach):
+        if not _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
+                                 nx, reach):
             continue
         step[r, 0], step[r, 2] = dx32, dz32
         return 0
@@ -747,8 +753,10 @@ def resolve(position, step, radius, done, cells, tiling, reach, walls, sidestep,
     ``walls``: the :class:`engine.city.walls.WallGrid`. done (n,) uint8 is
     scratch.
     """
-    order, starts, nz, nx = cells.order, cells.starts, cells.nz, cells.nx
-    cpt, ntx, tiles, colour_starts = tiling
+    order, starts, gx0, gz0, inv, nz, nx = cells.order, cells.starts, cells.x0, cells.z0, cells.inv, cells.nz, cells.nx
+    cpt, ntx, tiles, colour_starts = tiling.cpt, tiling.ntx, tiling.tiles, tiling.colour_starts
+    walls_starts, walls_items, segments = walls.starts, walls.items, walls.segments
+    wx0, wz0, winv, wnz, wnx, wreach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
     cosines, sines = np.cos(sidestep), np.sin(sidestep)
     done[:] = 0
     cancelled = np.zeros(tiles.shape[0], np.int64)
@@ -762,5 +770,7 @@ def resolve(position, step, radius, done, cells, tiling, reach, walls, sidestep,
                 lo, hi = starts[i * nx + j0], starts[i * nx + j1]
                 for k in range(hi - lo):
                     r = order[hi - 1 - k] if reverse else order[lo + k]
-                    cancelled[q] += _resolve_one(r, position, step, radius, done, cells, reach, walls, cosines, sines)
+                    cancelled[q] += _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
+                                                 nx, reach, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
+                                                 wnx, wreach, cosines, sines)
     return cancelled.sum()

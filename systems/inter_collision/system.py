@@ -210,8 +210,8 @@ class InterCollision(System):
     def _rules(self, s: NavigationSettings, grid: CollisionGrid, wall_sight: float, dt: float) -> SteerRules:
         """The steering's parameters for this step."""
         return SteerRules(float(s.sight), float(s.headway), float(s.repulsion), float(s.passing),
-                          float(s.look_behind), grid.angles, grid.sides, float(wall_sight), int(grid.max_neighbours),
-                          float(grid.free_time), int(s.resteer), int(self.world.frame), float(s.speed_up(dt)))
+                          float(s.look_behind), float(wall_sight), int(grid.max_neighbours), float(grid.free_time),
+                          int(s.resteer), int(self.world.frame), float(s.speed_up(dt)))
 
     def run(self, dt: float) -> None:
         agents, grid = self.world.agents, self.world.resource(CollisionGrid)
@@ -228,7 +228,7 @@ class InterCollision(System):
         if dt > 0.0:
             rules = self._rules(s, grid, max(walls.reach - r_max, 0.0), dt)
             steer(position, agents["velocity"], step, radius, r_max, cells, walls.grid, self._field(), rules,
-                  agents["steering"], agents.ids, dt)
+                  grid.angles, grid.sides, agents["steering"], agents.ids, dt)
         clock.append(time.perf_counter())
         reach = 2.0 * r_max + 2.0 * longest(step, XZ) + 1e-3
         if not reach < grid.tile:
