@@ -16,6 +16,7 @@ per agent; the city draw uploads the same cells as its light-index tiles
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -23,6 +24,24 @@ import numpy as np
 from engine.render.lights import PointLights
 
 MAX_BINS = 1 << 20
+
+
+class BinnedLights(NamedTuple):
+    """A :class:`LightBins` as the crowd gather's kernel takes it (read-only; the rule of
+    :class:`engine.city.walls.WallGrid`): the rows ``packed`` (m, 16) float32 relative to ``origin`` (3,)
+    float64; cell c = i * nx + j (of ``cell`` m from (x0, z0), relative to the origin too) lists the lights
+    ``binned[starts[c]:starts[c + 1]]``; ``unbounded`` the rows of infinite range."""
+
+    origin: np.ndarray
+    packed: np.ndarray
+    starts: np.ndarray
+    binned: np.ndarray
+    x0: float
+    z0: float
+    cell: float
+    nx: int
+    nz: int
+    unbounded: np.ndarray
 
 
 @nb.njit(cache=True)
@@ -95,6 +114,12 @@ class LightBins:
     @property
     def per_cell(self) -> np.ndarray:
         return np.diff(self.starts)
+
+    @property
+    def kernel(self) -> BinnedLights:
+        """The bins as the crowd gather's kernel takes them."""
+        return BinnedLights(self.origin, self.packed, self.starts, self.binned, float(self.x0), float(self.z0),
+                            float(self.cell), int(self.nx), int(self.nz), self.unbounded)
 
 
 class LightGrid:

@@ -22,18 +22,17 @@ NEAR = 0.1  # m: a light nearer the centre than this adds its direction in propo
 
 
 @nb.njit(cache=True, parallel=True, fastmath=True)
-def gather_lights(position, lift, origin, packed, starts, binned, x0, z0, cell, nx, nz, unbounded, lamps,
-                  key_direction, key_colour, code):
+def gather_lights(position, lift, bins, lamps, key_direction, key_colour, code):
     """Per agent: lamps (n, 3), key_direction (n, 3) and key_colour (n, 3), all float32, written, and the three
     packed for the draw into code (n, 3) int32 (engine/render/light_code.py).
 
     position : (n, 3) float32 feet; lights are evaluated ``lift`` m above
-    them (the template's centre). packed : (m, 16) float32 light rows (see
-    PointLights.packed) with positions relative to ``origin`` (3,) float64,
-    which is subtracted from the agents' in float64 too, so the float32
-    maths is exact enough far from the world origin; starts / binned : from
-    ``bin_lights`` (x0, z0 relative to the origin as well); unbounded : (u,)
-    int32 rows of infinite range, summed for everyone.
+    them (the template's centre). bins : the
+    :class:`engine.render.light_grid.BinnedLights`, whose light rows (see
+    PointLights.packed) are relative to its ``origin``, which is subtracted
+    from the agents' in float64 too, so the float32 maths is exact enough
+    far from the world origin; its ``unbounded`` rows of infinite range are
+    summed for everyone.
 
     The key light is the dominant direction of the diffuse light: ``v = sum
     att_i lum(diffuse_i) offset_i / max(d_i, NEAR)`` (the unit direction,
@@ -44,6 +43,8 @@ def gather_lights(position, lift, origin, packed, starts, binned, x0, z0, cell, 
     walks between two lamps, and it keeps the loop free of an arg-max, so it
     vectorises.
     """
+    origin, packed, starts, binned, unbounded = bins.origin, bins.packed, bins.starts, bins.binned, bins.unbounded
+    x0, z0, cell, nx, nz = bins.x0, bins.z0, bins.cell, bins.nx, bins.nz
     l0, l1, l2 = np.float32(LUMA[0]), np.float32(LUMA[1]), np.float32(LUMA[2])
     tiny, near = np.float32(1e-12), np.float32(NEAR)
     for a in nb.prange(position.shape[0]):

@@ -27,8 +27,7 @@ def gather(position: np.ndarray, lift: float, bins: LightBins, lamps: np.ndarray
     """Fill the per-agent arrays for feet ``position`` (n, 3) from binned lights (``code``: their packing)."""
     if code is None:
         code = np.zeros((len(position), 3), np.int32)
-    gather_lights(position, float(lift), bins.origin, bins.packed, bins.starts, bins.binned, bins.x0, bins.z0,
-                  bins.cell, bins.nx, bins.nz, bins.unbounded, lamps, key_direction, key_colour, code)
+    gather_lights(position, float(lift), bins.kernel, lamps, key_direction, key_colour, code)
 
 
 class BinLights(System):
