@@ -15,7 +15,7 @@ import pytest
 
 from engine import InvalidValueError, World
 from engine.character.procedural import WalkerSpec, make_walker
-from engine.city.heightmap import Heightmap, rasterise_footprints
+from engine.city.heightmap import Heightmap, LevelMap, rasterise_footprints
 from engine.city.model import City
 from engine.city.sky_view import (AmbientMap, cached_ambient_map, content_key, sky_view_factor, sky_view_of_prisms,
                                   sky_view_reference)
@@ -157,7 +157,7 @@ def test_the_ambient_lookup_matches_its_reference_with_heights_and_edges():
     position[:8, 0] = x0 + cell * np.arange(8)  # exactly on cell edges
     position[8] = (np.nan, 0.0, 3.0)
     out = np.zeros(n, np.float32)
-    lookup_ambient(position, values, heights, x0, z0, cell, 0.5, 1.0, out)
+    lookup_ambient(position, LevelMap(values, heights, x0, z0, cell), 0.5, 1.0, out)
     expected = lookup_reference(position, values, heights, x0, z0, cell, 0.5, 1.0)
     assert np.abs(out - expected).max() < 1e-6
     assert out[8] == 1.0 and np.isfinite(out).all()
@@ -172,9 +172,10 @@ def test_an_agent_on_a_roof_edge_reads_the_roof_not_the_street():
     on_roof = np.array([[1.05, 10.0, 0.5]], np.float32)  # a quarter cell from the edge, bilinear would mix
     in_street = np.array([[0.95, 0.0, 0.5]], np.float32)
     out = np.zeros(1, np.float32)
-    lookup_ambient(on_roof, values, heights, 0.0, 0.0, 1.0, 0.5, 1.0, out)
+    ambient = LevelMap(values, heights, 0.0, 0.0, 1.0)
+    lookup_ambient(on_roof, ambient, 0.5, 1.0, out)
     assert out[0] == pytest.approx(1.0)
-    lookup_ambient(in_street, values, heights, 0.0, 0.0, 1.0, 0.5, 1.0, out)
+    lookup_ambient(in_street, ambient, 0.5, 1.0, out)
     assert out[0] == pytest.approx(0.2)
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from engine import InvalidValueError, World
 from engine.character.procedural import WalkerSpec, make_walker
-from engine.city.heightmap import Heightmap, points_in_polygon, rasterise_footprints
+from engine.city.heightmap import Heightmap, LevelMap, points_in_polygon, rasterise_footprints
 from engine.city.model import City
 from engine.city.procedural import make_city
 from engine.city.shadow_height import (ShadowHeightMap, agreement, render_shadow_heights,
@@ -194,7 +194,7 @@ def test_the_coverage_kernel_matches_its_reference_on_random_maps_and_the_edges(
     position[25:30, 2] = 1e9  # far off the map
     position = position.astype(np.float32)
     out = np.zeros((n, 4), np.float32)
-    shadow_coverage(position, tops, heights, hm.x0, hm.z0, hm.cell, HEIGHT_TOLERANCE, 1.75, SPAN, out)
+    shadow_coverage(position, LevelMap(tops, heights, hm.x0, hm.z0, hm.cell), HEIGHT_TOLERANCE, 1.75, SPAN, out)
     ref = coverage_reference(position, tops, heights, hm.x0, hm.z0, hm.cell, HEIGHT_TOLERANCE, 1.75, SPAN)
     assert np.isfinite(out).all()
     assert np.allclose(out, ref, atol=1e-4)
@@ -223,7 +223,7 @@ def test_rooftops_platforms_tall_agents_and_a_set_sun_have_defined_coverage():
                        [-6.3, 0.0, 25.0],    # right behind the 1 m wall: shaded to about 1 m, partly covered
                        [30.0, 0.0, 30.0]], np.float32)  # in the open
     out = np.zeros((4, 4), np.float32)
-    shadow_coverage(agents, tops, hm.heights, hm.x0, hm.z0, hm.cell, HEIGHT_TOLERANCE, 1.75, SPAN, out)
+    shadow_coverage(agents, LevelMap(tops, hm.heights, hm.x0, hm.z0, hm.cell), HEIGHT_TOLERANCE, 1.75, SPAN, out)
     assert out[0, 0] == 0.0 and out[3, 0] == 0.0
     assert out[1, 0] == 1.0
     assert 0.05 < out[2, 0] < 0.95 and 0.3 < out[2, 1] < 1.1  # an agent taller than the shadow

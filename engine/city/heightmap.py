@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import moderngl
 import numba as nb
@@ -249,6 +250,18 @@ def clamped_index(v, n):
     if v >= n - 1.0:
         return n - 1
     return int(v)
+
+
+class LevelMap(NamedTuple):
+    """A map read at an agent's height (:func:`level_bilinear`) as the kernels take it (read-only; the rule of
+    :class:`engine.city.walls.WallGrid`): ``values`` and the surface ``heights`` (nz, nx) float32 on cells of
+    ``cell`` m from (x0, z0)."""
+
+    values: np.ndarray
+    heights: np.ndarray
+    x0: float
+    z0: float
+    cell: float
 
 
 @nb.njit(cache=True, inline="always")

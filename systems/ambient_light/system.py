@@ -9,6 +9,7 @@ and the street under it darken together. See kernels.py for the lookup.
 from __future__ import annotations
 
 from components.lighting import AMBIENT
+from engine.city.heightmap import LevelMap
 from engine.city.sky_view import OPEN_SKY, AmbientMap
 from engine.system import Phase, System
 from systems.ambient_light.kernels import lookup_ambient
@@ -29,5 +30,5 @@ class AmbientLookup(System):
 
     def run(self, dt: float) -> None:
         agents, m = self.world.agents, self.world.resource(AmbientMap)
-        lookup_ambient(agents["position"], m.values, m.heights, m.x0, m.z0, m.cell, HEIGHT_TOLERANCE, OPEN_SKY,
-                       agents["ambient"])
+        lookup_ambient(agents["position"], LevelMap(m.values, m.heights, float(m.x0), float(m.z0), float(m.cell)),
+                       HEIGHT_TOLERANCE, OPEN_SKY, agents["ambient"])

@@ -16,7 +16,7 @@ def _line(tops, heights, x0, z0, cell, x, y, z, tolerance, body):
 
 
 @nb.njit(cache=True, parallel=True)
-def shadow_coverage(position, tops, heights, x0, z0, cell, tolerance, body, span, out):
+def shadow_coverage(position, shadow, tolerance, body, span, out):
     """out[a] = (covered fraction, line height over the feet, slope x, slope z) of agent a, (n, 4) float32.
 
     The shadow top is read like the ambient map (engine.city.heightmap.level_bilinear:
@@ -26,8 +26,10 @@ def shadow_coverage(position, tops, heights, x0, z0, cell, tolerance, body, span
     along x and z: the slopes come from those, so the line tilts where a
     shadow edge crosses the body. Covered fraction = line / ``body`` clamped
     to 0..1. Off the map or NaN: nothing casts (fraction 0, line -1).
-    position : (n, 3) float32; tops, heights : (nz, nx) float32.
+    position : (n, 3) float32; shadow : the shadow tops on the ground's
+    heights, a :class:`engine.city.heightmap.LevelMap`.
     """
+    tops, heights, x0, z0, cell = shadow.values, shadow.heights, shadow.x0, shadow.z0, shadow.cell
     for a in nb.prange(position.shape[0]):
         x, y, z = np.float64(position[a, 0]), np.float64(position[a, 1]), np.float64(position[a, 2])
         centre = _line(tops, heights, x0, z0, cell, x, y, z, tolerance, body)

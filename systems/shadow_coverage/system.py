@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from components.shadows import SHADOW
-from engine.city.heightmap import Heightmap
+from engine.city.heightmap import Heightmap, LevelMap
 from engine.city.model import City
 from engine.city.shadow_height import ShadowHeightMap, render_shadow_heights, sweep_shadow_heights
 from engine.errors import InvalidValueError
@@ -90,5 +90,5 @@ class ShadowCoverage(System):
             raise InvalidValueError(f"the ShadowHeightMap ({tops.shape}, corner {tops.x0}, {tops.z0}, cell "
                                     f"{tops.cell}) is not on the Heightmap's grid ({hm.shape}, corner {hm.x0}, "
                                     f"{hm.z0}, cell {hm.cell})")
-        shadow_coverage(agents["position"], tops.heights, hm.heights, hm.x0, hm.z0, hm.cell, HEIGHT_TOLERANCE,
-                        self.body, SPAN, out)
+        shadow = LevelMap(tops.heights, hm.heights, float(hm.x0), float(hm.z0), float(hm.cell))
+        shadow_coverage(agents["position"], shadow, HEIGHT_TOLERANCE, self.body, SPAN, out)
