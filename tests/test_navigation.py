@@ -708,8 +708,7 @@ def test_walk_matches_reference(per_template):
     template = RNG.integers(-1, 4, 300).astype(np.int32) if per_template else np.zeros(0, np.int32)  # -1, 3: first
     for dt in (0.1, 0.0):
         got_pos, moved, got_phase, got_v = position.copy(), np.zeros(300, np.float32), phase.copy(), velocity.copy()
-        walk_kernels.walk(got_pos, step, moved, got_v, got_phase, hm.heights, hm.x0, hm.z0, 1 / hm.cell, inv, template,
-                          0.5, dt, 0.5)
+        walk_kernels.walk(got_pos, step, moved, got_v, got_phase, hm.grid, inv, template, 0.5, dt, 0.5)
         want_pos, want_moved, want_v, want_phase = walk_reference.walk(position, step, phase, hm, inv, 0.5, dt,
                                                                        velocity, 0.5,
                                                                        template if per_template else None)

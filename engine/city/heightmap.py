@@ -34,6 +34,16 @@ from engine.gl import headless_context, read_depth
 MAX_TEXTURE = 8192
 
 
+class HeightGrid(NamedTuple):
+    """A :class:`Heightmap` as the kernels take it (:attr:`Heightmap.grid`; read-only, the rule of
+    :class:`engine.city.walls.WallGrid`)."""
+
+    heights: np.ndarray
+    x0: float
+    z0: float
+    cell: float
+
+
 @dataclass
 class Heightmap:
     """Heights (nz, nx) float32 of cells of ``cell`` metres from corner (x0, z0)."""
@@ -53,6 +63,11 @@ class Heightmap:
     @property
     def shape(self) -> tuple[int, int]:
         return self.heights.shape
+
+    @property
+    def grid(self) -> HeightGrid:
+        """The heights as the kernels take them."""
+        return HeightGrid(self.heights, float(self.x0), float(self.z0), float(self.cell))
 
     def cell_of(self, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Row and column indices (may fall outside the map; -1 for NaN) of points."""

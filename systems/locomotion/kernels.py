@@ -11,8 +11,7 @@ from engine.city.heightmap import height_at
 
 
 @nb.njit(cache=True, parallel=True)
-def walk(position, step, moved, velocity, anim_phase, heights, x0, z0, inv_cell, inv_cycles, template, max_step,
-         dt, smoothing):
+def walk(position, step, moved, velocity, anim_phase, ground, inv_cycles, template, max_step, dt, smoothing):
     """position += step (in float32), y from the map, moved = |step|, velocity eased towards step / dt,
     phase += moved / cycle.
 
@@ -26,8 +25,10 @@ def walk(position, step, moved, velocity, anim_phase, heights, x0, z0, inv_cell,
     are clear of them); the height is the heightmap's where it is within
     ``max_step`` of the agent's (a step or platform climbed), else kept
     (a heightmap cell whose centre lies in a building while the agent
-    stands outside it, beside the wall).
+    stands outside it, beside the wall); ``ground`` the map's
+    :class:`engine.city.heightmap.HeightGrid`.
     """
+    heights, x0, z0, inv_cell = ground.heights, ground.x0, ground.z0, 1.0 / ground.cell
     for r in nb.prange(position.shape[0]):
         dx, dz = step[r, 0], step[r, 2]
         x, z = position[r, 0] + dx, position[r, 2] + dz

@@ -62,5 +62,4 @@ class Locomotion(System):
         settings = self.world.resource(NavigationSettings)
         dt = settings.clamp_dt(dt)
         walk(agents["position"], agents["step"], agents["moved"], agents["velocity"], agents["anim_phase"],
-             hm.heights, hm.x0, hm.z0, 1.0 / hm.cell, gait.inverse_cycles(), template, settings.max_step, dt,
-             settings.smoothing)
+             hm.grid, gait.inverse_cycles(), template, settings.max_step, dt, settings.smoothing)
