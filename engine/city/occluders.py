@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -43,6 +44,21 @@ from engine.errors import InvalidValueError
 TILE = 2.0          # m: tile side (4 navigation cells of 0.5 m)
 MAX_LEAF = 8        # tiles: empty leaves are at most this many tiles a side
 MIN_OCCLUDER = 0.5  # m: solid tiles lower than this (kerbs, steps) are not occluders
+
+
+class TreeArrays(NamedTuple):
+    """An :class:`OccluderTree`'s nodes as the culling kernels take them (read-only; the rule of
+    :class:`engine.city.walls.WallGrid`): box, child, height, owner, top as in the tree, tiles of ``tile`` m from
+    (x0, z0)."""
+
+    box: np.ndarray
+    child: np.ndarray
+    height: np.ndarray
+    owner: np.ndarray
+    top: np.ndarray
+    x0: float
+    z0: float
+    tile: float
 
 
 @dataclass
@@ -72,6 +88,12 @@ class OccluderTree:
     @property
     def nodes(self) -> int:
         return len(self.box)
+
+    @property
+    def arrays(self) -> TreeArrays:
+        """The nodes as the culling kernels take them."""
+        return TreeArrays(self.box, self.child, self.height, self.owner, self.top, float(self.x0), float(self.z0),
+                          float(self.tile))
 
     def leaf_rects(self) -> np.ndarray:
         """(m, 4) float64 x0, z0, x1, z1 of every node, m."""

@@ -29,12 +29,28 @@ queries.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
 BLOCK = 32
 TWO_PI = 2.0 * math.pi
+
+
+class HorizonBins(NamedTuple):
+    """The occlusion horizon (module docstring) as the kernels take it: ``H``, ``D`` (bins, steps) the claimed
+    slopes and the distances they hold from, ``steps`` (bins,) int64 how many each bin keeps, ``chains``
+    (bins, 6), and per block of ``BLOCK`` bins ``block_h`` / ``block_d``. Written by the serial kernels
+    (:func:`add_occluder`), read by the parallel one (:func:`test_agents`): the rule of
+    :class:`engine.city.walls.WallGrid`."""
+
+    H: np.ndarray
+    D: np.ndarray
+    steps: np.ndarray
+    chains: np.ndarray
+    block_h: np.ndarray
+    block_d: np.ndarray
 
 
 @nb.njit(cache=True, inline="always")
@@ -367,11 +383,11 @@ def assign_leaves(position, centre_y, radius, eye, planes, tiles, x0, z0, tile, 
 
 
 @nb.njit(cache=True, parallel=True)
-def test_agents(position, top_offset, radius, eye, leaf_of, leaf_mark, frame, H, D, steps, block_h, block_d,
-                hidden):
+def test_agents(position, top_offset, radius, eye, leaf_of, leaf_mark, frame, horizon, hidden):
     """Per agent: off the tiles or outside the frustum, not flagged; in a leaf not reached this frame, hidden;
-    else its cylinder against the finished horizon (its steps say from which distance each slope holds, so
-    an occluder behind the agent never counts)."""
+    else its cylinder against the finished horizon (the :class:`HorizonBins` ``horizon``; its steps say from
+    which distance each slope holds, so an occluder behind the agent never counts)."""
+    H, D, steps, block_h, block_d = horizon.H, horizon.D, horizon.steps, horizon.block_h, horizon.block_d
     for r in nb.prange(position.shape[0]):
         leaf = leaf_of[r]
         if leaf < 0:
@@ -393,12 +409,16 @@ def propagate(child, present):
 
 
 @nb.njit(cache=True)
-def walk_tree(top, radius, eye, planes, near_reach, excluded, box, child, height, owner, node_top, present, x0, z0,
-              tile, H, D, steps, chains, block_h, block_d, leaf_mark, frame):
-    """The front-to-back walk: mark the leaves reached with ``frame`` and add their occluders; a node with
-    neither agents (``present``) nor occluders beneath, or whose box (dilated by ``radius``, up to its
-    geometry or, holding agents, ``top``, the highest agent) is outside the frustum or below the horizon, is
-    skipped whole. Returns (leaves reached, occluders added)."""
+def walk_tree(top, radius, eye, planes, near_reach, excluded, tree, present, horizon, leaf_mark, frame):
+    """The front-to-back walk of the :class:`engine.city.occluders.TreeArrays` ``tree``: mark the leaves reached
+    with ``frame`` and add their occluders to the :class:`HorizonBins` ``horizon``; a node with neither agents
+    (``present``) nor occluders beneath, or whose box (dilated by ``radius``, up to its geometry or, holding
+    agents, ``top``, the highest agent) is outside the frustum or below the horizon, is skipped whole. Returns
+    (leaves reached, occluders added)."""
+    box, child, height, owner, node_top = tree.box, tree.child, tree.height, tree.owner, tree.top
+    x0, z0, tile = tree.x0, tree.z0, tree.tile
+    H, D, steps, chains = horizon.H, horizon.D, horizon.steps, horizon.chains
+    block_h, block_d = horizon.block_h, horizon.block_d
     nodes = box.shape[0]
     ex, ey, ez = eye[0], eye[1], eye[2]
     stack = np.empty(2 * nodes + 2, np.int64)
@@ -459,11 +479,12 @@ def occlusion_cull(position, top_offset, radius, eye, planes, near_reach, exclud
     inside them) are left out. Agents off the tiles, or whose sphere
     (``top_offset - radius`` over the feet) is outside the frustum, are not
     flagged (the selection culls the latter). ``horizon`` is (H, D, steps,
-    chains, block_h, block_d); ``leaf_mark`` gets ``frame`` for every leaf
+    chains, block_h, block_d), a :class:`HorizonBins`; ``leaf_mark`` gets ``frame`` for every leaf
     reached; scratch ``leaf_of`` (n,) int32, ``present`` (nodes,) uint8.
     Returns (leaves reached, occluders added).
     """
-    H, D, steps, chains, block_h, block_d = horizon
+    H, D, steps, chains, block_h, block_d = horizon.H, horizon.D, horizon.steps, horizon.chains, horizon.block_h, \
+        horizon.block_d
     t = tree
     reset_horizon(H, D, steps, chains, block_h, block_d, TWO_PI / H.shape[0])
     present[:] = 0
@@ -471,7 +492,6 @@ def occlusion_cull(position, top_offset, radius, eye, planes, near_reach, exclud
                   present)
     propagate(t.child, present)
     top = float(position[:, 1].max()) + top_offset if len(position) else -np.inf
-    result = walk_tree(top, radius, eye, planes, near_reach, excluded, t.box, t.child, t.height, t.owner, t.top,
-                       present, t.x0, t.z0, t.tile, H, D, steps, chains, block_h, block_d, leaf_mark, frame)
-    test_agents(position, top_offset, radius, eye, leaf_of, leaf_mark, frame, H, D, steps, block_h, block_d, hidden)
+    result = walk_tree(top, radius, eye, planes, near_reach, excluded, t.arrays, present, horizon, leaf_mark, frame)
+    test_agents(position, top_offset, radius, eye, leaf_of, leaf_mark, frame, horizon, hidden)
     return result

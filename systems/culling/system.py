@@ -98,8 +98,9 @@ class Horizon:
 
     def __init__(self, tree: OccluderTree, bins: int, steps: int = STEPS) -> None:
         self.tree, self.bins = tree, bins
-        self.arrays = (np.zeros((bins, steps)), np.zeros((bins, steps)), np.zeros(bins, np.int64),
-                       np.zeros((bins, 6)), np.zeros(bins // kernels.BLOCK), np.zeros(bins // kernels.BLOCK))
+        self.arrays = kernels.HorizonBins(np.zeros((bins, steps)), np.zeros((bins, steps)), np.zeros(bins, np.int64),
+                                          np.zeros((bins, 6)), np.zeros(bins // kernels.BLOCK),
+                                          np.zeros(bins // kernels.BLOCK))
         self.leaf_mark = np.full(tree.nodes, -1, np.int64)
         self.leaf_of, self.present = np.zeros(0, np.int32), np.zeros(tree.nodes, np.uint8)
         self.excluded = np.zeros(max(len(tree.footprints), 1), np.bool_)
