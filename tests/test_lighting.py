@@ -177,6 +177,8 @@ def test_an_agent_on_a_roof_edge_reads_the_roof_not_the_street():
     assert out[0] == pytest.approx(1.0)
     lookup_ambient(in_street, ambient, 0.5, 1.0, out)
     assert out[0] == pytest.approx(0.2)
+    with pytest.raises(InvalidValueError, match="not of one shape"):  # refused before any cell is read
+        lookup_ambient(in_street, LevelMap(values, heights[:, :1], 0.0, 0.0, 1.0), 0.5, 1.0, out)
 
 
 def test_ambient_lookup_runs_in_the_chain_and_darkens_the_alley_agent():

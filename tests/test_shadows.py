@@ -227,6 +227,9 @@ def test_rooftops_platforms_tall_agents_and_a_set_sun_have_defined_coverage():
     assert out[0, 0] == 0.0 and out[3, 0] == 0.0
     assert out[1, 0] == 1.0
     assert 0.05 < out[2, 0] < 0.95 and 0.3 < out[2, 1] < 1.1  # an agent taller than the shadow
+    with pytest.raises(InvalidValueError, match="not of one shape"):  # refused before any cell is read
+        shadow_coverage(agents, LevelMap(tops[:-1], hm.heights, hm.x0, hm.z0, hm.cell), HEIGHT_TOLERANCE, 1.75, SPAN,
+                        out)
     world = World(seed=0, capacity=50)  # the sun below the horizon: no direct sun anywhere
     navigation = NavigationPlugin(city=c, cell=0.5)
     world.add_plugin(navigation)

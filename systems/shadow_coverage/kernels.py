@@ -6,6 +6,7 @@ import numba as nb
 import numpy as np
 
 from engine.city.heightmap import level_bilinear
+from engine.errors import InvalidValueError
 
 
 @nb.njit(cache=True, inline="always")
@@ -30,6 +31,8 @@ def shadow_coverage(position, shadow, tolerance, body, span, out):
     heights, a :class:`engine.city.heightmap.LevelMap`.
     """
     tops, heights, x0, z0, cell = shadow.values, shadow.heights, shadow.x0, shadow.z0, shadow.cell
+    if tops.shape[0] != heights.shape[0] or tops.shape[1] != heights.shape[1]:  # one grid indexes both
+        raise InvalidValueError("shadow_coverage: the shadow tops and the heights are not of one shape")
     for a in nb.prange(position.shape[0]):
         x, y, z = np.float64(position[a, 0]), np.float64(position[a, 1]), np.float64(position[a, 2])
         centre = _line(tops, heights, x0, z0, cell, x, y, z, tolerance, body)
