@@ -283,7 +283,8 @@ def run_ours(scn: Scenario) -> Run:
     plugin.place(world, scn.start, radius=RADIUS)
     world.agents["speed"] = scn.speed.astype(np.float32)
     world.agents["goal"] = scn.first_goal.astype(np.int32)
-    world.agents["heading"] = field_heading(scenario_field(scn, world), scn.first_goal, scn.start)
+    world.agents["bearing"] = world.agents["heading"] = field_heading(scenario_field(scn, world), scn.first_goal,
+                                                                      scn.start)
     world.finalize()
     steps, every = round(scn.seconds / DT), record_every(DT)
     frames, sim = [], 0.0

@@ -1,4 +1,4 @@
-"""The navigation plugin: a city, its heightmap, its walls and the four walking systems.
+"""The navigation plugin: a city, its heightmap, its walls and the walking systems.
 
 ``NavigationPlugin(city).build(world)`` declares the walking columns,
 makes the heightmap (footprints rasterised on the CPU; a mesh city drawn
@@ -9,7 +9,11 @@ steps within ``wall_keep`` m of a wall cost up to ``1 + wall_cost`` times
 more) and the inter-collision grid, and adds the systems in their order:
 SpatialSort (rows in city order, every 16 steps) -> Congestion (routes
 round crowds) -> Goals ->
-HeightmapAvoidance -> InterCollision -> Locomotion. ``spawn`` scatters
+HeightmapAvoidance -> InterCollision -> Locomotion -> Facing. An agent
+plans along its ``bearing`` (its goal's way) and its body's ``heading``
+(what the renderers draw) turns to the way it does walk
+(:mod:`systems.facing`); both start at the same random angle when the
+plugin spawns or places agents. ``spawn`` scatters
 agents over a lattice of points a body apart, clear of every wall;
 ``place`` puts agents at given positions, moving any that are in a
 building, off the map or closer to a wall than their radius to the
@@ -23,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from components.motion import RADIUS, SPEED
-from components.navigation import ANIM_PHASE, GOAL, MOVED, STEERING, STEP, VELOCITY, WAITED
+from components.navigation import ANIM_PHASE, BEARING, GOAL, MOVED, STEERING, STEP, VELOCITY, WAITED
 from engine.city.heightmap import Heightmap, clearance, geometry_heightmap, nearest_walkable, walkable_mask
 from engine.city.model import City
 from engine.city.procedural import make_city
@@ -31,6 +35,7 @@ from engine.city.walls import Walls, build_walls
 from engine.errors import InvalidValueError
 from engine.world import World
 from systems.congestion import MAX_SLOWDOWN, Congestion
+from systems.facing import Facing
 from systems.goals import FlowField, Goals, build_flow_field
 from systems.goals.kernels import MAX_COST_RATIO
 from systems.heightmap_avoidance import HeightmapAvoidance
@@ -82,7 +87,7 @@ class NavigationPlugin:
                                     f"(at most {MAX_COST_RATIO:g})")
         city = self.city if self.city is not None else make_city(seed=world.seed)
         self.city = city
-        world.declare(SPEED, RADIUS, GOAL, STEP, MOVED, VELOCITY, WAITED, STEERING, ANIM_PHASE)
+        world.declare(SPEED, RADIUS, BEARING, GOAL, STEP, MOVED, VELOCITY, WAITED, STEERING, ANIM_PHASE)
         hm = (self.heightmap if isinstance(self.heightmap, Heightmap)
               else geometry_heightmap(city, self.cell, self.heightmap))
         walkable = walkable_mask(hm, self.settings.max_step)
@@ -99,7 +104,8 @@ class NavigationPlugin:
         world.agents.constrain("goal", 0, field.count - 1)  # a goal indexes the flow fields: checked on input
         world.insert(CollisionGrid.covering(hm, self.grid_cell))
         world.insert(Gait(self.cycle_length))
-        for system in (SpatialSort(), Congestion(), Goals(), HeightmapAvoidance(), InterCollision(), Locomotion()):
+        for system in (SpatialSort(), Congestion(), Goals(), HeightmapAvoidance(), InterCollision(), Locomotion(),
+                       Facing()):
             world.add_system(system)
 
     def _pick_goals(self, world: World, hm: Heightmap, walkable: np.ndarray) -> np.ndarray:
@@ -189,5 +195,6 @@ class NavigationPlugin:
         position = np.stack([x, np.where(np.isfinite(y), y, 0.0), z], axis=1)
         rng = world.rng
         speeds = np.clip(rng.normal(speed[0], speed[1], n), 0.5 * speed[0], 1.5 * speed[0])
-        return world.spawn(n, position=position, heading=rng.uniform(0, 2 * np.pi, n), speed=speeds,
+        bearing = rng.uniform(0, 2 * np.pi, n)  # each body faces the way it first means to go
+        return world.spawn(n, position=position, bearing=bearing, heading=bearing, speed=speeds,
                            radius=radius, goal=rng.integers(0, goals.count, n), anim_phase=rng.uniform(0, 1, n))

@@ -32,7 +32,10 @@ class NavigationSettings:
     patience : s an agent walks slower than ``slow`` times its speed before
         it gives up its goal for another (inf: never).
     slow : the fraction of its speed below which an agent counts as held up.
-    turn_rate : rad/s, how fast agents turn towards their goal direction.
+    turn_rate : rad/s, how fast agents turn their ``bearing`` (the way they
+        mean to walk) towards their goal's direction.
+    face_rate : rad/s, how fast a body (its ``heading``, what the renderers
+        draw) turns to the way it walks (:mod:`systems.facing`).
     headway : s, time gap kept to what is ahead: the speed is at most the
         free distance ahead over ``headway`` (Moussaid et al.'s tau).
     repulsion : push apart of agents closer than their radii, relative to
@@ -111,6 +114,7 @@ class NavigationSettings:
     slow: float = 0.4
     smoothing: float = 0.5
     turn_rate: float = math.radians(240.0)
+    face_rate: float = math.radians(360.0)
     headway: float = 0.65
     repulsion: float = 2.0
     passing: float = 0.5
@@ -123,7 +127,7 @@ class NavigationSettings:
     relaxation: float = 0.65
 
     def __post_init__(self) -> None:
-        for name in ("max_step", "turn_step", "probe", "max_dt", "arrival", "turn_rate", "headway",
+        for name in ("max_step", "turn_step", "probe", "max_dt", "arrival", "turn_rate", "face_rate", "headway",
                      "sight", "smoothing", "slow", "reroute"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):

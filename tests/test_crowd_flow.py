@@ -88,7 +88,7 @@ def test_agents_larger_than_a_grid_cell_never_overlap(grid_cell, radius):
     angles = np.linspace(0, 2 * np.pi, 12, endpoint=False)
     start = np.c_[15 + 12 * np.sin(angles), np.zeros(12), 15 + 12 * np.cos(angles)]
     plugin.place(world, start, radius=radius)
-    world.agents["heading"] = np.mod(angles + np.pi, 2 * np.pi).astype(np.float32)  # all towards the centre
+    world.agents["bearing"] = np.mod(angles + np.pi, 2 * np.pi).astype(np.float32)  # all towards the centre
     metrics = CrowdMetrics(world)
     for _ in range(300):
         world.step(1 / 30)

@@ -758,7 +758,7 @@ def test_agent_turns_away_from_a_wall_and_look_ahead_turns_sooner():
     first_turn = {}
     for look in (1, 4):
         world, _ = corridor_world(heights, NavigationSettings(look_ahead=look, probe=0.5, turn_rate=1e-6))
-        world.spawn(1, position=[[10.0, 0.0, 7.0]], heading=0.0, speed=1.3, goal=0)
+        world.spawn(1, position=[[10.0, 0.0, 7.0]], bearing=0.0, speed=1.3, goal=0)
         for k in range(200):
             world.step(0.1)
             pos = world.agents["position"][0]
@@ -775,7 +775,7 @@ def test_agents_climb_small_steps_and_not_walls():
     heights[10:, :] = 0.3  # a step up at z = 5
     heights[20:, :] = 1.5  # a wall at z = 10
     world, _ = corridor_world(heights, NavigationSettings(turn_rate=1e-6))
-    world.spawn(3, position=[[3.0, 0, 2.0], [5.0, 0, 2.0], [7.0, 0, 2.0]], heading=0.0, speed=1.5, goal=0)
+    world.spawn(3, position=[[3.0, 0, 2.0], [5.0, 0, 2.0], [7.0, 0, 2.0]], bearing=0.0, speed=1.5, goal=0)
     climbed = np.zeros(3, bool)
     for _ in range(100):
         world.step(0.1)
@@ -794,10 +794,10 @@ def test_boxed_in_agent_stays_put_without_nan():
     heights[4, 4] = 0.0  # a one-cell pit
     heights[0, :] = 0.0  # somewhere for the goal
     world, _ = corridor_world(heights)
-    world.spawn(1, position=[[2.25, 0.0, 2.25]], heading=1.0, speed=1.3, goal=0)
+    world.spawn(1, position=[[2.25, 0.0, 2.25]], bearing=1.0, heading=1.0, speed=1.3, goal=0)
     for dt in (0.1, 0.0, 5.0, 1e6):
         world.step(dt)
-        assert np.isfinite(world.agents["position"]).all() and np.isfinite(world.agents["heading"]).all()
+        assert all(np.isfinite(world.agents[c]).all() for c in ("position", "bearing", "heading"))
         np.testing.assert_array_equal(world.agents["position"][0], [2.25, 0.0, 2.25])
         assert world.agents["moved"][0] == 0.0
     world.close()
@@ -809,7 +809,7 @@ def test_map_edges_hold_agents_in():
     n = 40
     angles = np.linspace(0, 2 * np.pi, n, endpoint=False)
     world.spawn(n, position=np.c_[4 + 3.5 * np.sin(angles), np.zeros(n), 4 + 3.5 * np.cos(angles)],
-                heading=angles, speed=1.5, goal=0)
+                bearing=angles, speed=1.5, goal=0)
     for _ in range(100):
         world.step(0.2)
         p = world.agents["position"]
@@ -890,7 +890,7 @@ def test_all_navigation_systems_write_only_what_they_declare(small_city):
     world, _ = nav_world(small_city, 300)
     step_guarded(world, 0.1, steps=3)
     assert [s.label() for s in world.active_systems] == ["SpatialSort", "Congestion", "Goals", "HeightmapAvoidance",
-                                                         "InterCollision", "Locomotion"]
+                                                         "InterCollision", "Locomotion", "Facing"]
     grid = world.system(InterCollision)
     for dt in (0.1, 0.0):  # with no time to walk the steering is skipped: its part is the gap between two clocks
         world.step(dt)
@@ -948,7 +948,7 @@ def test_long_run_10k_agents_stays_valid_and_deterministic():
             assert ((i >= 0) & (i < hm.shape[0]) & (j >= 0) & (j < hm.shape[1])).all(), "outside the map"
             assert walk[i, j].all(), "inside a building"
         assert world.agents.count == 10_000
-        assert np.isfinite(world.agents["position"]).all() and np.isfinite(world.agents["heading"]).all()
+        assert all(np.isfinite(world.agents[c]).all() for c in ("position", "bearing", "heading"))
         m = CrowdMetrics(world)()
         assert m["inside_buildings"] == 0 and m["outside_map"] == 0
         hashes.append(world.state_hash())
@@ -960,7 +960,7 @@ def test_arriving_agents_get_another_goal_and_walk_cycles_follow_distance(small_
     world, _ = nav_world(small_city, 0)
     field = world.resource(FlowField)
     gx, gz = field.goals_xz[0]
-    world.spawn(1, position=[[gx, 0.0, gz]], heading=0.0, speed=1.2, goal=0, anim_phase=0.0)
+    world.spawn(1, position=[[gx, 0.0, gz]], bearing=0.0, speed=1.2, goal=0, anim_phase=0.0)
     world.step(0.1)
     assert world.agents["goal"][0] != 0, "an agent at its goal is given another"
     walked, start = 0.0, float(world.agents["anim_phase"][0])

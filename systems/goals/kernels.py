@@ -213,7 +213,7 @@ def arrival_distance(agent_id, goal, arrival, spread):
 
 
 @nb.njit(cache=True, parallel=True)
-def steer(position, heading, goal, ids, goals_xz, field, rules, arrived, velocity, speed, waited):
+def steer(position, bearing, goal, ids, goals_xz, field, rules, arrived, velocity, speed, waited):
     """Turn each agent towards its goal by at most ``max_turn`` rad; flag arrivals, and agents out of patience
     (the parameters are ``rules``', :class:`GoalRules`).
 
@@ -223,7 +223,7 @@ def steer(position, heading, goal, ids, goals_xz, field, rules, arrived, velocit
     it walks faster; past ``patience`` s it is flagged ``GAVE_UP`` (it gives up this
     goal for another, and its count restarts).
 
-    position (n, 3) float32, heading (n,) float32 (written), goal (n,) int32,
+    position (n, 3) float32, bearing (n,) float32 (written: the way each agent means to walk), goal (n,) int32,
     ids (n,) int64 (each agent's arrival distance, :func:`arrival_distance`),
     goals_xz (k, 2) float64, field the goals' :class:`HeadingField`,
     arrived (n,) uint8 (written: 0, ``ARRIVED`` within its arrival
@@ -259,12 +259,12 @@ def steer(position, heading, goal, ids, goals_xz, field, rules, arrived, velocit
             desired = math.atan2(gx - x, gz - z)
             if desired < 0.0:
                 desired += 2.0 * math.pi
-        h = np.float64(heading[r])
+        h = np.float64(bearing[r])
         delta = desired - h  # both in [0, 2 pi): one correction brings delta into [-pi, pi]
         if delta > math.pi:
             delta -= 2.0 * math.pi
         elif delta < -math.pi:
             delta += 2.0 * math.pi
         delta = min(max(delta, -max_turn), max_turn)
-        heading[r] = wrap_angle(np.float32(h + delta))
+        bearing[r] = wrap_angle(np.float32(h + delta))
     return bad

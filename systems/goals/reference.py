@@ -74,8 +74,8 @@ def arrival_distances(ids, goal, arrival, spread):
     return arrival + spread * u
 
 
-def steer(position, heading, goal, ids, goals_xz, headings, rules, velocity, speed, waited):
-    """The kernel's steering (``headings`` a HeadingField, ``rules`` GoalRules): returns (new heading (n,)
+def steer(position, bearing, goal, ids, goals_xz, headings, rules, velocity, speed, waited):
+    """The kernel's steering (``headings`` a HeadingField, ``rules`` GoalRules): returns (new bearing (n,)
     float32, arrived (n,) uint8 codes, waited (n,) float32)."""
     field, x0, z0, inv_cell = headings
     arrival, spread, max_turn, dt, patience, slow_fraction = rules
@@ -94,9 +94,9 @@ def steer(position, heading, goal, ids, goals_xz, headings, rules, velocity, spe
     desired[inside] = field[goal[inside], ii[inside], jj[inside]]
     direct = np.mod(np.arctan2(gx - x, gz - z), 2 * np.pi)
     desired = np.where(np.isfinite(desired), desired, direct)
-    delta = desired - heading.astype(np.float64)
+    delta = desired - bearing.astype(np.float64)
     delta = np.where(delta > np.pi, delta - 2 * np.pi, np.where(delta < -np.pi, delta + 2 * np.pi, delta))
-    new = (heading.astype(np.float64) + np.clip(delta, -max_turn, max_turn)).astype(np.float32)
+    new = (bearing.astype(np.float64) + np.clip(delta, -max_turn, max_turn)).astype(np.float32)
     two_pi = np.float32(2 * np.pi)
     new = np.where(new < 0, new + two_pi, np.where(new >= two_pi, new - two_pi, new)).astype(np.float32)
     new[(new >= two_pi) | (new < 0)] = 0.0

@@ -3,8 +3,10 @@
 A :class:`FlowField` holds, for each of k goal positions, the walking
 distance from every walkable cell (Dijkstra, 8-connected, no corner
 cutting; optionally weighted up near walls) and the heading towards the lowest neighbour. Each step the
-:class:`Goals` system turns every agent towards its field's heading (at
-most ``turn_rate * dt``), and gives agents that come within their own
+:class:`Goals` system turns every agent's ``bearing`` (the way it means to
+walk; its body's ``heading`` follows the way it does walk,
+:mod:`systems.facing`) towards its field's heading (at most
+``turn_rate * dt``), and gives agents that come within their own
 arrival distance of their goal (``arrival`` plus up to ``arrival_spread``,
 fixed per agent and goal, so arrivals spread over a disc instead of
 meeting on one point) another goal: drawn from the world's generator, or
@@ -145,8 +147,8 @@ class Goals(System):
     """Steer agents along their goal's flow field; new goals on arrival."""
 
     phase = Phase.SIMULATE
-    reads = ("position", "heading", "goal", "velocity", "speed", "waited")
-    writes = ("heading", "goal", "waited")
+    reads = ("position", "bearing", "goal", "velocity", "speed", "waited")
+    writes = ("bearing", "goal", "waited")
     needs = (FlowField, NavigationSettings)
 
     def setup(self, world) -> None:
@@ -165,7 +167,7 @@ class Goals(System):
         headings = HeadingField(field.heading, float(field.x0), float(field.z0), 1.0 / field.cell)
         rules = GoalRules(float(settings.arrival), float(settings.arrival_spread), float(max_turn),
                           float(settings.clamp_dt(dt)), float(settings.patience), float(settings.slow))
-        bad = steer(agents["position"], agents["heading"], agents["goal"], agents.ids, field.goals_xz, headings, rules,
+        bad = steer(agents["position"], agents["bearing"], agents["goal"], agents.ids, field.goals_xz, headings, rules,
                     arrived, agents["velocity"], agents["speed"], agents["waited"])
         if bad:
             goal = agents["goal"]

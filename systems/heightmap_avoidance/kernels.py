@@ -12,21 +12,21 @@ from engine.city.walls import step_clear
 
 @nb.njit(cache=True, inline="always")
 def turn_offset(t, turn_step):
-    """The t-th heading offset tried: 0, +d, -d, +2d, -2d, ..."""
+    """The t-th offset tried from the bearing: 0, +d, -d, +2d, -2d, ..."""
     k = (t + 1) // 2
     return k * turn_step if t % 2 == 1 else -k * turn_step
 
 
 @nb.njit(cache=True, parallel=True)
-def avoid_walls(position, heading, speed, radius, step, walls, dt, turn_step, turns, probe, look_ahead):
+def avoid_walls(position, bearing, speed, radius, step, walls, dt, turn_step, turns, probe, look_ahead):
     """Plan each agent's step, turning away from walls before reaching them.
 
-    position (n, 3) float32; heading (n,) float32 (the direction wanted,
+    position (n, 3) float32; bearing (n,) float32 (the direction wanted,
     not changed: the goals system steers it again each step, so a turn
     kept here would fight it at a wall); speed, radius (n,) float32; step
     (n, 3) float32 (written: the planned displacement, zero when boxed in);
     walls: the :class:`engine.city.walls.WallGrid`.
-    Directions ``heading + turn_offset(t)`` for t < ``turns`` are tried,
+    Directions ``bearing + turn_offset(t)`` for t < ``turns`` are tried,
     first with the disc swept over the step plus ``look_ahead - 1`` probes
     of ``max(step, probe)`` m, then (none free) over the step alone; the
     step goes along the first free one. An agent with no free direction
@@ -45,7 +45,7 @@ def avoid_walls(position, heading, speed, radius, step, walls, dt, turn_step, tu
         for sweep in (ahead, distance):
             found = False
             for t in range(turns):
-                angle = np.float64(heading[r]) + turn_offset(t, turn_step)
+                angle = np.float64(bearing[r]) + turn_offset(t, turn_step)
                 sx, sz = math.sin(angle), math.cos(angle)
                 if step_clear(starts, items, segments, wx0, wz0, winv, wnz, wnx, wreach, x, z, sweep * sx, sweep * sz,
                               ri):

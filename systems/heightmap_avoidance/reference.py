@@ -12,7 +12,7 @@ import numpy as np
 import shapely
 
 
-def avoid_walls(position, heading, speed, radius, segments, dt, turn_step, turns, probe, look_ahead):
+def avoid_walls(position, bearing, speed, radius, segments, dt, turn_step, turns, probe, look_ahead):
     """Returns the planned step (n, 3) float32."""
     walls = shapely.multilinestrings([[(a, b), (c, d)] for a, b, c, d in segments])
     step = np.zeros((len(position), 3), np.float32)
@@ -25,7 +25,7 @@ def avoid_walls(position, heading, speed, radius, segments, dt, turn_step, turns
         for sweep in (ahead, distance):
             for t in range(turns):
                 k = (t + 1) // 2
-                angle = float(heading[r]) + (k * turn_step if t % 2 == 1 else -k * turn_step)
+                angle = float(bearing[r]) + (k * turn_step if t % 2 == 1 else -k * turn_step)
                 path = shapely.LineString([(x, z), (x + sweep * math.sin(angle), z + sweep * math.cos(angle))])
                 if shapely.distance(path, walls) >= float(radius[r]):
                     step[r] = (distance * math.sin(angle), 0.0, distance * math.cos(angle))

@@ -2,8 +2,9 @@
 
 Before each step an agent tests the way ahead; a blocked way is turned
 by ``turn_step``, alternately left and right, until a free direction is
-found (up to half a turn), and the step goes that way (the heading stays
-the goals system's, which steers it again each step). The thesis tests the height
+found (up to half a turn), and the step goes that way (the agent's
+``bearing`` stays the goals system's, which steers it again each step;
+its body turns to the way it walks: :mod:`systems.facing`). The thesis tests the height
 where the step would land on the heightmap; here the test is the body's
 disc swept along the step against navigation's :class:`Walls` (the
 footprints' exact edges, or the heightmap's blocked cells in a mesh city),
@@ -32,7 +33,7 @@ class HeightmapAvoidance(System):
 
     phase = Phase.SIMULATE
     after = (Goals,)
-    reads = ("position", "heading", "speed", "radius")
+    reads = ("position", "bearing", "speed", "radius")
     writes = ("step",)
     needs = (Walls, NavigationSettings)
 
@@ -43,5 +44,5 @@ class HeightmapAvoidance(System):
         agents, walls = self.world.agents, self.world.resource(Walls)
         s = self.world.resource(NavigationSettings)
         turns = 2 * int(math.pi / s.turn_step) + 1
-        avoid_walls(agents["position"], agents["heading"], agents["speed"], agents["radius"], agents["step"],
+        avoid_walls(agents["position"], agents["bearing"], agents["speed"], agents["radius"], agents["step"],
                     walls.grid, s.clamp_dt(dt), s.turn_step, turns, s.probe, s.look_ahead)

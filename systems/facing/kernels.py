@@ -1,0 +1,72 @@
+"""Numba kernel of facing: turn each body towards the way it walks.
+
+Written to vectorise (one of the crowd's per-step passes, so it must cost
+next to nothing at a million agents): no library calls in the loop, only
+selects, and the result into an array of its own (written in place, the
+loop would not vectorise). The direction is a polynomial arctangent
+(Cephes' ``atanf`` on a reduced argument, evaluated in float64), within
+1e-8 rad of ``math.atan2``: far below the float32 heading's own rounding
+near 2 pi (4.8e-7 rad) and a view's width of any impostor atlas.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+TAN_PI_8 = math.tan(math.pi / 8.0)
+BLOCK = 1024  # rows per parallel task: a plain inner loop, which numba's parallel loop body is not, vectorises
+
+
+@nb.njit(cache=True, inline="always")
+def direction(x, z):
+    """The angle of (x, z) from +Z towards +X, rad in [-pi, pi] (``math.atan2(x, z)`` within 1e-8; (0, 0): NaN)."""
+    ax, az = abs(x), abs(z)
+    a = min(ax, az) / max(ax, az)  # in [0, 1]
+    big = a > TAN_PI_8
+    t = (a - 1.0) / (a + 1.0) if big else a  # |t| <= tan(pi / 8): atan(a) = pi / 4 + atan(t) when big
+    s = t * t
+    q = (((8.05374449538e-2 * s - 1.38776856032e-1) * s + 1.99777106478e-1) * s - 3.33329491539e-1) * s * t + t
+    q = q + 0.25 * math.pi if big else q
+    q = 0.5 * math.pi - q if ax > az else q
+    q = math.pi - q if z < 0.0 else q
+    return -q if x < 0.0 else q
+
+
+@nb.njit(cache=True, parallel=True, error_model="numpy")
+def face(heading, bearing, velocity, speed, slow, drift, max_turn, out):
+    """Each body's ``heading`` (n,) float32 (rad) turned towards the way it walks by at most ``max_turn`` rad,
+    into ``out`` (n,) float32 (not ``heading`` itself): towards the direction of its ``velocity`` (n, 2) float32
+    (m/s, x z, smoothed by locomotion) when that is faster than max(``slow`` times its preferred ``speed`` (n,)
+    float32, ``drift`` m/s), else towards its ``bearing`` (n,) float32 (where it wants to go: a held-up or
+    standing agent faces its way, not its jostle).
+
+    Angles are from +Z towards +X (``heading`` 0 faces +Z), of any value;
+    the turn goes the short way round (across 0 and 2 pi alike) and
+    ``out`` is in [0, 2 pi). A non-finite velocity counts as standing; a
+    non-finite target (the bearing) keeps the heading, a non-finite
+    heading takes its target at once, and both non-finite give 0.
+    ``max_turn`` 0 (a step of dt 0) only wraps the heading.
+    """
+    n = heading.shape[0]
+    for block in nb.prange((n + BLOCK - 1) // BLOCK):
+        for r in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
+            x, z = np.float64(velocity[r, 0]), np.float64(velocity[r, 1])
+            v2 = x * x + z * z
+            floor = max(slow * np.float64(speed[r]), drift)
+            walking = (v2 > floor * floor) & (v2 < math.inf)  # NaN: standing
+            target = direction(x, z) if walking else np.float64(bearing[r])
+            h = np.float64(heading[r])
+            target = target if target - target == 0.0 else h  # x - x is 0 exactly when x is finite
+            h = h if h - h == 0.0 else target
+            h = h if h - h == 0.0 else 0.0
+            target = target if target - target == 0.0 else 0.0
+            d = target - h
+            d -= TWO_PI * math.floor((d + math.pi) / TWO_PI)  # into [-pi, pi): the short way
+            a = h + min(max(d, -max_turn), max_turn)
+            a -= TWO_PI * math.floor(a / TWO_PI)
+            f = np.float32(a)
+            out[r] = f if f < np.float32(TWO_PI) else np.float32(0.0)  # just under 2 pi rounds to 2 pi in float32
