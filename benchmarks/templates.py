@@ -27,13 +27,20 @@ order, and foot sliding.
    against one stride for all (template 0's, the engine before: one Gait);
    over every foot on the ground (respawns left out) and over the agents
    walking straight (turning < 0.5 rad/s: a body that turns pivots on its
-   planted foot, which the stride cannot fix).
+   planted foot, which the stride cannot fix). Each stride is run twice
+   on the same crowd (its motion does not read the heading): ``facing``
+   ``walk``, the bodies as the engine turns them (systems/facing: to the
+   way they walk), and ``bearing``, each heading set to the agent's bearing
+   after every step (the way it means to walk, which the bodies faced
+   before 7df8932).
 
-    python -m benchmarks.templates [--counts 10000 100000] [--templates 1 4 8] [--frames 10] [--json PATH] [--quick]
+    python -m benchmarks.templates [--counts 10000 100000] [--templates 1 4 8] [--frames 10]
+                                   [--tables frames formats order slide] [--json PATH] [--quick]
 """
 
 from __future__ import annotations
 
+import itertools
 import sys
 import time
 from pathlib import Path
@@ -61,6 +68,15 @@ from systems.rendering import main_view  # noqa: E402
 WALK_STEPS, SLIDE_STEPS = 300, 60
 MAX_SPEED = 15.0  # m/s: the speed column's bound; a faster displacement is a respawn
 STRAIGHT = 0.5  # rad/s: agents turning slower walk straight (a turning body pivots on its planted foot)
+TABLES = {  # each table's printed columns
+    "frames": ["agents", "templates", "atlas", "frame_ms", "low_ms", "high_ms", "frame_ratio_vs_one", "ratio_low",
+               "ratio_high"],
+    "formats": ["view", "format", "templates", "memory_frac_of_rgba8", "atlas_mb_per_template", "psnr_db", "frame_ms",
+                "load_s", "regions_exact"],
+    "order": ["agents", "templates", "order", "frame_ms", "low_ms", "high_ms", "ratio_vs_page"],
+    "slide": ["agents", "stride", "facing", "ground_feet", "slide_mean_m_s", "slide_p95_m_s", "straight_mean_m_s",
+              "straight_p95_m_s", "straight_max_m_s", "turning_frac", "strides_m"],
+}
 
 
 def characters(templates: int) -> list[str]:
@@ -149,18 +165,24 @@ def order_rows(report: Report, n: int, world, rounds: int, templates: int) -> No
 
 
 def slide_rows(report: Report, n: int, args, keyframes, walk_steps: int, slide_steps: int) -> None:
-    for stride in ("own", "one for all"):
+    for stride, facing in itertools.product(("own", "one for all"), ("walk", "bearing")):
         world = scene(n, len(CROWD), args, keyframes)
         if stride == "one for all":
             world.insert(Gait(world.resource(Gait).per_template[0]))
         gait = world.resource(Gait)
-        for _ in range(walk_steps):
-            world.step(1 / 30)
         agents, models = world.agents, [m.model for m in world.resource(CrowdTemplate).members]
+
+        def step():
+            world.step(1 / 30)
+            if facing == "bearing":
+                agents["heading"] = agents["bearing"]
+
+        for _ in range(walk_steps):
+            step()
         every, straight, turning = [], [], []
         for _ in range(slide_steps):
             before = tuple(agents[c].astype(np.float64).copy() for c in ("position", "heading", "anim_phase"))
-            world.step(1 / 30)
+            step()
             after = tuple(agents[c].astype(np.float64) for c in ("position", "heading", "anim_phase"))
             speed = np.linalg.norm(after[0] - before[0], axis=1) * 30
             turn = np.abs(np.angle(np.exp(1j * (after[1] - before[1])))) * 30
@@ -171,7 +193,7 @@ def slide_rows(report: Report, n: int, args, keyframes, walk_steps: int, slide_s
                 out.append(foot_slide(models, agents["template"][rows], tuple(a[rows] for a in before),
                                       tuple(a[rows] for a in after), 1 / 30))
         every, straight = np.concatenate(every), np.concatenate(straight)
-        report.add(table="slide", agents=n, stride=stride, ground_feet=len(every),
+        report.add(table="slide", agents=n, stride=stride, facing=facing, ground_feet=len(every),
                    slide_mean_m_s=float(every.mean()), slide_p95_m_s=float(np.percentile(every, 95)),
                    straight_mean_m_s=float(straight.mean()), straight_p95_m_s=float(np.percentile(straight, 95)),
                    straight_max_m_s=float(straight.max()), turning_frac=float(np.mean(turning)),
@@ -186,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=10)
     parser.add_argument("--width", type=int, default=1024)
     parser.add_argument("--height", type=int, default=768)
+    parser.add_argument("--tables", nargs="+", default=list(TABLES), choices=list(TABLES),
+                        help="the tables to measure (all by default)")
     parser.add_argument("--atlas", default="bc2", choices=list(FORMATS),
                         help="atlas format of every world of the frame and order tables (like with like: what "
                              "auto picks for 8 templates)")
@@ -198,23 +222,22 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.width} x {args.height}, orbit camera, headless GL: {headless_context().info['GL_RENDERER']}")
     most = max(args.templates)
     compared = max(t for t in args.templates if t <= len(CROWD))  # the largest crowd whose RGBA8 atlas fits
-    for index, n in enumerate(args.counts):
+    tables = set(args.tables)
+    for index, n in enumerate(args.counts if tables & {"frames", "formats", "order"} else []):
         worlds = {t: scene(n, t, args, keyframes, args.atlas) for t in sorted(set(args.templates))}
-        frame_rows(report, n, worlds, args.frames, args.atlas)
-        if index == 0:
+        if "frames" in tables:
+            frame_rows(report, n, worlds, args.frames, args.atlas)
+        if index == 0 and "formats" in tables:
             format_rows(report, worlds[compared], compared)
-        order_rows(report, n, worlds[most], max(args.frames, 3), most)
+        if "order" in tables:
+            order_rows(report, n, worlds[most], max(args.frames, 3), most)
         for world in worlds.values():
             world.close()
-    slide_rows(report, args.counts[0], args, keyframes, walk_steps, slide_steps)
-    for table, columns in (
-            ("frames", ["agents", "templates", "atlas", "frame_ms", "low_ms", "high_ms", "frame_ratio_vs_one", "ratio_low",
-                        "ratio_high"]),
-            ("formats", ["view", "format", "templates", "memory_frac_of_rgba8", "atlas_mb_per_template", "psnr_db",
-                         "frame_ms", "load_s", "regions_exact"]),
-            ("order", ["agents", "templates", "order", "frame_ms", "low_ms", "high_ms", "ratio_vs_page"]),
-            ("slide", ["agents", "stride", "ground_feet", "slide_mean_m_s", "slide_p95_m_s", "straight_mean_m_s",
-                       "straight_p95_m_s", "straight_max_m_s", "turning_frac", "strides_m"])):
+    if "slide" in tables:
+        slide_rows(report, args.counts[0], args, keyframes, walk_steps, slide_steps)
+    for table, columns in TABLES.items():
+        if table not in tables:
+            continue
         print(f"\n{table}")
         report.print([r for r in report.rows if r["table"] == table], columns)
     report.write(args.json)
