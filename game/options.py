@@ -117,6 +117,7 @@ def _parser(description: str, epilog: str) -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     for o in OPTIONS:
         text = o.help + ("" if o.shown_default is None else f" (default {o.shown_default})")
+        text = text.replace("%", "%%")  # argparse formats help with %: a literal one would break --help
         if o.kind is bool:
             parser.add_argument(o.flag, dest=o.name, action="store_true", default=None, help=text)
         elif o.kind is list:

@@ -87,6 +87,15 @@ def test_every_option_has_a_flag_and_the_readme_lists_the_table():
     assert keys.markdown() in readme, "README key list is out of date"
 
 
+def test_help_lists_every_option(capsys):
+    """``--help`` prints (a literal % in a help text once broke argparse's formatting) and names every flag."""
+    with pytest.raises(SystemExit) as exit_:
+        parse_args(["--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    assert all(o.flag in text for o in options.OPTIONS) and "100/25/9/4% of the" in text
+
+
 def test_key_map_declares_each_key_and_action_once():
     assert len({k.key for k in keys.KEYS}) == len(keys.KEYS)
     assert len({k.action for k in keys.KEYS}) == len(keys.KEYS)
