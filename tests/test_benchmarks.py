@@ -70,7 +70,7 @@ def test_the_quick_report_runs_every_benchmark_and_writes_tables_and_plots(tmp_p
                            "shadow_line_cm", "ground_iou", "crowd_shadow_iou"},
                "culling": {"false_culls", "speedup", "culled_frac", "hidden_frac", "culling_ms", "frame_speedup"},
                "templates": {"frame_ratio_vs_one", "memory_frac_of_rgba8", "psnr_db", "ratio_vs_page",
-                             "slide_mean_m_s", "straight_mean_m_s"}}
+                             "slide_mean_m_s", "straight_mean_m_s", "facing"}}
     for name, wanted in columns.items():
         document = json.loads((out / f"{name}.json").read_text())
         assert document["command"].startswith(f"python -m benchmarks.{name} --json")
