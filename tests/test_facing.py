@@ -158,3 +158,28 @@ def test_the_crowd_moves_the_same_whatever_its_headings():
         positions.append(world.agents["position"].copy())
         world.close()
     np.testing.assert_array_equal(positions[0], positions[1])
+
+
+def test_non_finite_bearings_and_headings_written_mid_run_recover():
+    """A NaN bearing (the goals system brings it back into 0..2 pi, then turns it to the goal) and an infinite
+    heading (Facing gives it its target at once) written into a walking crowd: one step later every angle is
+    finite and in range, and the crowd walks on."""
+    world = World(seed=0, capacity=50)
+    plugin = NavigationPlugin(city=make_city(seed=1, size=120.0))
+    world.add_plugin(plugin)
+    plugin.spawn(world, 50)
+    for _ in range(10):
+        world.step(1 / 30)
+    world.agents["bearing"][:5] = np.nan
+    world.agents["heading"][5:10] = np.inf
+    world.agents["heading"][10:12] = np.nan
+    world.step(1 / 30)
+    for column in ("bearing", "heading"):
+        angle = world.agents[column]
+        assert (np.isfinite(angle) & (angle >= 0) & (angle < TWO_PI)).all(), column
+    before = world.agents["position"].copy()
+    for _ in range(10):
+        world.step(1 / 30)
+    assert np.isfinite(world.agents["position"]).all()
+    assert (np.linalg.norm(world.agents["position"][:12] - before[:12], axis=1) > 0).sum() >= 10, "they walk on"
+    world.close()
