@@ -99,6 +99,22 @@ def test_face_hard_cases():
     assert face([], [], np.zeros((0, 2)), [], 0.1).shape == (0,)
 
 
+def test_face_refuses_arrays_of_other_lengths_before_reading_a_row():
+    from engine import InvalidValueError
+
+    good = (np.zeros(4, np.float32), np.zeros(4, np.float32), np.zeros((4, 2), np.float32), np.ones(4, np.float32))
+    for k, short in enumerate((np.zeros(3, np.float32), np.zeros(3, np.float32), np.zeros((3, 2), np.float32),
+                               np.ones(3, np.float32))):
+        args = list(good)
+        args[k] = short
+        with pytest.raises(InvalidValueError, match="one length"):
+            kernels.face(*args, SLOW, DRIFT, 0.1, np.zeros(4, np.float32))
+    with pytest.raises(InvalidValueError, match="one length"):
+        kernels.face(*good, SLOW, DRIFT, 0.1, np.zeros(3, np.float32))
+    with pytest.raises(InvalidValueError, match="one length"):
+        kernels.face(*good[:2], np.zeros((4, 3), np.float32), good[3], SLOW, DRIFT, 0.1, np.zeros(4, np.float32))
+
+
 def corridor(settings):
     heights = np.zeros((40, 40), np.float32)
     heights[20, :30] = 5.0  # a wall at z = 10..10.5 from x = 0 to 15; the way round is at x > 15

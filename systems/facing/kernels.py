@@ -16,6 +16,8 @@ import math
 import numba as nb
 import numpy as np
 
+from engine.errors import InvalidValueError
+
 TWO_PI = 2.0 * math.pi
 TAN_PI_8 = math.tan(math.pi / 8.0)
 BLOCK = 1024  # rows per parallel task: a plain inner loop, which numba's parallel loop body is not, vectorises
@@ -49,9 +51,14 @@ def face(heading, bearing, velocity, speed, slow, drift, max_turn, out):
     ``out`` is in [0, 2 pi). A non-finite velocity counts as standing; a
     non-finite target (the bearing) keeps the heading, a non-finite
     heading takes its target at once, and both non-finite give 0.
-    ``max_turn`` 0 (a step of dt 0) only wraps the heading.
+    ``max_turn`` 0 (a step of dt 0) only wraps the heading. Arrays of
+    other lengths than ``heading``'s (or a velocity not (n, 2)) are refused
+    (:class:`InvalidValueError`) before a row is read.
     """
     n = heading.shape[0]
+    if (bearing.shape[0] != n or velocity.shape[0] != n or velocity.shape[1] != 2 or speed.shape[0] != n
+            or out.shape[0] != n):
+        raise InvalidValueError("face: heading, bearing, velocity (n, 2), speed and out must have one length n")
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
         for r in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
             x, z = np.float64(velocity[r, 0]), np.float64(velocity[r, 1])
