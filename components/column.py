@@ -36,6 +36,11 @@ class Column:
     low, high : float or None
         Allowed range of every element (inclusive), checked wherever values
         come in from outside (spawn, assignment, snapshots); None: unbounded.
+    derived_from : str or None
+        For a column added to a schema after snapshots were saved without
+        it: the column (of the same dtype and shape) whose values such a
+        snapshot gives it on load, with a :class:`engine.errors.SnapshotWarning`;
+        None: a snapshot without it is refused.
     """
 
     name: str
@@ -45,6 +50,7 @@ class Column:
     doc: str = ""
     low: float | None = None
     high: float | None = None
+    derived_from: str | None = None
     default_row: np.ndarray = field(init=False, repr=False, compare=False)  # (*shape,) of dtype
 
     def __post_init__(self) -> None:
@@ -52,6 +58,10 @@ class Column:
             raise ValueError(f"column name {self.name!r} is not a valid identifier")
         if self.name.startswith("_"):
             raise ValueError(f"column name {self.name!r} must not start with '_' (reserved)")
+        if self.derived_from is not None and (not isinstance(self.derived_from, str)
+                                              or not self.derived_from.isidentifier()
+                                              or self.derived_from == self.name):
+            raise ValueError(f"column {self.name!r}: derived_from {self.derived_from!r} must name another column")
         dtype = np.dtype(self.dtype)
         if dtype.kind not in "biuf":
             raise ValueError(f"column {self.name!r}: dtype {dtype} is not a bool, integer or float type")

@@ -9,7 +9,7 @@ from components.column import Column
 BEARING = Column("bearing", np.float32, (), 0.0,
                  "the way the agent means to walk, rad from +Z towards +X: its goal's, turned at "
                  "NavigationSettings.turn_rate; the steps are planned along it (heading is the body's facing: "
-                 "systems.facing)")
+                 "systems.facing)", derived_from="heading")
 GOAL = Column("goal", np.int32, (), 0, "index of the agent's destination in the goal set (bounded by the plugin)",
               low=0)
 STEP = Column("step", np.float32, (3,), 0.0, "displacement planned for this step, m (x, y, z)")

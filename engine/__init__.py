@@ -29,6 +29,7 @@ from engine.errors import (
     ScheduleWarning,
     ShaderError,
     SnapshotError,
+    SnapshotWarning,
     UnknownColumnError,
     WriteGuardError,
 )
@@ -52,6 +53,7 @@ __all__ = [
     "ScheduleWarning",
     "ShaderError",
     "SnapshotError",
+    "SnapshotWarning",
     "System",
     "UnknownColumnError",
     "World",

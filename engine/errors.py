@@ -52,3 +52,7 @@ class WriteGuardError(EngineError, AssertionError):
 
 class SnapshotError(EngineError):
     """A snapshot file that is missing, corrupt or does not match the schema."""
+
+
+class SnapshotWarning(UserWarning):
+    """A snapshot that loads but was saved by an older schema (a column derived from another on load)."""

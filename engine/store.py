@@ -17,13 +17,14 @@ import hashlib
 import io
 import json
 import os
+import warnings
 from collections.abc import Iterable, Mapping
 
 import numpy as np
 
 from components.column import Column
 from engine.atomic import atomic_write
-from engine.errors import InvalidValueError, SnapshotError, UnknownColumnError
+from engine.errors import InvalidValueError, SnapshotError, SnapshotWarning, UnknownColumnError
 
 SNAPSHOT_FORMAT = "throng-agents"
 SNAPSHOT_VERSION = 1
@@ -348,8 +349,10 @@ class AgentStore:
     def load_arrays(self, arrays: Mapping[str, np.ndarray]) -> None:
         """Replace the live state with ``arrays`` from :meth:`to_arrays`.
 
-        The stored schema must match the declared one exactly; everything is
-        checked before anything changes.
+        The stored schema must match the declared one, except that a declared
+        column the snapshot lacks takes a copy of its ``derived_from``
+        column (an older snapshot: a :class:`SnapshotWarning` says so);
+        everything is checked before anything changes.
         """
         try:
             meta = json.loads(bytes(np.asarray(arrays["_meta"], dtype=np.uint8)).decode())
@@ -364,6 +367,7 @@ class AgentStore:
                 f"snapshot format {meta.get('format')!r} v{meta.get('version')!r} is not "
                 f"{SNAPSHOT_FORMAT!r} v{SNAPSHOT_VERSION}"
             )
+        stored, columns = _derive_missing(self._schema, stored, columns)
         declared = [(c.name, c.dtype, c.shape) for c in self._schema.values()]
         if sorted(stored) != sorted(declared):
             raise SnapshotError(f"snapshot columns {sorted(stored)} differ from the declared {sorted(declared)}")
@@ -400,6 +404,22 @@ class AgentStore:
     def load(self, path: str | os.PathLike) -> None:
         """Restore the live state from a file written by :meth:`save`."""
         self.load_arrays(load_npz(path))
+
+
+def _derive_missing(schema: Mapping[str, Column], stored: list, columns: dict) -> tuple[list, dict]:
+    """``stored`` (name, dtype, shape) and ``columns`` with each declared column the snapshot lacks filled from
+    its ``derived_from`` column where that was stored with the same dtype and shape (warned); the rest as they
+    were (a mismatch left for the caller to refuse)."""
+    kinds = {name: (dtype, shape) for name, dtype, shape in stored}
+    for column in schema.values():
+        source = column.derived_from
+        if column.name in kinds or source is None or kinds.get(source) != (column.dtype, column.shape):
+            continue
+        warnings.warn(f"snapshot has no column {column.name!r} (saved before it was declared): taken from "
+                      f"{source!r}", SnapshotWarning, stacklevel=4)
+        stored = [*stored, (column.name, column.dtype, column.shape)]
+        columns = {**columns, column.name: columns[source]}
+    return stored, columns
 
 
 def save_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> None:

@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from engine import World
+from engine import SnapshotWarning, World
 from engine.city.heightmap import Heightmap, walkable_mask
 from engine.city.model import City
 from engine.city.procedural import make_city
+from engine.testing import drop_snapshot_column
 from systems.facing import kernels, reference
 from systems.navigation import NavigationPlugin
 from systems.navigation_settings import NavigationSettings
@@ -199,3 +200,35 @@ def test_non_finite_bearings_and_headings_written_mid_run_recover():
     assert np.isfinite(world.agents["position"]).all()
     assert (np.linalg.norm(world.agents["position"][:12] - before[:12], axis=1) > 0).sum() >= 10, "they walk on"
     world.close()
+
+
+def test_a_crowd_saved_before_the_bearing_column_loads_with_its_headings_as_bearings(tmp_path):
+    """A snapshot from before ``bearing`` existed (7df8932: heading was then the way planned) loads into a
+    navigation world with a SnapshotWarning, each bearing its heading, and the crowd walks on from there just
+    as the same crowd saved with its bearings does."""
+    worlds = []
+    for _ in range(3):
+        world = World(seed=0, capacity=40)
+        plugin = NavigationPlugin(city=make_city(seed=1, size=120.0))
+        world.add_plugin(plugin)
+        worlds.append((world, plugin))
+    world, plugin = worlds[0]
+    plugin.spawn(world, 40)
+    for _ in range(20):
+        world.step(1 / 30)
+    world.agents["heading"] = world.agents["bearing"]  # as an older engine kept them: one angle
+    world.save(tmp_path / "now.npz")
+    world.save(tmp_path / "old.npz")
+    drop_snapshot_column(tmp_path / "old.npz", "bearing")
+    old, now = worlds[1][0], worlds[2][0]
+    with pytest.warns(SnapshotWarning, match="no column 'bearing'.*taken from 'heading'"):
+        old.load(tmp_path / "old.npz")
+    now.load(tmp_path / "now.npz")
+    np.testing.assert_array_equal(old.agents["bearing"], world.agents["bearing"])
+    assert old.state_hash() == now.state_hash()
+    for _ in range(10):
+        old.step(1 / 30)
+        now.step(1 / 30)
+    assert old.state_hash() == now.state_hash()
+    for w, _ in worlds:
+        w.close()

@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, rule
 
 from components import HEADING, POSITION, Column
-from engine import AgentStore, InvalidValueError, SnapshotError, UnknownColumnError
+from engine import AgentStore, InvalidValueError, SnapshotError, SnapshotWarning, UnknownColumnError
+from engine.testing import drop_snapshot_column
 
 TAG = Column("tag", np.int64, (), -1, "test payload that follows its agent")
 
@@ -187,6 +188,34 @@ def test_snapshot_schema_mismatch_and_corrupt_file(tmp_path):
     assert target.state_hash() == before
     with pytest.raises(SnapshotError, match="does not exist"):
         target.load(tmp_path / "missing.npz")
+
+
+def test_a_snapshot_saved_before_a_derived_column_existed_loads_it_from_its_source(tmp_path):
+    """A column declared with derived_from that the snapshot lacks takes a copy of its source, with a
+    SnapshotWarning naming both; without derived_from, or with a source stored in another dtype or shape or
+    not stored at all, the snapshot is refused and the store keeps what it had."""
+    aim = Column("aim", np.float32, (), 0.0, "test", derived_from="heading")
+    store = AgentStore((POSITION, HEADING, TAG, aim))
+    store.spawn(5, heading=np.linspace(0.0, 6.0, 5), aim=9.0)
+    path = tmp_path / "old.npz"
+    store.save(path)
+    drop_snapshot_column(path, "aim")
+    newer = AgentStore((POSITION, HEADING, TAG, aim))
+    with pytest.warns(SnapshotWarning, match="no column 'aim'.*taken from 'heading'"):
+        newer.load(path)
+    np.testing.assert_array_equal(newer["aim"], newer["heading"])
+    np.testing.assert_array_equal(newer["heading"], store["heading"])
+    for schema in ((POSITION, HEADING, TAG, Column("aim", np.float32, (), 0.0)),  # not derived
+                   (POSITION, HEADING, TAG, Column("aim", np.float32, (2,), 0.0, derived_from="heading")),
+                   (POSITION, HEADING, TAG, Column("aim", np.float32, (), 0.0, derived_from="elsewhere"))):
+        target = AgentStore(schema)
+        target.spawn(2)
+        before = target.state_hash()
+        with pytest.raises(SnapshotError, match="differ"):
+            target.load(path)
+        assert target.state_hash() == before
+    with pytest.raises(ValueError, match="derived_from 'aim' must name another column"):
+        Column("aim", np.float32, derived_from="aim")
 
 
 def test_failed_save_keeps_previous_file(tmp_path, monkeypatch):
