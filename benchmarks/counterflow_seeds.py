@@ -6,7 +6,9 @@ on small differences (a change that moves no figure of the other
 scenarios can turn one seed's 80 of 80 into 47). This runs our shipped
 SIMULATE systems on seeds 0 .. N-1 (each seed places the crowd anew) and
 counts the seeds that jam: fewer than ``THROUGH`` of the agents leave the
-corridor in its 60 s. With ``--set`` / ``--plugin`` the same seeds run
+corridor in its 60 s, and gives each seed's lane order while the middle is
+busy (Phi of ``benchmarks.scenarios``, beside Phi of the same positions with
+the two groups shuffled: what no lanes give at that density). With ``--set`` / ``--plugin`` the same seeds run
 again with those overrides in the same process, the defaults the
 baseline: per seed passed by both, and the variant's time per step over
 the defaults'.
@@ -17,6 +19,7 @@ the defaults'.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
@@ -34,8 +37,9 @@ from systems.navigation_settings import NavigationSettings  # noqa: E402
 THROUGH = 0.95  # a seed jams when fewer than this share of its agents leave the corridor
 
 
-def census(seeds: range, per_side: int, settings: dict, plugin: dict) -> list[tuple[int, int, float]]:
-    """(passed, agents, ms a step) of ours on each seed's counterflow, with ``settings`` / ``plugin`` overrides."""
+def census(seeds: range, per_side: int, settings: dict, plugin: dict) -> list[tuple[int, int, float, float, float]]:
+    """(passed, agents, ms a step, Phi busy, Phi mixed) of ours on each seed's counterflow, with ``settings`` /
+    ``plugin`` overrides (Phi nan: the middle never got busy)."""
     scenarios.OURS.clear()
     scenarios.OURS_PLUGIN.clear()
     scenarios.OURS.update(settings)
@@ -43,17 +47,25 @@ def census(seeds: range, per_side: int, settings: dict, plugin: dict) -> list[tu
     try:
         rows = []
         for seed in seeds:
-            run = scenarios.run_ours(scenarios.counterflow(seed, per_side))
-            rows.append((run.agents - len(run.frames[-1][0]), run.agents, run.step_ms))
+            scn = scenarios.counterflow(seed, per_side)
+            run = scenarios.run_ours(scn)
+            lanes = scenarios.measure_counterflow(run, scn, {})
+            rows.append((lanes["passed"], run.agents, run.step_ms, lanes["phi_busy"], lanes["phi_mixed"]))
         return rows
     finally:
         scenarios.OURS.clear()
         scenarios.OURS_PLUGIN.clear()
 
 
-def jammed(rows: list[tuple[int, int, float]]) -> list[int]:
-    """The indices of the rows where fewer than ``THROUGH`` of the agents passed."""
-    return [k for k, (passed, agents, _) in enumerate(rows) if passed < THROUGH * agents]
+def mean_of_finite(values) -> float:
+    """The mean of the finite values, nan if none (a seed whose middle never got busy has no Phi)."""
+    values = np.asarray(values, float)
+    return float(values[np.isfinite(values)].mean()) if np.isfinite(values).any() else math.nan
+
+
+def jammed(rows: list[tuple]) -> list[int]:
+    """The indices of the rows (passed, agents, ...) where fewer than ``THROUGH`` of the agents passed."""
+    return [k for k, (passed, agents, *_) in enumerate(rows) if passed < THROUGH * agents]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,22 +98,24 @@ def main(argv: list[str] | None = None) -> int:
     stuck = {name: set(jammed(results[name])) for name in names}
     print(f"counterflow corridor, {per_side} a side, seeds 0-{seeds[-1]}: agents through in 60 s "
           f"(jammed: fewer than {THROUGH:.0%})")
-    print(f"{'seed':>4} " + " ".join(f"{name:>24}" for name in names))
+    print(f"{'seed':>4} " + " ".join(f"{name + ': through, Phi, mixed':>36}" for name in names))
     for k, seed in enumerate(seeds):
-        cells = [f"{results[n][k][0]:>3}/{results[n][k][1]:<3}" + (" jammed" if k in stuck[n] else "")
-                 for n in names]
-        print(f"{seed:>4} " + " ".join(f"{c:>24}" for c in cells))
-    base_ms = np.mean([ms for _, _, ms in results["defaults"]])
+        cells = [f"{results[n][k][0]:>3}/{results[n][k][1]:<3} {results[n][k][3]:5.2f} {results[n][k][4]:5.2f}"
+                 + (" jammed" if k in stuck[n] else "       ") for n in names]
+        print(f"{seed:>4} " + " ".join(f"{c:>36}" for c in cells))
+    base_ms = np.mean([row[2] for row in results["defaults"]])
     print()
     for name in names:
         rows = results[name]
-        ms = float(np.mean([ms for _, _, ms in rows]))
+        ms = float(np.mean([row[2] for row in rows]))
         print(f"{name}: jammed on {len(stuck[name])} of {len(rows)} seeds {[seeds[k] for k in sorted(stuck[name])]}, "
-              f"{sum(p for p, _, _ in rows)} of {sum(a for _, a, _ in rows)} through, {ms:.3f} ms a step "
-              f"({ms / base_ms:.2f}x the defaults')")
-        for k, (seed, (passed, agents, step_ms)) in enumerate(zip(seeds, rows)):
+              f"{sum(row[0] for row in rows)} of {sum(row[1] for row in rows)} through, lane order Phi "
+              f"{mean_of_finite([row[3] for row in rows]):.2f} (mixed {mean_of_finite([row[4] for row in rows]):.2f}) "
+              f"over the seeds, {ms:.3f} ms a step ({ms / base_ms:.2f}x the defaults')")
+        for k, (seed, (passed, agents, step_ms, phi, mixed)) in enumerate(zip(seeds, rows)):
             report.add(variant=name, seed=seed, per_side=per_side, passed=passed, agents=agents,
-                       jammed=k in stuck[name], step_ms=step_ms, time_ratio=ms / base_ms)
+                       jammed=k in stuck[name], lane_order=phi, lane_order_mixed=mixed, step_ms=step_ms,
+                       time_ratio=ms / base_ms)
     print(f"\n{time.perf_counter() - started:.0f} s")
     report.write(args.json)
     return 0

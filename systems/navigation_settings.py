@@ -42,7 +42,9 @@ class NavigationSettings:
         the goal direction at full overlap.
     passing : the passing side, as a shift (in sums of radii) of where an
         oncoming neighbour is judged to be: > 0 keeps to the right, < 0 to
-        the left, 0 no preference.
+        the left, 0 no preference. 0.5 jams the 40-a-side counterflow on 3
+        of 40 seeds, 0.25 / 0.375 / 0.75 / 1 on 5 / 6 / 17 / 26, with the same
+        lane order (``docs/report/counterflow_seeds_passing.txt``).
     sight : m, how far the steering looks for neighbours (Moussaid et al.'s
         d_max). 3: 2.4 m jams the 40-a-side counterflow scenario on one seed
         of seven and 2 m on five of ten, and both pass fewer through the

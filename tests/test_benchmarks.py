@@ -249,7 +249,12 @@ def test_the_counterflow_census_counts_the_seeds_that_jam_for_the_defaults_and_a
     assert [r["variant"] for r in rows] == ["defaults"] * 2 + ["look_behind=0.5"] * 2
     assert [r["seed"] for r in rows] == [0, 1, 0, 1] and rows[0]["time_ratio"] == 1.0
     assert all(0 <= r["passed"] <= r["agents"] == 20 and r["jammed"] == (r["passed"] < 19) for r in rows)
+    for r in rows:  # the lane order of each seed while its middle is busy, and the same crowd's groups shuffled
+        assert all(0.0 <= r[key] <= 1.0 or math.isnan(r[key]) for key in ("lane_order", "lane_order_mixed"))
+    assert any(r["lane_order"] > r["lane_order_mixed"] for r in rows), "lanes form on some seed"
     assert counterflow_seeds.jammed([(80, 80, 0.1), (75, 80, 0.1), (76, 80, 0.1)]) == [1]
+    assert math.isnan(counterflow_seeds.mean_of_finite([math.nan])) and counterflow_seeds.mean_of_finite(
+        [0.5, math.nan, 0.7]) == pytest.approx(0.6)
     for argv, says in ((["--set", "warp=1"], "has no 'warp'"), (["--set", "look_behind=-1"], "look_behind must be"),
                        (["--plugin", "grid_cell=0"], "collision grid needs cell > 0"),
                        (["--seeds", "0"], "at least 1")):
