@@ -45,6 +45,19 @@ class NavigationSettings:
         the left, 0 no preference. 0.5 jams the 40-a-side counterflow on 3
         of 40 seeds, 0.25 / 0.375 / 0.75 / 1 on 5 / 6 / 17 / 26, with the same
         lane order (``docs/report/counterflow_seeds_passing.txt``).
+    keep_right : keeping to one side in a counterflow, a custom of the
+        road: an agent that compares directions while it sees someone
+        coming at it (faster than 0.3 m/s against its planned direction:
+        ``systems.inter_collision.kernels.ONCOMING``) scores a direction
+        turned by a rad (> 0 to the right) ``keep_right`` x a x h better,
+        h the distance it gets along it: right turns gain, left turns lose
+        (< 0: the other way round, with ``passing`` < 0 too; 0: no custom).
+        So two groups meeting head-on each take their right-hand side and
+        form lanes. 0.75: the 40-a-side counterflow jams on none of 40
+        seeds, lane order 0.78 (0: 3 jam, 0.36; 1.0: none, 0.83), the packed
+        100-a-side one on 6 of 10 seeds (0: all 10; 1.0: 1), and the city
+        walks further than ORCA at 20, 60 and 100 s; 1.0 falls below ORCA
+        at 20 s (``docs/report/counterflow_seeds_keep_right.txt``).
     sight : m, how far the steering looks for neighbours (Moussaid et al.'s
         d_max). 3: 2.4 m jams the 40-a-side counterflow scenario on one seed
         of seven and 2 m on five of ten, and both pass fewer through the
@@ -120,6 +133,7 @@ class NavigationSettings:
     headway: float = 0.65
     repulsion: float = 2.0
     passing: float = 0.5
+    keep_right: float = 0.75
     sight: float = 3.0
     look_behind: float = 1.0
     congestion: float = 9.0
@@ -144,6 +158,8 @@ class NavigationSettings:
             raise InvalidValueError(f"NavigationSettings.route must be 'random' or 'cycle', got {self.route!r}")
         if not (isinstance(self.passing, (int, float)) and -1.0 <= self.passing <= 1.0):
             raise InvalidValueError(f"NavigationSettings.passing must be in -1..1, got {self.passing!r}")
+        if not (isinstance(self.keep_right, (int, float)) and -2.0 <= self.keep_right <= 2.0):
+            raise InvalidValueError(f"NavigationSettings.keep_right must be in -2..2, got {self.keep_right!r}")
         if not isinstance(self.resteer, int) or not 1 <= self.resteer <= 8:
             raise InvalidValueError(f"NavigationSettings.resteer must be an integer in 1..8, got {self.resteer!r}")
         if not isinstance(self.reroute_batch, int) or not 1 <= self.reroute_batch <= 64:

@@ -414,7 +414,7 @@ def steer_both(walls, position, velocity, planned, radius, steering, kept, phase
     got = planned.copy()
     rules = grid_kernels.SteerRules(settings.sight, settings.headway, settings.repulsion, settings.passing,
                                     settings.look_behind, wall_sight, max_neighbours, grid.free_time, every, phase,
-                                    relax)
+                                    relax, settings.keep_right)
     grid_kernels.steer(position, velocity, got, radius, float(radius.max()), cells, walls.grid,
                        grid_kernels.GoalField(goal, distance, 0.0, 0.0, 2.0), rules, grid.angles, grid.sides,
                        steering, ids, 1 / 30)
@@ -424,8 +424,11 @@ def steer_both(walls, position, velocity, planned, radius, steering, kept, phase
     return got, want, kept
 
 
-@pytest.mark.parametrize("cell", [1.0, 2.0])
-def test_steer_matches_reference(cell):
+@pytest.mark.parametrize("cell, keep_right", [(1.0, None), (2.0, None), (1.0, 0.0), (2.0, -2.0)])
+def test_steer_matches_reference(cell, keep_right):
+    """The kernel against the agent-by-agent reference, with the default keeping to the right, none, and the
+    strongest keeping to the left."""
+    settings = NavigationSettings() if keep_right is None else NavigationSettings(keep_right=keep_right)
     for seed in (3, 4):
         walls, position, step, velocity, radius = steer_scene(seed)
         n = len(position)
@@ -435,7 +438,7 @@ def test_steer_matches_reference(cell):
         planned = step.copy()
         for phase in (0, 1):  # every other agent looks round; then the others, the first half keeping its look
             got, want, kept = steer_both(walls, position, velocity, planned, radius, steering, kept, phase,
-                                         cell=cell)
+                                         cell=cell, settings=settings)
             np.testing.assert_allclose(got, want, atol=2e-5)
             np.testing.assert_allclose(steering, kept, atol=2e-5)
             assert (np.abs(got - planned) > 1e-4).any(), "some steps were turned or slowed"

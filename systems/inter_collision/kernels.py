@@ -74,6 +74,7 @@ class SteerRules(NamedTuple):
     every: int
     phase: int
     relax: float
+    keep_right: float
 
 
 SCAN_CHUNKS = 64  # parallel tasks of the sums over the cells: several per thread, so a busy core delays less
@@ -277,6 +278,7 @@ BLOCK = 256  # rows per parallel task of the steering (its scratch is allocated 
 DEEP = 0.5  # centres closer than half the sum of radii: only pushed apart, not weighed as neighbours
 WALK_ON = 0.7  # cos of the largest turn from the plan that still counts as walking on (about 45 deg)
 STREAM = 3  # those within CLOSE going my way, less those coming at me, that make a queue or stream to speed up in
+ONCOMING = 0.3  # m/s: a neighbour coming at me faster than this (along my plan) calls for keep_right
 CLOSE = 1.0  # m: the neighbours counted for STREAM are those nearer than this
 N_X, N_Z, N_C, N_DW, N_W2, N_WX, N_WZ, N_G = range(8)  # scratch rows: d, |d|^2 - l^2, d.w, |w|^2, w, unshifted gap
 
@@ -333,7 +335,7 @@ def _ahead_run(lo, hi, cell, gx0, x, ex, rz, least):
 
 
 @nb.njit(cache=True, inline="always")
-def _gather(rules, r, x, z, ri, ex, ez, packed, order, k0, k1, scratch, count, px, pz, along):
+def _gather(rules, r, x, z, ri, ex, ez, packed, order, k0, k1, scratch, count, px, pz, along, oncoming):
     """Take the rows order[k0:k1] within sight and no more than ``look_behind`` behind (along e; the
     :class:`SteerRules` ``rules``) into ``scratch`` (the nearest ``max_neighbours``) and add the push apart of
     those overlapping agent ``r`` (wherever they are) to (px, pz), and to ``along`` the count of those within
@@ -367,6 +369,8 @@ def _gather(rules, r, x, z, ri, ex, ez, packed, order, k0, k1, scratch, count, p
         gap, slot = d2 - limit * limit, count
         wx, wz = np.float64(packed[k, 3]), np.float64(packed[k, 4])
         w_e = wx * ex + wz * ez  # > 0: moving my way
+        if w_e < -ONCOMING:
+            oncoming += 1
         if d2 < CLOSE * CLOSE:  # a close one moving my way (a queue, a stream) or against me
             along += 1 if w_e > 0.0 else (-1 if w_e < 0.0 else 0)
         if count == max_neighbours:  # full (a dense crowd): it takes the place of the furthest, if nearer
@@ -387,7 +391,7 @@ def _gather(rules, r, x, z, ri, ex, ez, packed, order, k0, k1, scratch, count, p
         scratch[N_W2, slot] = wx * wx + wz * wz
         scratch[N_WX, slot], scratch[N_WZ, slot] = wx, wz
         count = max(count, slot + 1)
-    return count, px, pz, along
+    return count, px, pz, along, oncoming
 
 
 @nb.njit(cache=True, inline="always")
@@ -482,7 +486,11 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
     crowd queueing for a corner pass it wide when that is nearly as short.
     An empty ``field.goal`` or a bad goal: no field. An oncoming
     neighbour is seen ``passing`` sums of radii to its left of where it is,
-    so head-on meetings keep right and counter-flows form lanes. People
+    so head-on meetings keep right, and an agent comparing directions
+    while it sees someone coming at it (faster than ``ONCOMING`` against
+    e) scores a turn of a (rad, > 0 right) ``keep_right`` a h better (the
+    custom of the road: each group takes its right-hand side), so
+    counter-flows form lanes. People
     look ahead: a neighbour more than ``look_behind`` behind me along e
     (and not overlapping me) is not seen (a faster one catching up from
     behind is its own to avoid), a rule on the neighbour's place, not on
@@ -576,7 +584,7 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
                 continue
             plan_x, plan_z = ex, ez
             x, z, ri = np.float64(position[r, 0]), np.float64(position[r, 2]), np.float64(radius[r])
-            count, along = 0, 0
+            count, along, oncoming = 0, 0, 0
             px, pz = 0.0, 0.0
             ci = clamped_index((z - gz0) * inv, nz)
             cj = clamped_index((x - gx0) * inv, nx)
@@ -601,9 +609,9 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
                         runs = ((lo, hi), (hi + 1, hi))
                     for a, b in runs:
                         if a <= b:  # the cells' rows follow on in the cell list
-                            count, px, pz, along = _gather(rules, r, x, z, ri, ex, ez, packed, order,
-                                                           starts[i * nx + a], starts[i * nx + b + 1], scratch,
-                                                           count, px, pz, along)
+                            count, px, pz, along, oncoming = _gather(
+                                rules, r, x, z, ri, ex, ez, packed, order, starts[i * nx + a],
+                                starts[i * nx + b + 1], scratch, count, px, pz, along, oncoming)
             if px != 0.0 or pz != 0.0:
                 ex, ez = ex + px, ez + pz
                 norm = math.sqrt(ex * ex + ez * ez)
@@ -639,7 +647,8 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
                     ux, uz, f, got = dirs[0, a], dirs[1, a], dirs[2, a], dirs[6, a]
                     if math.isfinite(here):  # progress along the goal's field, a little less for turning
                         there = dirs[3, a]
-                        score = there - here + 0.05 * abs(angles[a]) * got if math.isfinite(there) else math.inf
+                        turn = 0.05 * abs(angles[a]) - (rules.keep_right * angles[a] if oncoming > 0 else 0.0)
+                        score = there - here + turn * got if math.isfinite(there) else math.inf
                     else:  # no field here: Moussaid's distance to the point ``sight`` ahead
                         score = sight * sight + got * got - 2.0 * sight * got * cos_a[a]
                     if score < best_score:

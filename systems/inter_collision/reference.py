@@ -11,7 +11,7 @@ import math
 import numpy as np
 import shapely
 
-from systems.inter_collision.kernels import DEEP, STREAM, WALK_ON
+from systems.inter_collision.kernels import DEEP, ONCOMING, STREAM, WALK_ON
 
 
 def contact_distance(d, u, w, limit, v0, horizon):
@@ -61,7 +61,9 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
     on, within ``WALK_ON`` of the plan, not pushed apart, in a queue:
     ``STREAM`` more of the neighbours read within 1 m moving along the plan
     than against it); compounded over ``every`` steps, 1 - (1 - relax)^every,
-    after a kept look.
+    after a kept look. An agent that sees anyone coming at it faster than
+    ``ONCOMING`` along its plan scores a turn of ``angle`` (> 0 right)
+    ``settings.keep_right`` x angle x the distance it gets along it better.
     """
     walls = shapely.multilinestrings([[(a, b), (c, d)] for a, b, c, d in segments])
     pos = position[:, [0, 2]].astype(np.float64)
@@ -85,6 +87,7 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
         plan = e
         push = np.zeros(2)
         around = []  # (gap, d, w, limit, within 1 m: +1 going my way, -1 against)
+        oncoming = False  # anyone seen coming at me faster than ONCOMING: keep right
         for o in range(len(pos)):
             if o == r:
                 continue
@@ -101,6 +104,7 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
                     continue  # deeply overlapping ones only push (those overlapping less are weighed too)
             gap = dist * dist - limit * limit
             along = float(np.sign(np.dot(vel[o], e))) if dist * dist < 1.0 else 0.0
+            oncoming = oncoming or np.dot(vel[o], e) < -ONCOMING
             if np.dot(vel[o], e) < 0.0:
                 shift = passing * min(max(dist / limit - 1.0, 0.0), 1.0) * limit
                 d = d + shift * np.array([e[1], -e[0]])
@@ -129,7 +133,8 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
                 best = (0.0, f, u)
                 break
             there = field(goal[r], *(pos[r] + ahead * u))
-            score = there - here + 0.05 * abs(angle) * ahead if math.isfinite(there) else math.inf
+            turn = 0.05 * abs(angle) - (settings.keep_right * angle if oncoming else 0.0)
+            score = there - here + turn * ahead if math.isfinite(there) else math.inf
             if score < best[0]:
                 best = (score, f, u)
         _, f, u = best

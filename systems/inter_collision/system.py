@@ -211,7 +211,7 @@ class InterCollision(System):
         """The steering's parameters for this step."""
         return SteerRules(float(s.sight), float(s.headway), float(s.repulsion), float(s.passing),
                           float(s.look_behind), float(wall_sight), int(grid.max_neighbours), float(grid.free_time),
-                          int(s.resteer), int(self.world.frame), float(s.speed_up(dt)))
+                          int(s.resteer), int(self.world.frame), float(s.speed_up(dt)), float(s.keep_right))
 
     def run(self, dt: float) -> None:
         agents, grid = self.world.agents, self.world.resource(CollisionGrid)
