@@ -530,11 +530,11 @@ def plot(results: dict, out: Path) -> list[Path]:
     for (per_side, method, m), line in zip(rows, axes):
         for ax, (t, xz, group) in zip(line, m["snapshots"]):
             ax.scatter(xz[:, 0], xz[:, 1], s=6, c=np.where(group == 0, "C3", "C0"))
-            ax.set(xlim=(-16, 16), ylim=(-2, 2), xticks=[], yticks=[], aspect="equal")
+            ax.set(xlim=(-16, 16), ylim=(2, -2), xticks=[], yticks=[], aspect="equal")  # +z down: from above
             ax.set_title(f"{method}, {per_side} a side, {t:g} s", fontsize=8)
         for ax in line[len(m["snapshots"]):]:
             ax.axis("off")
-    fig.suptitle("counterflow corridor: red walks right, blue left", fontsize=9)
+    fig.suptitle("counterflow corridor seen from above (+x right, +z down): red walks right, blue left", fontsize=9)
     written.append(out / "scenario_counterflow_crowd.png")
     fig.savefig(written[-1], dpi=120, bbox_inches="tight")
     plt.close("all")

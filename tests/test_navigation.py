@@ -575,12 +575,16 @@ def test_steer_weighs_a_nearer_neighbour_beyond_a_full_block_of_cells(coming):
 
 def test_steer_in_a_dense_crowd_weighs_the_nearest_neighbours():
     """4 persons/m^2 (about 36 in a 3 x 3 block of 1 m cells, the cap 16): the kernel keeps the nearest 16, as
-    the reference does, so the ones touching are never left out (the first 16 read, as it once kept, fail this)."""
+    the reference does, so the ones touching are never left out (the first 16 read, as it once kept, fail this).
+    Without keeping right: in this crowd the custom takes both to the same choices, and the cap would not bite."""
     walls, position, step, velocity, radius = dense_scene(queue=False)
     none = np.zeros((0, 3), np.float32)
-    got, want, _ = steer_both(walls, position, velocity, step, radius, none, None, 0, every=1, max_neighbours=16)
+    plain = NavigationSettings(keep_right=0.0)
+    got, want, _ = steer_both(walls, position, velocity, step, radius, none, None, 0, every=1, max_neighbours=16,
+                              settings=plain)
     np.testing.assert_allclose(got, want, atol=2e-5)
-    unlimited = steer_both(walls, position, velocity, step, radius, none, None, 0, every=1, max_neighbours=200)[0]
+    unlimited = steer_both(walls, position, velocity, step, radius, none, None, 0, every=1, max_neighbours=200,
+                           settings=plain)[0]
     assert np.abs(unlimited - got).max() > 1e-4, "the cap bites here (else this would test nothing)"
 
 
@@ -617,7 +621,10 @@ def test_a_kept_look_speeds_up_by_the_share_of_every_step_since_it():
     """Looking round every 3 steps, a queue must still speed up at the relaxation's pace: at a look after a kept
     one (3 steps before) a walker may gain 1 - (1 - relax)^3 of the way to v0, not the one step's ``relax`` (which
     made a queue three times slower than its tau); after a look that was not kept (the step before), ``relax``.
-    The kernel agrees with the reference on both; each third of the agents looks at one of the three phases."""
+    The kernel agrees with the reference on both; each third of the agents looks at one of the three phases.
+    Without keeping right: this queue has walkers coming the other way, and the custom's turns leave too few
+    walking on within WALK_ON of the plan after a kept look to test (9 of the 10 asked; its own tests:
+    tests/test_lanes.py)."""
     walls, position, step, velocity, radius = dense_scene(queue=True)
     n, v0, relax, every = len(position), 0.045 * 30, 0.3, 3
     xz = position[:, [0, 2]].astype(np.float64)
@@ -634,7 +641,8 @@ def test_a_kept_look_speeds_up_by_the_share_of_every_step_since_it():
             steering[:, 0] = 1.0 if kept_before else 0.0  # kept: straight on, at the last speed
             steering[:, 2] = last
             got, want, kept = steer_both(walls, position, velocity, step, radius, steering, steering.copy(), phase,
-                                         every=every, max_neighbours=16, relax=relax)
+                                         every=every, max_neighbours=16, relax=relax,
+                                         settings=NavigationSettings(keep_right=0.0))
             np.testing.assert_allclose(got, want, atol=2e-5)
             np.testing.assert_allclose(steering, kept, atol=2e-5)
             speed = np.hypot(got[:, 0], got[:, 2]) * 30
