@@ -97,7 +97,10 @@ class NavigationSettings:
         the inter-collision grid 368 ms a step at 1M agents against 418
         with 3 (``docs/report/settings_ab_1m.txt``) and keeps every
         scenario target on ten seeds and the city's progress above ORCA's
-        (README, Measured). Before ae71968 only free walkers (at
+        (README, Measured). With keep_right, 6 and 8 no longer jam the
+        40-a-side counterflow, but 8 falls below ORCA's progress at 20 s
+        and 6 saves about a tenth of the step at 1M for thinner margins
+        (``docs/report/resteer_keep_right.txt``). Before ae71968 only free walkers (at
         full speed) kept a look: that saved little, as most walkers in a
         crowd are slowed by it, and with ``congestion`` 3 then it cut the
         flow through a 0.9 m door to a third.
