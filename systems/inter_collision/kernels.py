@@ -339,7 +339,8 @@ def _gather(rules, r, x, z, ri, ex, ez, packed, order, k0, k1, scratch, count, p
     """Take the rows order[k0:k1] within sight and no more than ``look_behind`` behind (along e; the
     :class:`SteerRules` ``rules``) into ``scratch`` (the nearest ``max_neighbours``) and add the push apart of
     those overlapping agent ``r`` (wherever they are) to (px, pz), and to ``along`` the count of those within
-    1 m moving my way (along e) less those moving against it; returns (count, px, pz, along). ``packed`` (n, 5)
+    1 m moving my way (along e) less those moving against it, and to ``oncoming`` those coming at me faster
+    than ``ONCOMING``; returns (count, px, pz, along, oncoming). ``packed`` (n, 5)
     float32 holds each listed row's x, z, radius and velocity in the cell list's order (a cell's neighbours in
     consecutive memory)."""
     sight, look_behind, max_neighbours = rules.sight, rules.look_behind, rules.max_neighbours
@@ -490,7 +491,10 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
     while it sees someone coming at it (faster than ``ONCOMING`` against
     e) scores a turn of a (rad, > 0 right) ``keep_right`` a h better (the
     custom of the road: each group takes its right-hand side), so
-    counter-flows form lanes. People
+    counter-flows form lanes (counted among the neighbours read: where
+    the 3 x 3 cells alone fill the list, below, those beyond are not, so
+    in so dense a crowd the custom depends on the cell size; the
+    reference counts all it sees). People
     look ahead: a neighbour more than ``look_behind`` behind me along e
     (and not overlapping me) is not seen (a faster one catching up from
     behind is its own to avoid), a rule on the neighbour's place, not on
