@@ -180,14 +180,20 @@ def test_snapshot_schema_mismatch_and_corrupt_file(tmp_path):
     with pytest.raises(SnapshotError, match="differ"):
         AgentStore((POSITION,)).load(path)
     path.write_bytes(path.read_bytes()[:40])
-    target = make_store()
-    target.spawn(2)
-    before = target.state_hash()
-    with pytest.raises(SnapshotError, match="not a readable"):
-        target.load(path)
-    assert target.state_hash() == before
+    target = refuses_unchanged(make_store(), path, "not a readable")
     with pytest.raises(SnapshotError, match="does not exist"):
         target.load(tmp_path / "missing.npz")
+
+
+def refuses_unchanged(target: AgentStore, path, says: str) -> AgentStore:
+    """``target`` with two agents refuses the snapshot at ``path`` (SnapshotError matching ``says``) and keeps
+    its state; returns it."""
+    target.spawn(2)
+    before = target.state_hash()
+    with pytest.raises(SnapshotError, match=says):
+        target.load(path)
+    assert target.state_hash() == before
+    return target
 
 
 def test_a_snapshot_saved_before_a_derived_column_existed_loads_it_from_its_source(tmp_path):
@@ -208,12 +214,7 @@ def test_a_snapshot_saved_before_a_derived_column_existed_loads_it_from_its_sour
     for schema in ((POSITION, HEADING, TAG, Column("aim", np.float32, (), 0.0)),  # not derived
                    (POSITION, HEADING, TAG, Column("aim", np.float32, (2,), 0.0, derived_from="heading")),
                    (POSITION, HEADING, TAG, Column("aim", np.float32, (), 0.0, derived_from="elsewhere"))):
-        target = AgentStore(schema)
-        target.spawn(2)
-        before = target.state_hash()
-        with pytest.raises(SnapshotError, match="differ"):
-            target.load(path)
-        assert target.state_hash() == before
+        refuses_unchanged(AgentStore(schema), path, "differ")
     with pytest.raises(ValueError, match="derived_from 'aim' must name another column"):
         Column("aim", np.float32, derived_from="aim")
 
