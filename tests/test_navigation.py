@@ -449,13 +449,18 @@ def test_steer_matches_reference(cell, keep_right):
         assert (steering[slowed, :2] != 0).any(axis=1).any(), "a walker slowed by the crowd keeps its look too"
 
 
-@pytest.mark.parametrize("scene", ["sparse", "dense"])
+@pytest.mark.parametrize("scene", ["sparse", "dense", "meeting"])
 def test_steering_is_the_same_on_any_cell_size(scene):
     """Who is seen is a rule on the neighbours' places (within sight, not more than ``look_behind`` behind), not on
     their cells, and a full list keeps the nearest: the steps and kept looks are the same on cells of 0.5, 1, 2
     and 3.5 m (to the rounding of the push-apart sums, which follow the order the cells are read in); the
-    reference agrees on each."""
-    walls, position, step, velocity, radius = steer_scene(3) if scene == "sparse" else dense_scene(queue=True)
+    reference agrees on each. Keeping right counts everyone seen coming at me, also beyond the 3 x 3 cells where
+    those alone fill the list, so it is the same too in a queue that sees people coming from beyond its nearest
+    16 (``meeting``: counted only among the neighbours read, as it once was, 8 of its steps differed on 1 and 2 m
+    cells)."""
+    scenes = {"sparse": lambda: steer_scene(3), "dense": lambda: dense_scene(queue=True),
+              "meeting": queue_meeting_scene}
+    walls, position, step, velocity, radius = scenes[scene]()
     runs = []
     for cell in (0.5, 1.0, 2.0, 3.5):
         steering = np.zeros((len(position), 3), np.float32)
@@ -511,6 +516,27 @@ def dense_scene(queue, seed=11):
     step = np.zeros((n, 3), np.float32)
     step[:, 0], step[:, 2] = 0.045 * np.sin(angle), 0.045 * np.cos(angle)
     return walls, position, step, velocity.astype(np.float32), np.full(n, 0.2, np.float32)
+
+
+def queue_meeting_scene(seed=5):
+    """A queue of 100 (radius 0.2, 4 persons/m^2, on a jittered 0.5 m lattice 2-7 m along x) walking +x meets 12
+    coming at it at 1.3 m/s 2.2-2.9 m ahead of its front: most in the queue see some of them, and their nearest 16
+    are their own queue."""
+    walls = random_walls(seed=0, k=0, size=12.0)
+    rng = np.random.default_rng(seed)
+    gx, gz = np.meshgrid(np.arange(10) * 0.5 + 2.25, np.arange(10) * 0.5 + 3.75)
+    queue = np.stack([gx.ravel(), gz.ravel()], axis=1) + rng.uniform(-0.04, 0.04, (100, 2))
+    coming = np.stack([np.repeat([9.0, 9.6], 6), np.tile(np.arange(6) * 0.8 + 4.0, 2)], axis=1)
+    xz = np.concatenate([queue, coming])
+    n = len(xz)
+    position = np.zeros((n, 3), np.float32)
+    position[:, 0], position[:, 2] = xz[:, 0], xz[:, 1]
+    velocity = np.zeros((n, 2), np.float32)
+    velocity[:100, 0] = rng.uniform(0.3, 1.0, 100)
+    velocity[100:, 0] = -1.3
+    step = np.zeros((n, 3), np.float32)
+    step[:100, 0], step[100:, 0] = 0.045, -0.045
+    return walls, position, step, velocity, np.full(n, 0.2, np.float32)
 
 
 @pytest.mark.parametrize("me, other, axis", [(5.9, 9.4, 0), (5.1, 1.6, 0), (10.9, 14.4, 2)])

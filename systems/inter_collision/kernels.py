@@ -335,6 +335,35 @@ def _ahead_run(lo, hi, cell, gx0, x, ex, rz, least):
 
 
 @nb.njit(cache=True, inline="always")
+def _seen(rules, dx, dz, d2, limit, ex, ez):
+    """Whether a neighbour at (dx, dz) from me (d2 its square, ``limit`` the sum of radii) is seen: within sight
+    and no more than ``look_behind`` behind me along e, or overlapping me."""
+    if d2 > (rules.sight + limit) ** 2:
+        return False
+    return not (dx * ex + dz * ez < -rules.look_behind and d2 >= limit * limit)
+
+
+@nb.njit(cache=True, inline="always")
+def _coming_beyond(rules, r, x, z, ri, r_max, ex, ez, packed, order, starts, gx0, gz0, inv, nz, nx):
+    """Whether anyone seen (:func:`_seen`; not deeply overlapping me: those only push) comes at me faster than
+    ``ONCOMING`` along e, over every cell of the window: for an agent whose gather stopped at the 3 x 3 cells
+    (:func:`_nearest_held`), so keeping right counts all seen, as the gather does, on any cell size."""
+    i0, i1, j0, j1 = _window(x, z, rules.sight + ri + r_max + 1e-6, gx0, gz0, inv, nz, nx)
+    for i in range(i0, i1 + 1):
+        for k in range(starts[i * nx + j0], starts[i * nx + j1 + 1]):
+            if order[k] == r:
+                continue
+            dx, dz = np.float64(packed[k, 0]) - x, np.float64(packed[k, 1]) - z
+            d2 = dx * dx + dz * dz
+            limit = ri + np.float64(packed[k, 2])
+            if not _seen(rules, dx, dz, d2, limit, ex, ez) or d2 < DEEP * DEEP * limit * limit:
+                continue
+            if np.float64(packed[k, 3]) * ex + np.float64(packed[k, 4]) * ez < -ONCOMING:
+                return True
+    return False
+
+
+@nb.njit(cache=True, inline="always")
 def _gather(rules, r, x, z, ri, ex, ez, packed, order, k0, k1, scratch, count, px, pz, along, oncoming):
     """Take the rows order[k0:k1] within sight and no more than ``look_behind`` behind (along e; the
     :class:`SteerRules` ``rules``) into ``scratch`` (the nearest ``max_neighbours``) and add the push apart of
@@ -343,7 +372,7 @@ def _gather(rules, r, x, z, ri, ex, ez, packed, order, k0, k1, scratch, count, p
     than ``ONCOMING``; returns (count, px, pz, along, oncoming). ``packed`` (n, 5)
     float32 holds each listed row's x, z, radius and velocity in the cell list's order (a cell's neighbours in
     consecutive memory)."""
-    sight, look_behind, max_neighbours = rules.sight, rules.look_behind, rules.max_neighbours
+    max_neighbours = rules.max_neighbours
     for k in range(k0, k1):
         o = order[k]
         if o == r:
@@ -351,9 +380,7 @@ def _gather(rules, r, x, z, ri, ex, ez, packed, order, k0, k1, scratch, count, p
         dx, dz = np.float64(packed[k, 0]) - x, np.float64(packed[k, 1]) - z
         d2 = dx * dx + dz * dz
         limit = ri + np.float64(packed[k, 2])
-        if d2 > (sight + limit) ** 2:
-            continue
-        if dx * ex + dz * ez < -look_behind and d2 >= limit * limit:  # behind me and apart: not seen
+        if not _seen(rules, dx, dz, d2, limit, ex, ez):
             continue
         if d2 < limit * limit:  # overlapping (spawned in one spot): push apart
             d = math.sqrt(d2)
@@ -491,10 +518,9 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
     while it sees someone coming at it (faster than ``ONCOMING`` against
     e) scores a turn of a (rad, > 0 right) ``keep_right`` a h better (the
     custom of the road: each group takes its right-hand side), so
-    counter-flows form lanes (counted among the neighbours read: where
-    the 3 x 3 cells alone fill the list, below, those beyond are not, so
-    in so dense a crowd the custom depends on the cell size; the
-    reference counts all it sees). People
+    counter-flows form lanes (counted among all seen, not only the
+    weighed: where the gather stopped at the 3 x 3 cells, below, the
+    rest are scanned for one coming, so on any cell size). People
     look ahead: a neighbour more than ``look_behind`` behind me along e
     (and not overlapping me) is not seen (a faster one catching up from
     behind is its own to avoid), a rule on the neighbour's place, not on
@@ -588,7 +614,7 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
                 continue
             plan_x, plan_z = ex, ez
             x, z, ri = np.float64(position[r, 0]), np.float64(position[r, 2]), np.float64(radius[r])
-            count, along, oncoming = 0, 0, 0
+            count, along, oncoming, skipped = 0, 0, 0, False
             px, pz = 0.0, 0.0
             ci = clamped_index((z - gz0) * inv, nz)
             cj = clamped_index((x - gx0) * inv, nx)
@@ -599,7 +625,8 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
                     i0, i1, j0, j1 = max(ci - 1, 0), min(ci + 1, nz - 1), max(cj - 1, 0), min(cj + 1, nx - 1)
                 elif count >= max_neighbours and _nearest_held(scratch, count, x, z, ci, cj, cell, gx0, gz0,
                                                                ri + r_max):
-                    break  # nobody further out could take a place in the list: the rest need not be read
+                    skipped = True  # nobody further out could take a place in the list: the rest need not be read
+                    break
                 else:  # the cells that may hold someone within sight + r_i + r_j (and a micrometre)
                     i0, i1, j0, j1 = _window(x, z, sight + ri + r_max + 1e-6, gx0, gz0, inv, nz, nx)
                 for i in range(i0, i1 + 1):
@@ -643,6 +670,9 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
                 for a in range(angles.shape[0]):  # where I get along it: free, and at the time gap's pace
                     dirs[7, a] = dirs[6, a]
                     dirs[6, a] = min(dirs[2, a], dirs[6, a] * reach)
+                if skipped and oncoming == 0 and rules.keep_right != 0.0:  # someone coming from beyond the 3 x 3?
+                    oncoming = int(_coming_beyond(rules, r, x, z, ri, r_max, plan_x, plan_z, packed, order, starts,
+                                                  gx0, gz0, inv, nz, nx))
                 here = _distance_at(distance, g, fx0, fz0, finv, x, z)
                 for a in range(angles.shape[0] if math.isfinite(here) else 0):
                     dirs[3, a] = _distance_at(distance, g, fx0, fz0, finv, x + dirs[6, a] * dirs[0, a],
