@@ -47,7 +47,8 @@ class NavigationSettings:
         lane order (``docs/report/counterflow_seeds_passing.txt``).
     keep_right : keeping to one side in a counterflow, a custom of the
         road: an agent that compares directions while it sees someone
-        coming at it (faster than 0.3 m/s against its planned direction:
+        coming at it (anyone within sight, not only the neighbours it
+        weighs, faster than 0.3 m/s against its planned direction:
         ``systems.inter_collision.kernels.ONCOMING``) scores a direction
         turned by a rad (> 0 to the right) ``keep_right`` x a x h better,
         h the distance it gets along it: right turns gain, left turns lose
@@ -55,9 +56,11 @@ class NavigationSettings:
         So two groups meeting head-on each take their right-hand side and
         form lanes. 0.75: the 40-a-side counterflow jams on none of 40
         seeds, lane order 0.78 (0: 3 jam, 0.36; 1.0: none, 0.83), the packed
-        100-a-side one on 6 of 10 seeds (0: all 10; 1.0: 1), and the city
+        100-a-side one on 6 of 10 seeds (0: all 10; 1.0: none), and the city
         walks further than ORCA at 20, 60 and 100 s; 1.0 falls below ORCA
-        at 20 s (``docs/report/counterflow_seeds_keep_right.txt``).
+        at 20 s (``docs/report/counterflow_seeds_coming_beyond.txt``,
+        ``docs/report/navigation_keep_right_1_coming_beyond.txt``; 0 as
+        measured in ``docs/report/counterflow_seeds_keep_right.txt``).
     sight : m, how far the steering looks for neighbours (Moussaid et al.'s
         d_max). 3: 2.4 m jams the 40-a-side counterflow scenario on one seed
         of seven and 2 m on five of ten, and both pass fewer through the
