@@ -23,10 +23,12 @@ crossings of a measurement line):
   compared with Weidmann's curve ``v = 1.34 (1 - exp(-1.913 (1/rho -
   1/5.4)))`` (RMSE over the densities);
 - **bottleneck**: 120 agents in a 10 m x 8 m room leave through an
-  opening of 0.7 .. 1.8 m in a 0.2 m wall towards a goal 6 m beyond; the
-  specific flow J/b is the slope of PedPy's N(t) at the opening between
-  the 20th and 80th percentiles of the passages (measured crowds: 1.2 ..
-  1.9 /m/s, linear in b);
+  opening of 0.7 .. 1.8 m in a 0.2 m wall towards a goal 6 m beyond,
+  until the room is empty or ``BOTTLENECK_S`` have passed (at measured
+  flows the 0.7 m opening takes 90-143 s); the specific flow J/b is the
+  slope of PedPy's N(t) at the opening between the 20th and 80th
+  percentiles of the passages (measured crowds: 1.2 .. 1.9 /m/s, linear
+  in b), and the time the last one crosses it when all do;
 - **counterflow**: a 32 m x 4 m corridor left at |x| > 14.5, 40 agents (1.05 /m^2) or 100
   (2.6 /m^2) starting in each end's 9.5 m, all walking for the other end
   (ours and ORCA straight along the corridor, JuPedSim to an exit polygon
@@ -73,6 +75,7 @@ RECORD_HZ = 10
 LEAVE = 1.0  # m: a leaving scenario's goals lie at least this far beyond its exits
 ARRIVAL = (1.5, 0.5)  # m: arrival round the ring (all three); ours where agents leave (under LEAVE: none arrive)
 COUNTERFLOW_SIDES = (40, 100)  # agents per side: 1.05 and 2.6 /m^2 where they start
+BOTTLENECK_S = 240.0  # s: the most a bottleneck room is given to empty
 SNAPSHOTS = (6.0, 10.0, 20.0)  # s: the counterflow's positions drawn (scenario_counterflow_crowd.png)
 METHODS = ("ours", "orca", "jupedsim")
 
@@ -94,7 +97,8 @@ class Scenario:
     for another goal) before it leaves. With ``ends`` a goal stands for its
     end of a corridor: ours and ORCA head straight along x for it, not for
     its point (which from a corridor's edge would funnel everyone onto
-    its centre line).
+    its centre line). With ``until_empty`` a run stops once everyone has
+    left (``seconds`` at most).
     """
 
     name: str
@@ -108,6 +112,7 @@ class Scenario:
     seconds: float
     exit_x: tuple[float, float] = (-math.inf, math.inf)
     ends: bool = False
+    until_empty: bool = False
     area: object = field(init=False)
 
     def __post_init__(self) -> None:
@@ -195,7 +200,8 @@ def bottleneck(width: float, seed: int, n: int = 120) -> Scenario:
     walls = [np.array([(0.0, -4.0), (0.2, -4.0), (0.2, -h), (0.0, -h)]),
              np.array([(0.0, h), (0.2, h), (0.2, 4.0), (0.0, 4.0)])]
     scn = Scenario(f"bottleneck {width:g} m", walls, (-10.0, -4.0, 8.0, 4.0), np.zeros((0, 2)), np.zeros(0),
-                   np.array([(6.0, 0.0)]), np.zeros(0, int), False, 90.0, exit_x=(-math.inf, 3.0))
+                   np.array([(6.0, 0.0)]), np.zeros(0, int), False, BOTTLENECK_S, exit_x=(-math.inf, 3.0),
+                   until_empty=True)
     scn.place(np.random.default_rng(seed), [n], [shapely.box(-10.0, -4.0, -0.5, 4.0)])
     return scn
 
@@ -287,19 +293,22 @@ def run_ours(scn: Scenario) -> Run:
                                                                       scn.start)
     world.finalize()
     steps, every = round(scn.seconds / DT), record_every(DT)
-    frames, sim = [], 0.0
+    frames, sim, timed = [], 0.0, 0
     for k in range(steps + 1):
         if k % every == 0:
             frames.append((world.agents.ids.copy(), world.agents["position"][:, [0, 2]].astype(np.float64)))
         if k == steps:
             break
         world.step(DT)
-        sim += sum(world.timings.values()) if k > 0 else 0.0  # the first step compiles the kernels when uncached
+        if k > 0:  # the first step compiles the kernels when uncached
+            sim, timed = sim + sum(world.timings.values()), timed + 1
         gone = scn.gone(world.agents["position"][:, [0, 2]])
         if gone.any():
             world.despawn(world.agents.ids[gone])
+        if scn.until_empty and world.agents.count == 0:
+            break
     world.close()
-    return Run(frames, sim / max(steps - 1, 1), len(scn.start))
+    return Run(frames, sim / max(timed, 1), len(scn.start))
 
 
 def field_heading(field: FlowField, goal: np.ndarray, xz: np.ndarray) -> np.ndarray:
@@ -337,6 +346,8 @@ def run_orca(scn: Scenario) -> Run:
         v = np.where(alive, speed, 0.0)[:, None] * np.stack([np.sin(h), np.cos(h)], axis=1)
         pos = orca.step(v)
         alive &= ~scn.gone(pos)
+        if scn.until_empty and not alive.any():
+            break
         for a in np.flatnonzero(~alive):  # parked far away, where nobody meets them
             orca.sim.set_agent_position(int(a), (1e4 + 10.0 * a, 1e4))
     return Run(frames, orca.step_ms, n)
@@ -368,6 +379,8 @@ def run_jupedsim(scn: Scenario) -> Run:
         if k % every == 0:
             got, xz = sim.positions()
             frames.append((np.array([remap[int(i)] for i in got], np.int64), xz))
+            if scn.until_empty and len(got) == 0:
+                break
         if k == steps:
             break
         sim.step()
@@ -423,7 +436,19 @@ def measure_ring(run: Run, scn: Scenario, warm: float) -> dict:
     return {"density": float(np.mean(rho)), "speed": float(np.mean(v))}
 
 
+def passage_times(run: Run, x: float) -> np.ndarray:
+    """The time (s, sorted) of each agent's first recorded position past x (all start before it)."""
+    first: dict[int, float] = {}
+    for f, (ids, xz) in enumerate(run.frames):
+        for i in ids[xz[:, 0] > x]:
+            first.setdefault(int(i), f / RECORD_HZ)
+    return np.sort(np.fromiter(first.values(), float, len(first)))
+
+
 def measure_bottleneck(run: Run, width: float) -> dict:
+    """J from PedPy's N(t) at the opening (x = 0.1); how many passed and when the last did (the room empty) from
+    each agent's first recorded position past it, as PedPy 1.5's N(t) misses a passage whose sample lands within
+    its 1e-5 m of the line (neither the movement ending there nor the next one, which starts past it, counts)."""
     import pedpy
 
     line = pedpy.MeasurementLine([(0.1, -width / 2), (0.1, width / 2)])
@@ -431,11 +456,13 @@ def measure_bottleneck(run: Run, width: float) -> dict:
     times = nt["time"].to_numpy()
     counts = nt["cumulative_pedestrians"].to_numpy()
     total = int(counts.max()) if counts.size else 0
+    out = passage_times(run, 0.1)
+    emptied = float(out[-1]) if len(out) == run.agents else math.nan
     if total < 10:
-        return {"passed": total, "flow": math.nan, "specific_flow": math.nan}
+        return {"passed": len(out), "flow": math.nan, "specific_flow": math.nan, "emptied_s": emptied}
     lo, hi = np.searchsorted(counts, 0.2 * total), np.searchsorted(counts, 0.8 * total)
     slope = np.polyfit(times[lo:hi + 1], counts[lo:hi + 1], 1)[0] if hi > lo else math.nan
-    return {"passed": total, "flow": float(slope), "specific_flow": float(slope / width)}
+    return {"passed": len(out), "flow": float(slope), "specific_flow": float(slope / width), "emptied_s": emptied}
 
 
 def lane_order(ids: np.ndarray, xz: np.ndarray, group: np.ndarray, middle: float = 5.0, along: float = 4.0,
@@ -596,7 +623,7 @@ def main(argv: list[str] | None = None) -> int:
                        speed_mps=p["speed"], weidmann_mps=p["weidmann"], rmse_mps=rmse, step_ms=p["step_ms"],
                        agents=p["agents"])
     print("\n-- bottleneck (reference: J/b 1.2-1.9 /m/s, linear in b)")
-    print(f"{'method':<9} {'b m':>5} {'passed':>7} {'J 1/s':>7} {'J/b':>6} {'ms/step':>8}")
+    print(f"{'method':<9} {'b m':>5} {'passed':>7} {'out s':>6} {'J 1/s':>7} {'J/b':>6} {'ms/step':>8}")
     for method in methods:
         points = []
         for width in widths:
@@ -604,8 +631,8 @@ def main(argv: list[str] | None = None) -> int:
             m = measure_bottleneck(run, width)
             m.update(width=width, step_ms=run.step_ms)
             points.append(m)
-            print(f"{method:<9} {width:>5.2f} {m['passed']:>7} {m['flow']:>7.2f} {m['specific_flow']:>6.2f} "
-                  f"{run.step_ms:>8.2f}")
+            print(f"{method:<9} {width:>5.2f} {m['passed']:>7} {m['emptied_s']:>6.1f} {m['flow']:>7.2f} "
+                  f"{m['specific_flow']:>6.2f} {run.step_ms:>8.2f}")
         b = np.array([p["width"] for p in points])
         j = np.array([p["flow"] for p in points])
         ok = np.isfinite(j)
@@ -617,7 +644,8 @@ def main(argv: list[str] | None = None) -> int:
         results["bottleneck"][method] = points
         for p in points:
             report.add(scenario="bottleneck", method=method, width_m=p["width"], passed=p["passed"],
-                       flow_per_s=p["flow"], specific_flow=p["specific_flow"], r2=r2, step_ms=p["step_ms"])
+                       emptied_s=p["emptied_s"], flow_per_s=p["flow"], specific_flow=p["specific_flow"], r2=r2,
+                       step_ms=p["step_ms"])
     print("\n-- counterflow corridor (reference: lanes form, Phi above Phi mixed; bidirectional flow below "
           "unidirectional)")
     print(f"{'method':<9} {'a side':>6} {'Phi busy':>9} {'mixed':>6} {'Phi end':>8} {'density':>8} {'J bi':>6} "

@@ -137,10 +137,37 @@ def test_the_scenarios_benchmark_measures_our_crowd_with_pedpy(tmp_path, capsys)
     assert all(abs(r["speed_mps"] - r["weidmann_mps"]) < 0.3 for r in ring)
     doors = sorted((r for r in rows if r["scenario"] == "bottleneck"), key=lambda r: r["width_m"])
     assert len(doors) == 2 and 0 < doors[0]["flow_per_s"] < doors[1]["flow_per_s"]
+    assert all(r["passed"] == 60 for r in doors), "every room empties"
+    assert 0 < doors[1]["emptied_s"] < doors[0]["emptied_s"] < scenarios.BOTTLENECK_S, "the wider door sooner"
     (counter,) = [r for r in rows if r["scenario"] == "counterflow"]
     assert 0 <= counter["lane_order_mixed"] < counter["lane_order"] <= 1 and counter["bidirectional_flow"] > 0
     assert counter["agents"] == 80 and counter["passed"] >= counterflow_seeds.THROUGH * 80
     assert len(list(tmp_path.glob("scenario_*.png"))) == 4
+
+
+def test_a_bottleneck_run_stops_once_the_room_is_empty():
+    """The bottleneck runs until everyone has left (``BOTTLENECK_S`` at most): ten walkers and a 1.8 m door take
+    seconds, not the 240 s, and the last crossing is timed."""
+    from benchmarks import scenarios
+
+    run = scenarios.run_ours(scenarios.bottleneck(1.8, seed=0, n=10))
+    assert len(run.frames) < 60 * scenarios.RECORD_HZ
+    m = scenarios.measure_bottleneck(run, 1.8)
+    assert m["passed"] == 10 and 0 < m["emptied_s"] < len(run.frames) / scenarios.RECORD_HZ
+
+
+def test_a_passage_whose_sample_lands_a_micrometre_past_the_line_is_counted():
+    """Seed 0's 0.7 m door once showed 119 of 120 out though all had left: one walker's 10 Hz sample lay 3 um past
+    the opening's line, within PedPy 1.5's 1e-5 m of it, so neither movement counted in its N(t). The count and
+    the time the room empties come from each walker's first sample past the line: both walkers here pass."""
+    from benchmarks import scenarios
+
+    track = np.array([-0.2, 0.0, 0.100003, 0.3])
+    frames = [(np.array([7, 8]), np.array([[x, 0.0], [x - 0.25, 0.1]])) for x in track]
+    run = scenarios.Run(frames + [(np.array([8]), np.array([[0.3, 0.1]]))], 0.1, 2)
+    m = scenarios.measure_bottleneck(run, 0.7)
+    assert m["passed"] == 2 and m["emptied_s"] == pytest.approx(0.4)
+    np.testing.assert_allclose(scenarios.passage_times(run, 0.1), [0.2, 0.4])
 
 
 def test_a_corridor_crowd_heads_for_its_end_and_never_reaches_a_goal_before_it_leaves():
