@@ -51,6 +51,14 @@ def test_a_seed_that_jams_without_the_custom_passes_with_it():
     assert passed == agents == 80
 
 
+def test_a_packed_counterflow_knot_unties_to_the_right():
+    """Seed 3 of the packed census (100 a side, 2.6 /m^2 each way): blocked walkers that see someone coming judge
+    a side-step to their right freer (``kernels.ASIDE``), so the knot where the groups meet unties and at least
+    95% get through in 60 s; without that (b1c0d10) 72 of 200 did."""
+    passed, agents, _ = counterflow(3, 100)
+    assert agents == 200 and passed >= 0.95 * agents, passed
+
+
 def test_keeping_to_the_left_mirrors_the_lanes():
     """keep_right < 0 with passing < 0 keeps to the left (as on the roads of Japan or Britain): lanes form as
     strongly."""

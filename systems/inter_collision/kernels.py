@@ -279,6 +279,7 @@ DEEP = 0.5  # centres closer than half the sum of radii: only pushed apart, not 
 WALK_ON = 0.7  # cos of the largest turn from the plan that still counts as walking on (about 45 deg)
 STREAM = 3  # those within CLOSE going my way, less those coming at me, that make a queue or stream to speed up in
 ONCOMING = 0.3  # m/s: a neighbour coming at me faster than this (along my plan) calls for keep_right
+ASIDE = 0.15  # m per rad: a blocked agent's side-step to the right counts keep_right x this x its angle freer
 CLOSE = 1.0  # m: the neighbours counted for STREAM are those nearer than this
 N_X, N_Z, N_C, N_DW, N_W2, N_WX, N_WZ, N_G = range(8)  # scratch rows: d, |d|^2 - l^2, d.w, |w|^2, w, unshifted gap
 
@@ -536,7 +537,10 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
     that can walk less than 5% of ``sight`` in every direction within
     ``angles`` (a knot of people who all want to pass through each other)
     steps aside at half pace into the freest of the directions ``sides``
-    (any, right first), so knots untie instead of freezing. In a queue or
+    (any, right first; while it sees someone coming at it, a side turned
+    by s rad, > 0 right, is judged ``ASIDE`` keep_right s m freer than it
+    is, so a knot in a counterflow unties to the right), so knots untie
+    instead of freezing. In a queue or
     a stream (``STREAM`` more of those within 1 m going my way than coming
     at me) speeding up takes time, as in Moussaid et al.'s model (dv/dt =
     (v0 - v) / tau): a step within about 45 degrees of the plan
@@ -673,6 +677,7 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
                 if skipped and oncoming == 0 and rules.keep_right != 0.0:  # someone coming from beyond the 3 x 3?
                     oncoming = int(_coming_beyond(rules, r, x, z, ri, r_max, plan_x, plan_z, packed, order, starts,
                                                   gx0, gz0, inv, nz, nx))
+                skipped = False  # scanned
                 here = _distance_at(distance, g, fx0, fz0, finv, x, z)
                 for a in range(angles.shape[0] if math.isfinite(here) else 0):
                     dirs[3, a] = _distance_at(distance, g, fx0, fz0, finv, x + dirs[6, a] * dirs[0, a],
@@ -691,14 +696,19 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
             blocked = best_f < 0.05 * sight
             if blocked:  # blocked ahead: step aside into the freest way, right first, at half pace
                 v0 *= 0.5
+                if skipped and oncoming == 0 and rules.keep_right != 0.0:  # the plan was kept: not scanned yet
+                    oncoming = int(_coming_beyond(rules, r, x, z, ri, r_max, plan_x, plan_z, packed, order, starts,
+                                                  gx0, gz0, inv, nz, nx))
                 _free_along_many(scratch, count, ex, ez, cos_s, sin_s, 0, v0, sight, dirs)
                 wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 0,
                                   sides.shape[0], ri, wall_sight)
+                judged = best_f  # how free the way taken is judged, the custom of the road included
                 for a in range(sides.shape[0]):
                     ux, uz = dirs[0, a], dirs[1, a]
                     f = min(dirs[4, a], dirs[2, a])
-                    if f > best_f + 0.01:
-                        best_f, best_x, best_z, standing = f, ux, uz, dirs[6, a]
+                    custom = f + (ASIDE * rules.keep_right * sides[a] if oncoming else 0.0)
+                    if custom > judged + 0.01:
+                        judged, best_f, best_x, best_z, standing = custom, f, ux, uz, dirs[6, a]
             gap = min(best_f, standing)  # a time gap to
             speed = min(v0, gap / headway)  # where the neighbours are now, moving or not
             last = np.float64(steering[r, 2]) if r < steering.shape[0] else math.inf

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import shapely
 
-from systems.inter_collision.kernels import DEEP, ONCOMING, STREAM, WALK_ON
+from systems.inter_collision.kernels import ASIDE, DEEP, ONCOMING, STREAM, WALK_ON
 
 
 def contact_distance(d, u, w, limit, v0, horizon):
@@ -63,7 +63,9 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
     than against it); compounded over ``every`` steps, 1 - (1 - relax)^every,
     after a kept look. An agent that sees anyone coming at it faster than
     ``ONCOMING`` along its plan scores a turn of ``angle`` (> 0 right)
-    ``settings.keep_right`` x angle x the distance it gets along it better.
+    ``settings.keep_right`` x angle x the distance it gets along it better,
+    and when blocked judges a side turned by ``angle`` ``ASIDE`` x
+    keep_right x angle m freer than it is.
     """
     walls = shapely.multilinestrings([[(a, b), (c, d)] for a, b, c, d in segments])
     pos = position[:, [0, 2]].astype(np.float64)
@@ -141,13 +143,15 @@ def steer(position, velocity, step, radius, goal, field, segments, dt, settings,
         blocked = f < 0.05 * sight
         if blocked:
             v0 *= 0.5
+            judged = f
             for angle in sides:
                 w_ = e * math.cos(angle) + np.array([-e[1], e[0]]) * math.sin(angle)
                 g = wall_contact(walls, pos[r], w_, ri, wall_sight)
                 for d, w, limit in near:
                     g = min(g, contact_distance(d, w_, w, limit, v0, sight))
-                if g > f + 0.01:
-                    f, u = g, w_
+                custom = g + (ASIDE * settings.keep_right * angle if oncoming else 0.0)  # right judged freer
+                if custom > judged + 0.01:
+                    judged, f, u = custom, g, w_
         gap = min(f, standing(u))
         speed = min(v0, gap / settings.headway)
         if (steering is not None and not blocked and not push.any() and speed > last and stream >= STREAM
