@@ -52,14 +52,18 @@ class NavigationSettings:
         ``systems.inter_collision.kernels.ONCOMING``) scores a direction
         turned by a rad (> 0 to the right) ``keep_right`` x a x h better,
         h the distance it gets along it: right turns gain, left turns lose
-        (< 0: the other way round, with ``passing`` < 0 too; 0: no custom).
-        So two groups meeting head-on each take their right-hand side and
-        form lanes. 0.75: the 40-a-side counterflow jams on none of 40
+        (< 0: the other way round, with ``passing`` < 0 too; 0: no custom);
+        blocked, it judges a side-step turned by s rad ``ASIDE`` (0.15 m per rad)
+        x keep_right x s m freer than it is. So two groups meeting head-on
+        each take their right-hand side, form lanes, and untie their knots
+        to the right. 0.75: the 40-a-side counterflow jams on none of 40
         seeds, lane order 0.78 (0: 3 jam, 0.36; 1.0: none, 0.83), the packed
-        100-a-side one on 6 of 10 seeds (0: all 10; 1.0: none), and the city
-        walks further than ORCA at 20, 60 and 100 s; 1.0 falls below ORCA
-        at 20 s (``docs/report/counterflow_seeds_coming_beyond.txt``,
-        ``docs/report/navigation_keep_right_1_coming_beyond.txt``; 0 as
+        100-a-side one on 2 of 10 seeds (0: all 10; 1.0: none), and the city
+        walks further than ORCA at 20, 60 and 100 s
+        (``docs/report/counterflow_seeds_aside.txt``,
+        ``docs/report/navigation_aside.txt``); 1.0, before the side-step's
+        custom, fell below ORCA at 20 s
+        (``docs/report/navigation_keep_right_1_coming_beyond.txt``; 0 as
         measured in ``docs/report/counterflow_seeds_keep_right.txt``).
     sight : m, how far the steering looks for neighbours (Moussaid et al.'s
         d_max). 3: 2.4 m jams the 40-a-side counterflow scenario on one seed
