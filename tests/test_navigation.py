@@ -616,8 +616,11 @@ def test_steer_in_a_dense_crowd_weighs_the_nearest_neighbours():
 
 def test_steer_speeds_up_gradually_in_a_queue():
     """From last speeds of 0 .. v0 a step walking on in a queue (more going my way than coming at me within 1 m)
-    speeds up by at most ``relax`` of the way to v0, as the reference does; slowing down and side-steps at once."""
+    speeds up by at most ``relax`` of the way to v0, as the reference does; slowing down and side-steps at once.
+    Without keeping right: in this hand-made queue, where a fifth walk the other way, the custom sends blocked
+    walkers stepping aside to their right (8abd10b), leaving too few walking on to test the delay on."""
     walls, position, step, velocity, radius = dense_scene(queue=True)
+    plain = NavigationSettings(keep_right=0.0)
     n, v0 = len(position), 0.045 * 30
     xz = position[:, [0, 2]].astype(np.float64)
     d = xz[None, :, :] - xz[:, None, :]
@@ -631,7 +634,7 @@ def test_steer_speeds_up_gradually_in_a_queue():
         steering[:, 2] = start
         last = steering[:, 2].copy()
         got, want, kept = steer_both(walls, position, velocity, step, radius, steering, steering.copy(), 0,
-                                     every=1, max_neighbours=16, relax=relax)
+                                     every=1, max_neighbours=16, relax=relax, settings=plain)
         np.testing.assert_allclose(got, want, atol=2e-5)
         np.testing.assert_allclose(steering, kept, atol=2e-5)
         speed = np.hypot(got[:, 0], got[:, 2]) * 30
