@@ -438,11 +438,11 @@ def measure_ring(run: Run, scn: Scenario, warm: float) -> dict:
 
 def passage_times(run: Run, x: float) -> np.ndarray:
     """The time (s, sorted) of each agent's first recorded position past x (all start before it)."""
-    first: dict[int, float] = {}
-    for f, (ids, xz) in enumerate(run.frames):
-        for i in ids[xz[:, 0] > x]:
-            first.setdefault(int(i), f / RECORD_HZ)
-    return np.sort(np.fromiter(first.values(), float, len(first)))
+    past = [(ids[xz[:, 0] > x], f) for f, (ids, xz) in enumerate(run.frames)]
+    ids = np.concatenate([i for i, _ in past] + [np.zeros(0, np.int64)])
+    frame = np.concatenate([np.full(len(i), f) for i, f in past] + [np.zeros(0, np.int64)])
+    _, first = np.unique(ids, return_index=True)  # frames in order: each id's first is its earliest
+    return np.sort(frame[first] / RECORD_HZ)
 
 
 def measure_bottleneck(run: Run, width: float) -> dict:

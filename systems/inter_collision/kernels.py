@@ -345,10 +345,13 @@ def _seen(rules, dx, dz, d2, limit, ex, ez):
 
 
 @nb.njit(cache=True, inline="always")
-def _coming_beyond(rules, r, x, z, ri, r_max, ex, ez, packed, order, starts, gx0, gz0, inv, nz, nx):
-    """Whether anyone seen (:func:`_seen`; not deeply overlapping me: those only push) comes at me faster than
-    ``ONCOMING`` along e, over every cell of the window: for an agent whose gather stopped at the 3 x 3 cells
-    (:func:`_nearest_held`), so keeping right counts all seen, as the gather does, on any cell size."""
+def _coming(oncoming, skipped, rules, r, x, z, ri, r_max, ex, ez, packed, order, starts, gx0, gz0, inv, nz, nx):
+    """How many the gather saw coming at me (``oncoming``), or, where it stopped at the 3 x 3 cells
+    (``skipped``: :func:`_nearest_held`) and saw none, whether anyone seen (:func:`_seen`; not deeply
+    overlapping me: those only push) comes at me faster than ``ONCOMING`` along e over every cell of the window:
+    so keeping right counts all seen, on any cell size. Nothing to scan when ``keep_right`` is 0."""
+    if not skipped or oncoming > 0 or rules.keep_right == 0.0:
+        return oncoming
     i0, i1, j0, j1 = _window(x, z, rules.sight + ri + r_max + 1e-6, gx0, gz0, inv, nz, nx)
     for i in range(i0, i1 + 1):
         for k in range(starts[i * nx + j0], starts[i * nx + j1 + 1]):
@@ -360,8 +363,8 @@ def _coming_beyond(rules, r, x, z, ri, r_max, ex, ez, packed, order, starts, gx0
             if not _seen(rules, dx, dz, d2, limit, ex, ez) or d2 < DEEP * DEEP * limit * limit:
                 continue
             if np.float64(packed[k, 3]) * ex + np.float64(packed[k, 4]) * ez < -ONCOMING:
-                return True
-    return False
+                return 1
+    return 0
 
 
 @nb.njit(cache=True, inline="always")
@@ -674,10 +677,9 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
                 for a in range(angles.shape[0]):  # where I get along it: free, and at the time gap's pace
                     dirs[7, a] = dirs[6, a]
                     dirs[6, a] = min(dirs[2, a], dirs[6, a] * reach)
-                if skipped and oncoming == 0 and rules.keep_right != 0.0:  # someone coming from beyond the 3 x 3?
-                    oncoming = int(_coming_beyond(rules, r, x, z, ri, r_max, plan_x, plan_z, packed, order, starts,
-                                                  gx0, gz0, inv, nz, nx))
-                skipped = False  # scanned
+                oncoming = _coming(oncoming, skipped, rules, r, x, z, ri, r_max, plan_x, plan_z, packed, order,
+                                   starts, gx0, gz0, inv, nz, nx)
+                skipped = False  # counted over all seen now
                 here = _distance_at(distance, g, fx0, fz0, finv, x, z)
                 for a in range(angles.shape[0] if math.isfinite(here) else 0):
                     dirs[3, a] = _distance_at(distance, g, fx0, fz0, finv, x + dirs[6, a] * dirs[0, a],
@@ -696,9 +698,8 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
             blocked = best_f < 0.05 * sight
             if blocked:  # blocked ahead: step aside into the freest way, right first, at half pace
                 v0 *= 0.5
-                if skipped and oncoming == 0 and rules.keep_right != 0.0:  # the plan was kept: not scanned yet
-                    oncoming = int(_coming_beyond(rules, r, x, z, ri, r_max, plan_x, plan_z, packed, order, starts,
-                                                  gx0, gz0, inv, nz, nx))
+                oncoming = _coming(oncoming, skipped, rules, r, x, z, ri, r_max, plan_x, plan_z, packed, order,
+                                   starts, gx0, gz0, inv, nz, nx)  # (a kept plan was not counted over all yet)
                 _free_along_many(scratch, count, ex, ez, cos_s, sin_s, 0, v0, sight, dirs)
                 wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, x, z, dirs, 0,
                                   sides.shape[0], ri, wall_sight)
