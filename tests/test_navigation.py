@@ -16,7 +16,7 @@ from engine.testing import step_guarded
 from systems.goals import FlowField
 from systems.goals import kernels as goal_kernels
 from systems.goals import reference as goal_reference
-from engine.city.walls import Walls, segments_d2, step_clear
+from engine.city.walls import Walls, point_segment_d2, segments_d2, step_clear
 from systems.heightmap_avoidance import kernels as avoid_kernels
 from systems.heightmap_avoidance import reference as avoid_reference
 from systems.inter_collision import CollisionGrid, InterCollision
@@ -229,6 +229,47 @@ def test_wall_tests_match_shapely():
         s = rng.uniform(0, 4, 8)
         want = shapely.distance(shapely.LineString([s[:2], s[2:4]]), shapely.LineString([s[4:6], s[6:]]))
         assert math.sqrt(segments_d2(*s)) == pytest.approx(want, abs=1e-9)
+
+
+def plain_step_clear(walls, x, z, dx, dz, radius):
+    """The sweep rule over every wall, with no grid and no shortcut: refused off the map, or when some wall
+    comes closer to the path than min(radius, its distance from the start), to the kernel's rounding margin."""
+    if not (0.0 <= x - walls.x0 < walls.width and 0.0 <= z - walls.z0 < walls.depth):
+        return False
+    for ax, az, bx, bz in walls.segments:
+        start = point_segment_d2(x, z, ax, az, bx, bz)
+        if segments_d2(x, z, x + dx, z + dz, ax, az, bx, bz) < min(radius * radius, start) * (1.0 - 1e-9):
+            return False
+    return True
+
+
+@pytest.mark.parametrize("far", [0.0, 1e5])
+def test_step_clear_is_the_plain_rule_over_every_wall(far):
+    """The grid (and its leaving out of walls too far from the start to touch the sweep) answers as the plain
+    rule over all walls: for random steps, and for starts at (r + l)(1 + e) from a wall, stepping l straight at
+    it, e within the shortcut's margin and either side of it; also 100 km from the origin."""
+    base = random_walls(seed=4)
+    walls = Walls(base.segments + far, far, far, base.width, base.depth, 1.0, 1.0)
+    rng = np.random.default_rng(5)
+    cases = [(far + rng.uniform(0, 20), far + rng.uniform(0, 20), *rng.normal(0, 0.5, 2), rng.uniform(0.1, 0.5))
+             for _ in range(300)]
+    for s in rng.integers(0, len(walls.segments), 300):
+        ax, az, bx, bz = walls.segments[s]
+        t, radius, length = rng.uniform(0.1, 0.9), rng.uniform(0.1, 0.5), rng.uniform(0.0, 0.6)
+        nx_, nz_ = -(bz - az), bx - ax
+        norm = math.hypot(nx_, nz_)
+        if norm == 0.0:
+            continue
+        nx_, nz_ = nx_ / norm, nz_ / norm
+        gap = (radius + length) * (1.0 + rng.choice([-1e-6, -1e-9, 0.0, 1e-9, 1e-6, 2e-6, 1e-3]))
+        x, z = ax + t * (bx - ax) + gap * nx_, az + t * (bz - az) + gap * nz_
+        cases.append((x, z, -length * nx_, -length * nz_, radius))
+    answers = set()
+    for x, z, dx, dz, radius in cases:
+        want = plain_step_clear(walls, x, z, dx, dz, radius)
+        assert step_clear(*walls.grid, x, z, dx, dz, radius) == want, (x - far, z - far, dx, dz, radius)
+        answers.add(want)
+    assert answers == {True, False}
 
 
 @pytest.mark.parametrize("look_ahead", [1, 3])

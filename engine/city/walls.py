@@ -105,10 +105,14 @@ def _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, r
     if not (fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx):
         return 0.0, True
     ci, cj = int(fi), int(fj)
-    extra = max(radius + math.sqrt(dx * dx + dz * dz), limit) - reach
+    length = math.sqrt(dx * dx + dz * dz)
+    extra = max(radius + length, limit) - reach
     rings = 0 if extra <= 0.0 else int(math.ceil(extra * inv)) + 1
     qx, qz = x + dx, z + dz
     r2 = radius * radius
+    # a wall further than this from the start stays further than the radius from the whole sweep (the triangle
+    # inequality, with a margin far above the rounding): its sweep test is left out, the answer the same
+    near = (radius + length) * (1.0 + 1e-6) + 1e-9
     best = max(limit, reach) ** 2
     for i in range(max(ci - rings, 0), min(ci + rings + 1, nz)):
         for j in range(max(cj - rings, 0), min(cj + rings + 1, nx)):
@@ -118,7 +122,7 @@ def _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, r
                 ax, az, bx, bz = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
                 start = point_segment_d2(x, z, ax, az, bx, bz)
                 best = min(best, start)
-                if radius > 0.0:
+                if radius > 0.0 and start <= near * near:
                     swept = segments_d2(x, z, qx, qz, ax, az, bx, bz)
                     if swept < min(r2, start) * (1.0 - 1e-9):
                         return best, True
