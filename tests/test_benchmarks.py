@@ -232,6 +232,36 @@ def test_the_steering_ab_calls_both_kernels_on_fresh_copies_of_one_captured_crow
         steer_ab.main(["--quick", "--against", "no-such-commit"])
 
 
+def test_the_navigation_commits_ab_steps_a_worktree_and_this_tree_in_turn(tmp_path):
+    """Against HEAD (a worktree of it) with this tree: a row per system and timed part with both times and the
+    paired ratio inside its interval; with the tree as committed the two crowds are the same bit for bit after
+    the walk and at the end (so a change meant to be exact can be checked); a commit that does not exist is
+    refused by name before any worker starts."""
+    import subprocess
+
+    from benchmarks import navigation_commits
+    from benchmarks.revisions import ROOT
+
+    with pytest.raises(SystemExit, match="no commit 'no-such-commit'"):
+        navigation_commits.main(["--quick", "--against", "no-such-commit"])
+    committed = subprocess.run(["git", "diff", "--quiet", "HEAD"], cwd=ROOT)
+    worktrees = subprocess.run(["git", "worktree", "list"], cwd=ROOT, capture_output=True, text=True).stdout
+    path = tmp_path / "commits.json"
+    assert navigation_commits.main(["--quick", "--json", str(path)]) == 0
+    rows = {row["name"]: row for row in json.loads(path.read_text())["rows"]}
+    assert {navigation_commits.SIMULATE, "Goals", "InterCollision", "InterCollision.steer"} <= set(rows)
+    for row in rows.values():
+        assert row["agents"] == 2000 and row["ms_rev"] >= 0 and row["ms_tree"] >= 0
+        if row["ratio_tree_over_rev"] is not None:  # both ran in every round
+            assert 0 < row["ratio_low"] <= row["ratio_tree_over_rev"] <= row["ratio_high"]
+    assert rows["InterCollision.steer"]["ratio_tree_over_rev"] is not None
+    total = rows[navigation_commits.SIMULATE]
+    assert total["rounds"] == 3 and total["steps"] == 4 and total["ns_per_agent_step_tree"] > 0
+    if committed.returncode == 0:
+        assert total["same_after_walk"] and total["same_at_end"]
+    assert subprocess.run(["git", "worktree", "list"], cwd=ROOT, capture_output=True, text=True).stdout == worktrees
+
+
 def test_the_settings_ab_times_two_crowds_in_turn_and_refuses_bad_settings(tmp_path, capsys):
     """Each crowd walks with its own settings (so the two crowds part: the override took effect), the command
     writes one row per crowd with the paired ratio inside its interval and each crowd's quality, and a missing,

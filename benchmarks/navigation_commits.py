@@ -1,0 +1,171 @@
+"""SIMULATE's time of a commit against this tree on one navigation crowd, interleaved in two live processes.
+
+Whole navigation runs on this host drift by more than most changes, even
+back to back (``docs/navigation_speed.md``), and ``benchmarks.steer_ab``,
+``reroute_ab`` and ``settings_ab`` compare within one tree (one file at
+another commit, or two settings). This compares whole trees: REV is
+checked out into a temporary git worktree; one worker process runs there
+and one in this tree. Each builds the default city crowd of
+``benchmarks.navigation`` (``--agents``, seed 0) and walks it
+``--seconds`` of simulated time (20 by default: past the start-up), REV's
+first, then this tree's, never both at once. Then the driver asks each in
+turn (REV first, ``--rounds`` rounds) to step ``--steps`` more and report
+every SIMULATE system's mean ms a step, and the timed parts of systems
+(:attr:`engine.system.System.parts`). Only one process steps at a time
+(the other waits on its input), and the ratio taken within each round
+cancels the host's drift (:func:`benchmarks.protocol.paired_ratio`). The
+workers report their world's state hash after the walk and at the end, so
+a change meant to be exact is checked to be: the two crowds took the same
+steps bit for bit. A REV's worktree has no numba cache: its kernels
+compile first.
+
+    python -m benchmarks.navigation_commits [--against REV] [--agents N] [--seconds S] [--rounds R] [--steps K]
+                                            [--json PATH] [--quick]
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.protocol import Report, Timing, arguments, paired_ratio  # noqa: E402
+from benchmarks.revisions import ROOT, git  # noqa: E402
+
+WORKER = r'''
+import json, sys
+sys.path.insert(0, ".")
+from benchmarks.navigation import DT, build
+n, seconds = int(sys.argv[1]), float(sys.argv[2])
+world = build(n)
+for _ in range(round(seconds / DT)):
+    world.step(DT)
+import numba
+print(json.dumps({"hash": world.state_hash(), "threads": numba.get_num_threads()}), flush=True)
+for line in sys.stdin:
+    steps = int(line)
+    if steps == 0:
+        break
+    ms = {}
+    for _ in range(steps):
+        world.step(DT)
+        for name, value in world.timings.items():
+            ms[name] = ms.get(name, 0.0) + value / steps
+        for system in world.active_systems:
+            for part, value in getattr(system, "parts", {}).items():
+                key = f"{system.label()}.{part}"
+                ms[key] = ms.get(key, 0.0) + value / steps
+    print(json.dumps(ms), flush=True)
+print(json.dumps({"hash": world.state_hash()}), flush=True)
+'''
+SIMULATE = "(SIMULATE)"  # the systems' sum; a part's name has a dot
+
+
+class Worker:
+    """The worker process in ``tree``: the crowd walked (:attr:`ready`), then :meth:`step` on demand."""
+
+    def __init__(self, tree: Path, agents: int, seconds: float) -> None:
+        self.tree = tree
+        self.process = subprocess.Popen([sys.executable, "-c", WORKER, str(agents), str(seconds)], cwd=tree,
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.ready = self._answer()
+
+    def _answer(self) -> dict:
+        """The worker's next JSON line (lines that are not JSON, a commit's own prints, are passed on)."""
+        for line in self.process.stdout:
+            if line.startswith("{"):
+                return json.loads(line)
+            print(line, end="")
+        raise SystemExit(f"navigation_commits: the worker in {str(self.tree)!r} stopped "
+                         f"(exit {self.process.wait()}); its error is above")
+
+    def step(self, steps: int) -> dict[str, float]:
+        """Mean ms a step over ``steps`` more, by system and part, and their SIMULATE sum."""
+        self.process.stdin.write(f"{steps}\n")
+        self.process.stdin.flush()
+        ms = self._answer()
+        ms[SIMULATE] = sum(value for name, value in ms.items() if "." not in name)
+        return ms
+
+    def finish(self) -> str:
+        """The world's state hash at the end; the process has exited."""
+        self.process.stdin.write("0\n")
+        self.process.stdin.flush()
+        done = self._answer()
+        self.process.wait(timeout=60)
+        return done["hash"]
+
+    def kill(self) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+
+
+def compare(old: Worker, new: Worker, rounds: int, steps: int) -> dict[str, tuple[Timing, Timing]]:
+    """Each worker stepped ``steps`` steps per round, old first, for ``rounds`` rounds: per name (a system, a
+    part, :data:`SIMULATE`), the old and the new mean ms a step of each round."""
+    samples: dict[str, tuple[list[float], list[float]]] = {}
+    for _ in range(rounds):
+        for side, worker in enumerate((old, new)):
+            for name, ms in worker.step(steps).items():
+                samples.setdefault(name, ([], []))[side].append(ms)
+    return {name: (Timing(tuple(a)), Timing(tuple(b))) for name, (a, b) in samples.items()
+            if len(a) == rounds and len(b) == rounds}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = arguments("SIMULATE's time of a commit against this tree on one navigation crowd, interleaved")
+    parser.add_argument("--against", default="HEAD", metavar="REV", help="the commit to compare with (HEAD)")
+    parser.add_argument("--agents", type=int, default=1_000_000)
+    parser.add_argument("--seconds", type=float, default=20.0,
+                        help="simulated time walked before the timing (20: past the start-up)")
+    parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--steps", type=int, default=16, help="steps a round, per side (16: a spatial sort's period)")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.agents, args.seconds, args.rounds, args.steps = 2_000, 0.5, 3, 4
+    if args.agents < 1 or not args.seconds >= 0 or args.rounds < 3 or args.steps < 1:
+        parser.error("--agents and --steps must be at least 1, --seconds at least 0 and --rounds at least 3")
+    rev = git(f"no commit {args.against!r}", "rev-parse", "--verify", "--quiet", f"{args.against}^{{commit}}").strip()
+    report = Report("benchmarks.navigation_commits")
+    with tempfile.TemporaryDirectory() as scratch:
+        tree = Path(scratch) / "rev"
+        git(f"cannot check out {args.against!r}", "worktree", "add", "--detach", "-q", str(tree), rev)
+        workers: list[Worker] = []
+        try:
+            workers.append(Worker(tree, args.agents, args.seconds))
+            workers.append(Worker(ROOT, args.agents, args.seconds))
+            old, new = workers
+            timings = compare(old, new, args.rounds, args.steps)
+            walked_same = old.ready["hash"] == new.ready["hash"]
+            ended_same = old.finish() == new.finish()
+        finally:
+            for worker in workers:
+                worker.kill()
+            git("cannot remove the worktree", "worktree", "remove", "--force", str(tree))
+    for name, (a, b) in timings.items():
+        timed = min(a.samples) > 0 and min(b.samples) > 0  # a system that did not run in a round (SpatialSort)
+        ratio, low, high = paired_ratio(b, a) if timed else (None, None, None)
+        row = report.add(agents=args.agents, name=name, against=args.against, ms_rev=a.median, ms_tree=b.median,
+                         ratio_tree_over_rev=ratio, ratio_low=low, ratio_high=high)
+        if name == SIMULATE:
+            row.update(rounds_ms_rev=list(a.samples), rounds_ms_tree=list(b.samples),ns_per_agent_step_rev=a.median * 1e6 / args.agents,
+                       ns_per_agent_step_tree=b.median * 1e6 / args.agents, walked_s=args.seconds,
+                       rounds=args.rounds, steps=args.steps, threads_rev=old.ready["threads"],
+                       threads_tree=new.ready["threads"], same_after_walk=walked_same, same_at_end=ended_same)
+    report.print(columns=["name", "ms_rev", "ms_tree", "ratio_tree_over_rev", "ratio_low", "ratio_high"])
+    total = next(row for row in report.rows if row["name"] == SIMULATE)
+    print(f"SIMULATE {total['ns_per_agent_step_rev']:.1f} ns per agent-step at {args.against} against "
+          f"{total['ns_per_agent_step_tree']:.1f} in this tree ({args.agents:,} agents after {args.seconds:g} s, "
+          f"{total['threads_tree']} thread(s)); the crowds the same bit for bit after the walk: {walked_same}, "
+          f"at the end: {ended_same}")
+    report.write(args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
