@@ -9,11 +9,16 @@ and one in this tree. Each builds the default city crowd of
 ``benchmarks.navigation`` (``--agents``, seed 0) and walks it
 ``--seconds`` of simulated time (20 by default: past the start-up), REV's
 first, then this tree's, never both at once. Then the driver asks each in
-turn (REV first, ``--rounds`` rounds) to step ``--steps`` more and report
+turn (REV first, ``--rounds`` rounds) to step ``--steps`` more (48 rounds
+of 2 by default: the host's speed changes by 10-30% within seconds, so
+many short rounds cancel it better than a few long ones) and report
 every SIMULATE system's mean ms a step, and the timed parts of systems
 (:attr:`engine.system.System.parts`). Only one process steps at a time
 (the other waits on its input), and the ratio taken within each round
-cancels the host's drift (:func:`benchmarks.protocol.paired_ratio`). The
+cancels the host's drift (:func:`benchmarks.protocol.paired_ratio`; its
+median, quartiles and range over the rounds are given; the ms are means
+over every timed step, so a system that runs every 16 steps counts in
+proportion). The
 workers report their world's state hash after the walk and at the end, so
 a change meant to be exact is checked to be: the two crowds took the same
 steps bit for bit. A REV's worktree has no numba cache: its kernels
@@ -30,6 +35,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -123,8 +130,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--agents", type=int, default=1_000_000)
     parser.add_argument("--seconds", type=float, default=20.0,
                         help="simulated time walked before the timing (20: past the start-up)")
-    parser.add_argument("--rounds", type=int, default=7)
-    parser.add_argument("--steps", type=int, default=16, help="steps a round, per side (16: a spatial sort's period)")
+    parser.add_argument("--rounds", type=int, default=48)
+    parser.add_argument("--steps", type=int, default=2,
+                        help="steps a round, per side (2: this host's speed changes by 10-30%% within seconds, so "
+                             "many short rounds cancel it better than a few long ones)")
     args = parser.parse_args(argv)
     if args.quick:
         args.agents, args.seconds, args.rounds, args.steps = 2_000, 0.5, 3, 4
@@ -150,14 +159,20 @@ def main(argv: list[str] | None = None) -> int:
     for name, (a, b) in timings.items():
         timed = min(a.samples) > 0 and min(b.samples) > 0  # a system that did not run in a round (SpatialSort)
         ratio, low, high = paired_ratio(b, a) if timed else (None, None, None)
-        row = report.add(agents=args.agents, name=name, against=args.against, ms_rev=a.median, ms_tree=b.median,
-                         ratio_tree_over_rev=ratio, ratio_low=low, ratio_high=high)
+        q1, q3 = (float(q) for q in np.percentile(np.divide(b.samples, a.samples), [25, 75])) if timed else (None,
+                                                                                                           None)
+        ms_rev, ms_tree = float(np.mean(a.samples)), float(np.mean(b.samples))  # over every timed step
+        row = report.add(agents=args.agents, name=name, against=args.against, ms_rev=ms_rev, ms_tree=ms_tree,
+                         ratio_tree_over_rev=ratio, ratio_q1=q1, ratio_q3=q3, ratio_low=low, ratio_high=high)
         if name == SIMULATE:
-            row.update(rounds_ms_rev=list(a.samples), rounds_ms_tree=list(b.samples),ns_per_agent_step_rev=a.median * 1e6 / args.agents,
-                       ns_per_agent_step_tree=b.median * 1e6 / args.agents, walked_s=args.seconds,
+            row.update(rounds_ms_rev=list(a.samples), rounds_ms_tree=list(b.samples),
+                       ns_per_agent_step_rev=ms_rev * 1e6 / args.agents,
+                       ns_per_agent_step_tree=ms_tree * 1e6 / args.agents, walked_s=args.seconds,
                        rounds=args.rounds, steps=args.steps, threads_rev=old.ready["threads"],
                        threads_tree=new.ready["threads"], same_after_walk=walked_same, same_at_end=ended_same)
-    report.print(columns=["name", "ms_rev", "ms_tree", "ratio_tree_over_rev", "ratio_low", "ratio_high"])
+    print("mean ms a step over the timed steps; the ratio tree / REV within each round: median, quartiles, range")
+    report.print(columns=["name", "ms_rev", "ms_tree", "ratio_tree_over_rev", "ratio_q1", "ratio_q3", "ratio_low",
+                          "ratio_high"])
     total = next(row for row in report.rows if row["name"] == SIMULATE)
     print(f"SIMULATE {total['ns_per_agent_step_rev']:.1f} ns per agent-step at {args.against} against "
           f"{total['ns_per_agent_step_tree']:.1f} in this tree ({args.agents:,} agents after {args.seconds:g} s, "

@@ -253,7 +253,8 @@ def test_the_navigation_commits_ab_steps_a_worktree_and_this_tree_in_turn(tmp_pa
     for row in rows.values():
         assert row["agents"] == 2000 and row["ms_rev"] >= 0 and row["ms_tree"] >= 0
         if row["ratio_tree_over_rev"] is not None:  # both ran in every round
-            assert 0 < row["ratio_low"] <= row["ratio_tree_over_rev"] <= row["ratio_high"]
+            assert 0 < row["ratio_low"] <= row["ratio_q1"] <= row["ratio_tree_over_rev"] <= row["ratio_q3"]
+            assert row["ratio_q3"] <= row["ratio_high"]
     assert rows["InterCollision.steer"]["ratio_tree_over_rev"] is not None
     total = rows[navigation_commits.SIMULATE]
     assert total["rounds"] == 3 and total["steps"] == 4 and total["ns_per_agent_step_tree"] > 0
