@@ -159,8 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, (a, b) in timings.items():
         timed = min(a.samples) > 0 and min(b.samples) > 0  # a system that did not run in a round (SpatialSort)
         ratio, low, high = paired_ratio(b, a) if timed else (None, None, None)
-        q1, q3 = (float(q) for q in np.percentile(np.divide(b.samples, a.samples), [25, 75])) if timed else (None,
-                                                                                                           None)
+        q1, q3 = np.percentile(np.divide(b.samples, a.samples), [25, 75]).tolist() if timed else (None, None)
         ms_rev, ms_tree = float(np.mean(a.samples)), float(np.mean(b.samples))  # over every timed step
         row = report.add(agents=args.agents, name=name, against=args.against, ms_rev=ms_rev, ms_tree=ms_tree,
                          ratio_tree_over_rev=ratio, ratio_q1=q1, ratio_q3=q3, ratio_low=low, ratio_high=high)
