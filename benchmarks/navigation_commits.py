@@ -40,7 +40,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.protocol import Report, Timing, arguments, paired_ratio  # noqa: E402
+from benchmarks.protocol import (Report, Timing, arguments, checked_crowd_rounds, crowd_rounds,  # noqa: E402
+                                 paired_ratio)
 from benchmarks.revisions import ROOT, git  # noqa: E402
 
 WORKER = r'''
@@ -127,18 +128,11 @@ def compare(old: Worker, new: Worker, rounds: int, steps: int) -> dict[str, tupl
 def main(argv: list[str] | None = None) -> int:
     parser = arguments("SIMULATE's time of a commit against this tree on one navigation crowd, interleaved")
     parser.add_argument("--against", default="HEAD", metavar="REV", help="the commit to compare with (HEAD)")
-    parser.add_argument("--agents", type=int, default=1_000_000)
-    parser.add_argument("--seconds", type=float, default=20.0,
-                        help="simulated time walked before the timing (20: past the start-up)")
-    parser.add_argument("--rounds", type=int, default=48)
-    parser.add_argument("--steps", type=int, default=2,
-                        help="steps a round, per side (2: this host's speed changes by 10-30%% within seconds, so "
-                             "many short rounds cancel it better than a few long ones)")
+    crowd_rounds(parser, agents=1_000_000, rounds=48, steps=2,
+                 steps_help="steps a round, per side (2: this host's speed changes by 10-30%% within seconds, so "
+                            "many short rounds cancel it better than a few long ones)")
     args = parser.parse_args(argv)
-    if args.quick:
-        args.agents, args.seconds, args.rounds, args.steps = 2_000, 0.5, 3, 4
-    if args.agents < 1 or not args.seconds >= 0 or args.rounds < 3 or args.steps < 1:
-        parser.error("--agents and --steps must be at least 1, --seconds at least 0 and --rounds at least 3")
+    checked_crowd_rounds(parser, args, quick=(2_000, 0.5, 3, 4))
     rev = git(f"no commit {args.against!r}", "rev-parse", "--verify", "--quiet", f"{args.against}^{{commit}}").strip()
     report = Report("benchmarks.navigation_commits")
     with tempfile.TemporaryDirectory() as scratch:

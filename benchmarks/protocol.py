@@ -40,6 +40,26 @@ def arguments(description: str) -> argparse.ArgumentParser:
     return parser
 
 
+def crowd_rounds(parser: argparse.ArgumentParser, agents: int, rounds: int, steps: int, steps_help: str) -> None:
+    """The options of a navigation crowd walked, then timed in rounds of steps: ``--agents``, ``--seconds``,
+    ``--rounds`` and ``--steps`` (check them with :func:`checked_crowd_rounds`)."""
+    parser.add_argument("--agents", type=int, default=agents)
+    parser.add_argument("--seconds", type=float, default=20.0,
+                        help="simulated time walked before the timing (20: past the start-up)")
+    parser.add_argument("--rounds", type=int, default=rounds)
+    parser.add_argument("--steps", type=int, default=steps, help=steps_help)
+
+
+def checked_crowd_rounds(parser: argparse.ArgumentParser, args: argparse.Namespace,
+                         quick: tuple[int, float, int, int]) -> None:
+    """:func:`crowd_rounds`' options, set to ``quick`` (agents, seconds, rounds, steps) with ``--quick``; sizes out of
+    range are refused (``parser.error``)."""
+    if args.quick:
+        args.agents, args.seconds, args.rounds, args.steps = quick
+    if args.agents < 1 or not args.seconds >= 0 or args.rounds < 3 or args.steps < 1:
+        parser.error("--agents and --steps must be at least 1, --seconds at least 0 and --rounds at least 3")
+
+
 @dataclass(frozen=True)
 class Timing:
     """Interleaved timings of one variant (ms): median and spread."""

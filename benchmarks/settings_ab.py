@@ -30,7 +30,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.navigation import DT, WINDOW, build  # noqa: E402
-from benchmarks.protocol import Report, arguments, interleaved, paired_ratio  # noqa: E402
+from benchmarks.protocol import (Report, arguments, checked_crowd_rounds, crowd_rounds, interleaved,  # noqa: E402
+                                 paired_ratio)
 from engine.errors import InvalidValueError  # noqa: E402
 from engine.threads import threads_for  # noqa: E402
 from systems.inter_collision import InterCollision  # noqa: E402
@@ -58,17 +59,10 @@ def main(argv: list[str] | None = None) -> int:
                              "defaults)")
     parser.add_argument("--plugin", action="append", default=[], metavar="NAME=VALUE", dest="plugin",
                         help="a NavigationPlugin number of the 'set' crowd (grid_cell, wall_cost, ...; repeatable)")
-    parser.add_argument("--agents", type=int, default=100_000)
-    parser.add_argument("--seconds", type=float, default=20.0,
-                        help="simulated time each crowd walks before the timing (20: past the start-up)")
-    parser.add_argument("--rounds", type=int, default=15)
-    parser.add_argument("--steps", type=int, default=16, help="steps of each crowd a round (16: a spatial sort's "
-                                                              "period)")
+    crowd_rounds(parser, agents=100_000, rounds=15, steps=16,
+                 steps_help="steps of each crowd a round (16: a spatial sort's period)")
     args = parser.parse_args(argv)
-    if args.quick:
-        args.agents, args.seconds, args.rounds, args.steps = 2_000, 2.5, 3, 4
-    if args.agents < 1 or not args.seconds >= 0 or args.rounds < 3 or args.steps < 1:
-        parser.error("--agents and --steps must be at least 1, --seconds at least 0 and --rounds at least 3")
+    checked_crowd_rounds(parser, args, quick=(2_000, 2.5, 3, 4))
     if not args.overrides and not args.plugin:
         parser.error("give at least one --set or --plugin NAME=VALUE (what to compare with the defaults)")
     try:
