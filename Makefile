@@ -1,5 +1,6 @@
 # Two entry points: `make demo` runs the city demo, `make test` the whole test suite.
 # Each creates or refreshes the local virtual environment .venv from pyproject.toml first.
+# The tests run in one worker process per core (pytest-xdist), the slow ones stolen by idle workers.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
@@ -18,7 +19,7 @@ demo: $(STAMP)
 	$(BIN)/python game/city_demo.py $(ARGS)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.engine_overhead
