@@ -58,7 +58,9 @@ class NavigationSettings:
         each take their right-hand side, form lanes, and untie their knots
         to the right. 0.75: the 40-a-side counterflow jams on none of 40
         seeds, lane order 0.78 (0: 3 jam, 0.36; 1.0: none, 0.83), the packed
-        100-a-side one on 2 of 10 seeds (0: all 10; 1.0: none), and the city
+        100-a-side one falls short of 95% in 60 s on 2 of 10 seeds (all out by
+        65 s: ``docs/report/counterflow_seeds_out_times.txt``; 0: all 10 jam;
+        1.0: none short), and the city
         walks further than ORCA at 20, 60 and 100 s
         (``docs/report/counterflow_seeds_aside.txt``,
         ``docs/report/navigation_aside.txt``); 1.0, before the side-step's

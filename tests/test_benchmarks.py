@@ -298,8 +298,9 @@ def test_the_settings_ab_times_two_crowds_in_turn_and_refuses_bad_settings(tmp_p
 
 def test_the_counterflow_census_counts_the_seeds_that_jam_for_the_defaults_and_a_variant(tmp_path, capsys):
     """A row per seed and variant (the defaults first, their time ratio 1), passed within the agents and jammed
-    exactly when fewer than 95% passed; bad overrides and counts are refused by name."""
-    from benchmarks import counterflow_seeds
+    exactly when fewer than 95% passed, and when 95% and all had left; bad overrides and counts are refused by
+    name."""
+    from benchmarks import counterflow_seeds, scenarios
 
     path = tmp_path / "census.json"
     assert counterflow_seeds.main(["--quick", "--set", "look_behind=0.5", "--json", str(path)]) == 0
@@ -310,12 +311,23 @@ def test_the_counterflow_census_counts_the_seeds_that_jam_for_the_defaults_and_a
     for r in rows:  # the lane order of each seed while its middle is busy, and the same crowd's groups shuffled
         assert all(0.0 <= r[key] <= 1.0 or math.isnan(r[key]) for key in ("lane_order", "lane_order_mixed"))
     assert any(r["lane_order"] > r["lane_order_mixed"] for r in rows), "lanes form on some seed"
+    for r in rows:  # when 95% and all had left: in order, within the run, all out exactly when all passed
+        assert r["seconds"] == 60.0 and 0.0 < r["through_out_s"] <= r["all_out_s"] <= 60.0
+        assert math.isfinite(r["all_out_s"]) == (r["passed"] == r["agents"])
     assert counterflow_seeds.jammed([(80, 80, 0.1), (75, 80, 0.1), (76, 80, 0.1)]) == [1]
+    step = scenarios.record_every(scenarios.DT) * scenarios.DT  # the times of recorded frames
+    ids = [np.arange(k) for k in (20, 20, 5, 1, 1, 0)]  # 20 agents: 95% (19) out at frame 3, all at frame 5
+    run = scenarios.Run([(i, np.zeros((len(i), 2))) for i in ids], 0.1, 20)
+    assert counterflow_seeds.out_times(run) == pytest.approx((3 * step, 5 * step))
+    through, everyone = counterflow_seeds.out_times(scenarios.Run(run.frames[:5], 0.1, 20))  # the last never left
+    assert through == pytest.approx(3 * step) and math.isnan(everyone)
+    assert math.isnan(counterflow_seeds.max_of_finite([math.nan])) and counterflow_seeds.max_of_finite(
+        [2.0, math.nan, 3.0]) == 3.0
     assert math.isnan(counterflow_seeds.mean_of_finite([math.nan])) and counterflow_seeds.mean_of_finite(
         [0.5, math.nan, 0.7]) == pytest.approx(0.6)
     for argv, says in ((["--set", "warp=1"], "has no 'warp'"), (["--set", "look_behind=-1"], "look_behind must be"),
                        (["--plugin", "grid_cell=0"], "collision grid needs cell > 0"),
-                       (["--seeds", "0"], "at least 1")):
+                       (["--seeds", "0"], "at least 1"), (["--seconds", "nan"], "--seconds must be a positive")):
         with pytest.raises(SystemExit):
             counterflow_seeds.main(["--quick", *argv])
         assert says in capsys.readouterr().err
