@@ -144,8 +144,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{sum(row[0] for row in rows)} of {sum(row[1] for row in rows)} through, lane order Phi "
               f"{mean_of_finite([row[3] for row in rows]):.2f} (mixed {mean_of_finite([row[4] for row in rows]):.2f}) "
               f"over the seeds, {ms:.3f} ms a step ({ms / base_ms:.2f}x the defaults'); {THROUGH:.0%} out by "
-              f"{max_of_finite([row[5] for row in rows]):.1f} s and all by {max_of_finite([row[6] for row in rows]):.1f} "
-              f"s on the seeds that got there ({sum(math.isfinite(row[6]) for row in rows)} emptied)")
+              f"{max_of_finite([row[5] for row in rows]):.1f} s and all by "
+              f"{max_of_finite([row[6] for row in rows]):.1f} s on the seeds that got there "
+              f"({sum(math.isfinite(row[6]) for row in rows)} emptied)")
         for k, (seed, (passed, agents, step_ms, phi, mixed, t_through, t_all)) in enumerate(zip(seeds, rows)):
             report.add(variant=name, seed=seed, per_side=per_side, seconds=args.seconds, passed=passed,
                        agents=agents, jammed=k in stuck[name], lane_order=phi, lane_order_mixed=mixed,
