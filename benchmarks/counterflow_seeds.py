@@ -45,7 +45,7 @@ def out_times(run: scenarios.Run) -> tuple[float, float]:
     left = np.array([run.agents - len(ids) for ids, _ in run.frames])
     every = scenarios.record_every(scenarios.DT) * scenarios.DT  # s between recorded frames
     times = []
-    for wanted in (math.ceil(THROUGH * run.agents), run.agents):
+    for wanted in (THROUGH * run.agents, run.agents):  # the share as :func:`jammed` compares it
         reached = np.flatnonzero(left >= wanted)
         times.append(float(reached[0] * every) if reached.size else math.nan)
     return times[0], times[1]
