@@ -18,7 +18,9 @@ every SIMULATE system's mean ms a step, and the timed parts of systems
 cancels the host's drift (:func:`benchmarks.protocol.paired_ratio`; its
 median, quartiles and range over the rounds are given; the ms are means
 over every timed step, so a system that runs every 16 steps counts in
-proportion). The
+proportion). Such a system runs in a few rounds only (both crowds in the
+same ones, as they take the same steps), so its median ratio is that of
+the rounds it skipped: the ratio of its two means is its measure. The
 workers report their world's state hash after the walk and at the end, so
 a change meant to be exact is checked to be: the two crowds took the same
 steps bit for bit. A REV's worktree has no numba cache: its kernels
@@ -156,16 +158,18 @@ def main(argv: list[str] | None = None) -> int:
         q1, q3 = np.percentile(np.divide(b.samples, a.samples), [25, 75]).tolist() if timed else (None, None)
         ms_rev, ms_tree = float(np.mean(a.samples)), float(np.mean(b.samples))  # over every timed step
         row = report.add(agents=args.agents, name=name, against=args.against, ms_rev=ms_rev, ms_tree=ms_tree,
-                         ratio_tree_over_rev=ratio, ratio_q1=q1, ratio_q3=q3, ratio_low=low, ratio_high=high)
+                         means_tree_over_rev=ms_tree / ms_rev if ms_rev > 0 else None, ratio_tree_over_rev=ratio,
+                         ratio_q1=q1, ratio_q3=q3, ratio_low=low, ratio_high=high)
         if name == SIMULATE:
             row.update(rounds_ms_rev=list(a.samples), rounds_ms_tree=list(b.samples),
                        ns_per_agent_step_rev=ms_rev * 1e6 / args.agents,
                        ns_per_agent_step_tree=ms_tree * 1e6 / args.agents, walked_s=args.seconds,
                        rounds=args.rounds, steps=args.steps, threads_rev=old.ready["threads"],
                        threads_tree=new.ready["threads"], same_after_walk=walked_same, same_at_end=ended_same)
-    print("mean ms a step over the timed steps; the ratio tree / REV within each round: median, quartiles, range")
-    report.print(columns=["name", "ms_rev", "ms_tree", "ratio_tree_over_rev", "ratio_q1", "ratio_q3", "ratio_low",
-                          "ratio_high"])
+    print("mean ms a step over the timed steps and their ratio (the measure for a system that runs in some rounds "
+          "only, as the rerouting); the ratio tree / REV within each round: median, quartiles, range")
+    report.print(columns=["name", "ms_rev", "ms_tree", "means_tree_over_rev", "ratio_tree_over_rev", "ratio_q1",
+                          "ratio_q3", "ratio_low", "ratio_high"])
     total = next(row for row in report.rows if row["name"] == SIMULATE)
     print(f"SIMULATE {total['ns_per_agent_step_rev']:.1f} ns per agent-step at {args.against} against "
           f"{total['ns_per_agent_step_tree']:.1f} in this tree ({args.agents:,} agents after {args.seconds:g} s, "

@@ -114,12 +114,95 @@ def crowd_density(position: np.ndarray, field: FlowField, area: np.ndarray | Non
         return np.where(area > 0.0, box_sum(counts, window_half(field.cell)) / np.maximum(area, 1e-300), 0.0)
 
 
+@nb.njit(cache=True, inline="always")
+def _factor_of(count, area, congestion):
+    """The cost factor of a cell whose density window holds ``count`` agents on ``area`` walkable m^2: the
+    operations of :func:`crowd_density`, :func:`weidmann_speed` (v0 1) and :func:`congestion_factor`'s cap, one
+    by one (an empty or wall-only window: 1, as those give it)."""
+    if not (count > 0.0 and area > 0.0):
+        return np.float32(1.0)
+    rho = count / max(area, 1e-300)
+    speed = min(max(1.0 - math.exp(-GAMMA * (1.0 / max(rho, 1e-300) - 1.0 / RHO_MAX)), 0.0), 1.0)
+    slowdown = min(1.0 / max(speed, 1.0 / MAX_SLOWDOWN), MAX_SLOWDOWN)
+    return np.float32(1.0 + congestion * (slowdown - 1.0))
+
+
+@nb.njit(cache=True)
+def factor_table(cells, square, congestion):
+    """:func:`_factor_of` (top + 1, ``cells`` + 1) float32 for every whole count of agents 0..top (rows) and
+    every count of walkable cells 0..``cells`` (columns) of a density window, its area that count times
+    ``square`` m^2 (the product :func:`walkable_area` takes). Row top is past rho_max on any window, the cap:
+    so is every count beyond it."""
+    top = int(math.ceil(RHO_MAX * cells * square)) + 1
+    table = np.empty((top + 1, cells + 1), np.float32)
+    for c in range(top + 1):
+        for w in range(cells + 1):
+            table[c, w] = _factor_of(np.float64(c), w * square, congestion)
+    return table
+
+
+FACTOR_ROWS = 32  # the rows of the grid one thread's share of :func:`_factors` runs down at a time
+
+
+@nb.njit(cache=True, parallel=True)
+def _factors(counts, area, half, square, table, out):
+    """:func:`congestion_factor` of agents per cell ``counts`` (nz, nx) float32 into ``out`` (nz, nx) float32,
+    read from its :func:`factor_table` (``area`` :func:`walkable_area`'s, whole cells of ``square`` m^2).
+
+    Each block of ``FACTOR_ROWS`` rows (in parallel) keeps the column sums of its current row's window (a row
+    added and a row taken away as it goes down) and differences their running sum along the row: the counts
+    are whole numbers, so every sum is exact in float64 and equals :func:`box_sum`'s whatever the order.
+    """
+    nz, nx = counts.shape
+    top, cells = table.shape[0] - 1, table.shape[1] - 1
+    for block in nb.prange((nz + FACTOR_ROWS - 1) // FACTOR_ROWS):
+        i0, i1 = block * FACTOR_ROWS, min(nz, block * FACTOR_ROWS + FACTOR_ROWS)
+        column = np.zeros(nx)
+        for i in range(max(i0 - half, 0), min(i0 + half, nz - 1) + 1):
+            for j in range(nx):
+                column[j] += counts[i, j]
+        run = np.empty(nx + 1)
+        run[0] = 0.0
+        for i in range(i0, i1):
+            if i > i0:
+                if i + half < nz:
+                    for j in range(nx):
+                        column[j] += counts[i + half, j]
+                if i - half - 1 >= 0:
+                    for j in range(nx):
+                        column[j] -= counts[i - half - 1, j]
+            for j in range(nx):
+                run[j + 1] = run[j] + column[j]
+            for j in range(nx):
+                count = run[min(j + half + 1, nx)] - run[max(j - half, 0)]
+                w = area[i, j] / square + 0.5
+                w = min(max(w, 0.0), np.float64(cells))  # never off the table: a NaN area reads column 0
+                out[i, j] = table[min(int(count), top), int(w) if w == w else 0]
+
+
 def congestion_factor(position: np.ndarray, field: FlowField, congestion: float,
                       area: np.ndarray | None = None) -> np.ndarray:
-    """The factor (nz, nx) float32 >= 1 on each cell's cost: ``1 + congestion (v0 / v(rho) - 1)``, capped."""
-    speed = weidmann_speed(crowd_density(position, field, area), 1.0)
-    slowdown = np.minimum(1.0 / np.maximum(speed, 1.0 / MAX_SLOWDOWN), MAX_SLOWDOWN)
-    return (1.0 + congestion * (slowdown - 1.0)).astype(np.float32)
+    """The factor (nz, nx) float32 >= 1 on each cell's cost: ``1 + congestion (v0 / v(rho) - 1)``, capped, with
+    rho :func:`crowd_density`'s (``area``: :func:`walkable_area` of the field, when kept).
+
+    A window holds a whole number of agents on a whole number of walkable cells, so the factor is read from a
+    small :func:`factor_table` in one pass over the grid (:func:`_factors`). The table's exponential is the C
+    library's: a cell may differ from numpy's composition of those functions in the last bit (a test holds the
+    two together).
+    """
+    half = window_half(field.cell)
+    counts = np.empty(field.walkable.shape, np.float32)
+    crowd_counts(position, field.x0, field.z0, 1.0 / field.cell, counts)
+    area = walkable_area(field) if area is None else np.ascontiguousarray(area, np.float64)
+    if area.shape != counts.shape:
+        raise InvalidValueError(f"congestion_factor: a walkable area of shape {area.shape} for a field of "
+                                f"{counts.shape}")
+    square = field.cell ** 2
+    table = factor_table((2 * half + 1) ** 2, square, float(congestion))
+    out = np.empty(counts.shape, np.float32)
+    if out.size:
+        _factors(counts, area, half, square, table, out)
+    return out
 
 
 class RerouteSchedule:

@@ -252,6 +252,8 @@ def test_the_navigation_commits_ab_steps_a_worktree_and_this_tree_in_turn(tmp_pa
     assert {navigation_commits.SIMULATE, "Goals", "InterCollision", "InterCollision.steer"} <= set(rows)
     for row in rows.values():
         assert row["agents"] == 2000 and row["ms_rev"] >= 0 and row["ms_tree"] >= 0
+        if row["ms_rev"] > 0:  # the ratio of the means, for a system that runs in some rounds only
+            assert row["means_tree_over_rev"] == pytest.approx(row["ms_tree"] / row["ms_rev"])
         if row["ratio_tree_over_rev"] is not None:  # both ran in every round
             assert 0 < row["ratio_low"] <= row["ratio_q1"] <= row["ratio_tree_over_rev"] <= row["ratio_q3"]
             assert row["ratio_q3"] <= row["ratio_high"]

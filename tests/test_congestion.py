@@ -11,7 +11,7 @@ from engine import World
 from engine.city.model import City
 from engine.errors import InvalidValueError
 from systems.congestion import (MAX_SLOWDOWN, WINDOW, Congestion, RerouteSchedule, box_sum, congestion_factor,
-                                crowd_counts, crowd_density, walkable_area, weidmann_speed, window_half)
+                                crowd_counts, crowd_density, factor_table, walkable_area, weidmann_speed, window_half)
 from systems.goals import FlowField
 from systems.goals import reference as goal_reference
 from systems.navigation import NavigationPlugin
@@ -115,6 +115,48 @@ def test_congestion_factor_is_one_when_empty_and_capped_in_a_heap():
     assert factor.dtype == np.float32 and np.isfinite(factor).all() and (factor >= 1.0).all()
     assert factor.max() == pytest.approx(1.0 + 3.0 * (MAX_SLOWDOWN - 1.0))
     assert factor[0, 0] == 1.0  # far from the heap
+
+
+def factor_by_numpy(position, field, congestion):
+    """The congestion factor composed of the numpy functions it is defined by (crowd_density, weidmann_speed)."""
+    speed = weidmann_speed(crowd_density(position, field), 1.0)
+    return (1.0 + congestion * (np.minimum(1.0 / np.maximum(speed, 1.0 / MAX_SLOWDOWN), MAX_SLOWDOWN) - 1.0)).astype(
+        np.float32)
+
+
+@pytest.mark.parametrize("cell", [0.5, 0.3, 2.0])
+def test_congestion_factor_table_pass_is_the_numpy_composition(cell):
+    """One pass reading a table of whole counts against numpy's functions over the whole grid: the same factors
+    (to the last bit of float32, the exponentials being two libraries'), near walls, past rho_max in a heap, on
+    the grid's edges and with agents off it or not finite."""
+    city = City([box(0.0, 0.0, 6.0, 9.0), box(10.0, -4.0, 11.0, 14.0)], np.full(2, 3.0), [-12, -10, 22, 18])
+    world = World(seed=0, capacity=10)
+    world.add_plugin(NavigationPlugin(city=city, cell=cell, goal_points=np.array([[-8.0, 0.0]]),
+                                      settings=NavigationSettings()))
+    field = world.resource(FlowField)
+    rng = np.random.default_rng(int(cell * 10))
+    position = np.zeros((3000, 3), np.float32)
+    position[:, 0], position[:, 2] = rng.uniform(-14, 24, 3000), rng.uniform(-12, 20, 3000)
+    position[:400, 0], position[:400, 2] = rng.normal(7.0, 0.3, 400), rng.normal(-5.0, 0.3, 400)  # a heap
+    position[400:410, 0] = [np.nan, np.inf, -np.inf, 1e19, -1e19, -12.0, 21.999, 22.0, -11.99, 0.0]
+    for congestion in (0.5, 3.0, 100.0):
+        got, want = congestion_factor(position, field, congestion), factor_by_numpy(position, field, congestion)
+        np.testing.assert_allclose(got, want, rtol=2.5e-7)
+        assert (got == want).mean() > 0.999 and got.max() == pytest.approx(1.0 + congestion * (MAX_SLOWDOWN - 1.0))
+    with pytest.raises(InvalidValueError, match="walkable area of shape"):
+        congestion_factor(position, field, 3.0, np.ones((3, 3)))
+
+
+def test_factor_table_ends_in_the_cap_and_is_one_on_empty_windows():
+    for cells, square in ((25, 0.25), (9, 4.0), (49, 0.09)):
+        table = factor_table(cells, square, 3.0)
+        assert table.shape[1] == cells + 1 and (table[0] == 1.0).all() and (table[:, 0] == 1.0).all()
+        assert (table[-1, 1:] == np.float32(1.0 + 3.0 * (MAX_SLOWDOWN - 1.0))).all()  # every count beyond: the cap
+        assert (np.diff(table[:, 1:], axis=0) >= 0).all() and (np.diff(table[1:, 1:], axis=1) <= 0).all()
+        c, w = np.meshgrid(np.arange(table.shape[0]), np.arange(1, cells + 1), indexing="ij")
+        speed = weidmann_speed(c / (w * square), 1.0)
+        want = (1.0 + 3.0 * (np.minimum(1.0 / np.maximum(speed, 1.0 / MAX_SLOWDOWN), MAX_SLOWDOWN) - 1.0))
+        np.testing.assert_allclose(table[:, 1:], want.astype(np.float32), rtol=2.5e-7)
 
 
 def test_reroute_schedule_covers_every_goal_once_per_period_and_survives_odd_steps():

@@ -87,6 +87,35 @@ def test_distance_field_buckets_give_the_heaps_distances_bit_for_bit():
     np.testing.assert_array_equal(along[0], 0.25 * np.arange(3000))
 
 
+def test_flow_fields_are_each_goals_heap_distances_and_descent_headings():
+    """The parallel kernel shares one table of open moves between goals: each goal's distances are still the
+    heap's bit for bit and its headings the plain descent's (moves onto unwalkable cells, thin walls, corners,
+    the grid's edges), for two goals at once and a goal on an unwalkable cell."""
+    for seed in range(4):
+        rng = np.random.default_rng(40 + seed)
+        walkable = rng.random((19, 24)) > 0.3
+        cells = np.array([[2, 3], [15, 20], [9, 11]], np.int64)
+        walkable[cells[0, 0], cells[0, 1]] = walkable[cells[1, 0], cells[1, 1]] = True
+        walkable[cells[2, 0], cells[2, 1]] = False
+        cost = rng.uniform(1.0, 30.0, walkable.shape).astype(np.float32)
+        blocked = random_walls(seed, k=8, size=12.0).moves(0.0, 0.0, 0.5, walkable.shape)
+        assert blocked.any()
+        distance = np.empty((3,) + walkable.shape, np.float32)
+        heading = np.empty_like(distance)
+        bad = goal_kernels.flow_fields(walkable, cost, blocked, cells, np.arange(3), 0.5, distance, heading)
+        assert bad == 1
+        for g in range(2):
+            want = goal_reference.distance_field_heap(walkable, cost, blocked, *cells[g], 0.5)
+            np.testing.assert_array_equal(distance[g], want)
+            np.testing.assert_array_equal(heading[g], goal_reference.descent_headings(want, walkable, blocked))
+            assert np.isnan(heading[g][cells[g, 0], cells[g, 1]]) and np.isnan(heading[g][~walkable]).sum() < (
+                ~walkable).sum()  # an unwalkable cell next to the walkable ones still points out of itself
+        assert np.isinf(distance[2]).all() and np.isnan(heading[2]).all()
+        alone = np.empty(walkable.shape, np.float32)
+        goal_kernels.descent_headings(distance[0], walkable, blocked, alone)
+        np.testing.assert_array_equal(alone, heading[0])
+
+
 def test_distance_field_refuses_a_cost_that_is_not_positive_and_finite():
     walkable = np.ones((4, 5), bool)
     for bad in (0.0, -1.0, np.inf, np.nan):

@@ -38,59 +38,141 @@ class GoalRules(NamedTuple):
     slow: float
 
 
-MAX_COST_RATIO = 20_000.0  # the dearest walkable cell's cost over the cheapest's that the buckets take (56,572 of them)
+MAX_COST_RATIO = 20_000.0  # the dearest walkable cost over the cheapest that the buckets take (65,536 of them)
+
+
+@nb.njit(cache=True, inline="always")
+def _open_moves(walkable, blocked, i, j):
+    """Bit k set where move k from cell (i, j) stays on the grid, lands on a walkable cell, crosses no wall
+    (bit k of ``blocked[i, j]``) and, diagonal, needs both orthogonal neighbours walkable (no corner cutting)."""
+    nz, nx = walkable.shape
+    bits = 0
+    for k in range(8):
+        di, dj = move(k)
+        a, e = i + di, j + dj
+        if a < 0 or a >= nz or e < 0 or e >= nx or not walkable[a, e] or (blocked[i, j] >> k) & 1:
+            continue
+        if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
+            continue
+        bits |= 1 << k
+    return bits
+
+
+@nb.njit(cache=True, parallel=True)
+def open_moves(walkable, blocked, out):
+    """:func:`_open_moves` of every cell into ``out`` (nz, nx) uint8: the moves the flow fields take, the same for
+    every goal and cost (rows in parallel)."""
+    nz, nx = walkable.shape
+    for i in nb.prange(nz):
+        for j in range(nx):
+            out[i, j] = _open_moves(walkable, blocked, i, j)
+
+
+@nb.njit(cache=True, inline="always")
+def _move_offsets(nx, cell):
+    """Each move's step in a flat (row-major) index of rows ``nx`` long, and its length times half a cell's
+    metres, the factor on the sum of the two cells' costs (the product in the order the move's cost is taken)."""
+    offset = np.empty(8, np.int64)
+    half = np.empty(8)
+    for k in range(8):
+        di, dj = move(k)
+        offset[k] = di * nx + dj
+        half[k] = (SQRT2 if di != 0 and dj != 0 else 1.0) * cell * 0.5
+    return offset, half
 
 
 @nb.njit(cache=True)
-def _settle_by_buckets(walkable, cost, blocked, goal_i, goal_j, cell, dist, width, buckets):
-    """Dijkstra with Dial's buckets ``width`` m wide (at most half the cheapest move), ``buckets`` of them used
-    round and round (more than the dearest move spans); ``dist`` (nz, nx) float64 all inf but the goal's 0."""
-    nz, nx = walkable.shape
+def _settle_by_buckets(moves, cost, first, nx, cell, dist, width, buckets):
+    """Dijkstra with Dial's buckets ``width`` m wide (at most half the cheapest move), ``buckets`` of them (a
+    power of two, more than the dearest move spans) used round and round, on flat (row-major) arrays: ``moves``
+    the cells' :func:`open_moves`, ``cost`` float32, ``dist`` float64 all inf but the goal cell ``first``'s 0.
+
+    A cell's move lands at least two buckets on (it costs at least twice ``width``), so a settled cell is never
+    reached by a shorter way: no cell is marked done, the distance test alone turns those moves away. A
+    distance's bucket is floor(distance / ``width``) taken as a product with the reciprocal: rounded, it is
+    still monotone in the distance and the same for a queued cell whenever it is asked, which is all the
+    buckets need (the distances themselves are the heap's sums whatever the order within a bucket).
+    """
+    offset, half = _move_offsets(nx, cell)
+    per_width, last = 1.0 / width, buckets - 1
+    n = dist.shape[0]
     head = np.full(buckets, -1, np.int32)  # the first cell queued in each bucket, -1: none
-    nxt = np.empty(nz * nx, np.int32)  # a queued cell's neighbours in its bucket's list
-    prv = np.empty(nz * nx, np.int32)
-    done = np.zeros(nz * nx, np.uint8)
-    first = goal_i * nx + goal_j
+    nxt = np.empty(n, np.int32)  # a queued cell's neighbours in its bucket's list
+    prv = np.empty(n, np.int32)
     nxt[first], prv[first], head[0] = -1, -1, first
     queued, b = 1, 0
     while queued > 0:
-        slot = b % buckets
+        slot = b & last
         while head[slot] >= 0:
             c = head[slot]
             head[slot] = nxt[c]
             if nxt[c] >= 0:
                 prv[nxt[c]] = -1
             queued -= 1
-            done[c] = 1
-            i, j = c // nx, c % nx
-            d = dist[i, j]
+            d, here, bits = dist[c], cost[c], moves[c]
             for k in range(8):
-                di, dj = move(k)
-                a, e = i + di, j + dj
-                if a < 0 or a >= nz or e < 0 or e >= nx or not walkable[a, e] or (blocked[i, j] >> k) & 1:
+                if not (bits >> k) & 1:
                     continue
-                if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
+                t = c + offset[k]
+                nd = d + half[k] * (here + cost[t])  # the two float32 costs added in float32
+                old = dist[t]
+                if not nd < old:
                     continue
-                nd = d + (SQRT2 if di != 0 and dj != 0 else 1.0) * cell * 0.5 * (cost[i, j] + cost[a, e])
-                t = a * nx + e
-                if not nd < dist[a, e] or done[t]:
-                    continue
-                if dist[a, e] < np.inf:  # queued further on: out of that bucket's list first
+                if old < np.inf:  # queued further on: out of that bucket's list first
                     if prv[t] >= 0:
                         nxt[prv[t]] = nxt[t]
                     else:
-                        head[int(dist[a, e] / width) % buckets] = nxt[t]
+                        head[int(old * per_width) & last] = nxt[t]
                     if nxt[t] >= 0:
                         prv[nxt[t]] = prv[t]
                 else:
                     queued += 1
-                dist[a, e] = nd
-                s = int(nd / width) % buckets
+                dist[t] = nd
+                s = int(nd * per_width) & last
                 nxt[t], prv[t] = head[s], -1
                 if head[s] >= 0:
                     prv[head[s]] = t
                 head[s] = t
         b += 1
+
+
+@nb.njit(cache=True)
+def _cost_range(walkable, cost):
+    """The cheapest and the dearest walkable cost (inf, 0 with none walkable); ValueError for a grid of 2**31
+    cells or more, a walkable cost not positive and finite, or costs more than ``MAX_COST_RATIO`` apart."""
+    nz, nx = walkable.shape
+    if nz * nx >= 2 ** 31:
+        raise ValueError("distance_field: a grid of 2**31 cells or more")
+    lo, hi = np.inf, 0.0
+    for i in range(nz):
+        for j in range(nx):
+            if walkable[i, j]:
+                c = np.float64(cost[i, j])
+                if not (c > 0.0 and c < np.inf):  # NaN too
+                    raise ValueError("distance_field: a walkable cell's cost is not positive and finite")
+                lo, hi = min(lo, c), max(hi, c)
+    if hi > MAX_COST_RATIO * lo:
+        raise ValueError("distance_field: the dearest walkable cost is more than MAX_COST_RATIO times the cheapest")
+    return lo, hi
+
+
+@nb.njit(cache=True)
+def _distance_field(moves, walkable, cost, lo, hi, goal_i, goal_j, cell, out):
+    """:func:`distance_field` with the cells' :func:`open_moves` and :func:`_cost_range` given (the flow fields
+    share them)."""
+    nz, nx = walkable.shape
+    out[:, :] = np.inf
+    if not walkable[goal_i, goal_j]:
+        return 0
+    dist = np.full(nz * nx, np.inf)
+    first = goal_i * nx + goal_j
+    dist[first] = 0.0
+    width = 0.5 * cell * lo
+    buckets = 1 << int(math.ceil(math.log2(math.ceil(SQRT2 * cell * hi / width) + 3)))
+    _settle_by_buckets(np.ascontiguousarray(moves).reshape(-1), np.ascontiguousarray(cost).reshape(-1), first, nx,
+                       cell, dist, width, buckets)
+    out[:, :] = dist.reshape((nz, nx))
+    return 1
 
 
 @nb.njit(cache=True)
@@ -120,29 +202,10 @@ def distance_field(walkable, cost, blocked, goal_i, goal_j, cell, out):
     (ValueError beyond it; :meth:`FlowField.recompute` and the navigation
     plugin refuse such costs first, with the engine's error).
     """
-    nz, nx = walkable.shape
-    dist = np.full((nz, nx), np.inf)
-    out[:, :] = np.inf
-    if not walkable[goal_i, goal_j]:
-        return 0
-    if nz * nx >= 2 ** 31:
-        raise ValueError("distance_field: a grid of 2**31 cells or more")
-    lo, hi = np.inf, 0.0
-    for i in range(nz):
-        for j in range(nx):
-            if walkable[i, j]:
-                c = np.float64(cost[i, j])
-                if not (c > 0.0 and c < np.inf):  # NaN too
-                    raise ValueError("distance_field: a walkable cell's cost is not positive and finite")
-                lo, hi = min(lo, c), max(hi, c)
-    if hi > MAX_COST_RATIO * lo:
-        raise ValueError("distance_field: the dearest walkable cost is more than MAX_COST_RATIO times the cheapest")
-    dist[goal_i, goal_j] = 0.0
-    width = 0.5 * cell * lo
-    _settle_by_buckets(walkable, cost, blocked, goal_i, goal_j, cell, dist, width,
-                       int(math.ceil(SQRT2 * cell * hi / width)) + 3)
-    out[:, :] = dist
-    return 1
+    moves = np.empty(walkable.shape, np.uint8)
+    open_moves(walkable, blocked, moves)
+    lo, hi = _cost_range(walkable, cost)
+    return _distance_field(moves, walkable, cost, lo, hi, goal_i, goal_j, cell, out)
 
 
 def _move_headings() -> np.ndarray:
@@ -158,23 +221,29 @@ MOVE_HEADINGS = _move_headings()
 
 
 @nb.njit(cache=True)
+def _descent_headings(dist, moves, out):
+    """:func:`descent_headings` with the cells' :func:`open_moves` given (moves onto unwalkable cells, whose
+    distance is +inf, are never the lowest: leaving them out changes nothing)."""
+    nz, nx = dist.shape
+    flat = np.ascontiguousarray(dist).reshape(-1)
+    offset, _ = _move_offsets(nx, 1.0)
+    for i in range(nz):
+        for j in range(nx):
+            c = i * nx + j
+            best, way, bits = flat[c], -1, moves[i, j]
+            for k in range(8):
+                if (bits >> k) & 1 and flat[c + offset[k]] < best:
+                    best, way = flat[c + offset[k]], k
+            out[i, j] = np.nan if way < 0 else MOVE_HEADINGS[way]
+
+
+@nb.njit(cache=True)
 def descent_headings(dist, walkable, blocked, out):
     """Heading (rad) towards the lowest neighbour of each cell (moves ``blocked`` refused, as in
     :func:`distance_field`; ties: the first move); NaN at the goal and where unreachable."""
-    nz, nx = dist.shape
-    for i in range(nz):
-        for j in range(nx):
-            best, way = dist[i, j], -1
-            for k in range(8):
-                di, dj = move(k)
-                a, b = i + di, j + dj
-                if a < 0 or a >= nz or b < 0 or b >= nx or (blocked[i, j] >> k) & 1:
-                    continue
-                if di != 0 and dj != 0 and not (walkable[i + di, j] and walkable[i, j + dj]):
-                    continue
-                if dist[a, b] < best:
-                    best, way = dist[a, b], k
-            out[i, j] = np.nan if way < 0 else MOVE_HEADINGS[way]
+    moves = np.empty(walkable.shape, np.uint8)
+    open_moves(walkable, blocked, moves)
+    _descent_headings(dist, moves, out)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -186,12 +255,18 @@ def flow_fields(walkable, cost, blocked, cells, which, cell, distance, heading):
     listed goals only. Returns how many listed goals were not walkable
     (left all +inf / NaN).
     """
+    nz, nx = walkable.shape
+    moves = np.empty((nz, nx), np.uint8)
+    for i in nb.prange(nz):
+        for j in range(nx):
+            moves[i, j] = _open_moves(walkable, blocked, i, j)
+    lo, hi = _cost_range(walkable, cost)
     bad = 0
     for t in nb.prange(which.shape[0]):
         g = which[t]
-        if distance_field(walkable, cost, blocked, cells[g, 0], cells[g, 1], cell, distance[g]) == 0:
+        if _distance_field(moves, walkable, cost, lo, hi, cells[g, 0], cells[g, 1], cell, distance[g]) == 0:
             bad += 1
-        descent_headings(distance[g], walkable, blocked, heading[g])
+        _descent_headings(distance[g], moves, heading[g])
     return bad
 
 

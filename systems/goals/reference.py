@@ -68,6 +68,27 @@ def distance_field_heap(walkable: np.ndarray, cost: np.ndarray, blocked: np.ndar
     return dist.astype(np.float32)
 
 
+def descent_headings(dist: np.ndarray, walkable: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+    """Heading (rad, float32) to each cell's lowest neighbour by an allowed move (any move on the grid that
+    ``blocked`` does not refuse, diagonals not cutting a corner; the first of equals), NaN where none is lower."""
+    nz, nx = dist.shape
+    out = np.full((nz, nx), np.nan, np.float32)
+    for i in range(nz):
+        for j in range(nx):
+            best, way = dist[i, j], None
+            for k, (di, dj) in enumerate(MOVES):
+                a, b = i + di, j + dj
+                if not (0 <= a < nz and 0 <= b < nx) or (int(blocked[i, j]) >> k) & 1:
+                    continue
+                if di and dj and not (walkable[i + di, j] and walkable[i, j + dj]):
+                    continue
+                if dist[a, b] < best:
+                    best, way = dist[a, b], (di, dj)
+            if way is not None:
+                out[i, j] = math.atan2(way[1], way[0]) % (2.0 * math.pi)
+    return out
+
+
 def arrival_distances(ids, goal, arrival, spread):
     """Each agent's arrival distance (n,) float64, as the kernel's ``arrival_distance``."""
     u = np.mod(np.mod(np.asarray(ids) * 0.6180339887498949 + np.asarray(goal) * 0.7548776662466927, 1.0) + 1.0, 1.0)
