@@ -52,7 +52,7 @@ from engine.city.model import City  # noqa: E402
 from engine.city.procedural import make_city  # noqa: E402
 from engine.errors import InvalidValueError  # noqa: E402
 from engine.threads import PARALLEL_FROM, threads_for  # noqa: E402
-from systems.congestion import RerouteSchedule, congestion_factor  # noqa: E402
+from systems.congestion import Rerouting  # noqa: E402
 from systems.goals import FlowField  # noqa: E402
 from systems.goals.reference import arrival_distances  # noqa: E402
 from systems.navigation import NavigationPlugin  # noqa: E402
@@ -98,7 +98,9 @@ def checkpoints(seconds: list[float], dt: float = DT) -> list[tuple[int, int]]:
 
 def run_ours(world: World, seconds: list[float], timed: int) -> tuple[list[dict], dict]:
     """Metrics at each checkpoint, then the mean SIMULATE ms over ``timed`` more steps, by system and by the
-    timed parts of systems (:attr:`engine.system.System.parts`, as ``System.part``)."""
+    timed parts of systems (:attr:`engine.system.System.parts`, as ``System.part``), and the median, the 99th
+    percentile and the slowest of those steps (one in 30 reroutes a batch of goals at once, unless the
+    rerouting is spread: a real-time frame's worst case; the slowest alone may be the host's)."""
     metrics, rows, k = CrowdMetrics(world), [], 0
     for mark, end in checkpoints(seconds):
         while k < end:
@@ -109,16 +111,20 @@ def run_ours(world: World, seconds: list[float], timed: int) -> tuple[list[dict]
         rows.append({"t_s": k * DT, **metrics()})
     per_system = {s.label(): 0.0 for s in world.active_systems}
     parts: dict[str, float] = {}
+    steps = np.zeros(timed)
     wall = time.perf_counter()
-    for _ in range(timed):
+    for t in range(timed):
         world.step(DT)
         for name, ms in world.timings.items():
             per_system[name] += ms / timed
+            steps[t] += ms
         for system in world.active_systems:
             for part, ms in system.parts.items():
                 key = f"{system.label()}.{part}"
                 parts[key] = parts.get(key, 0.0) + ms / timed
     return rows, {"wall_ms": (time.perf_counter() - wall) * 1e3 / timed, "simulate_ms": sum(per_system.values()),
+                  "median_step_ms": float(np.median(steps)), "p99_step_ms": float(np.percentile(steps, 99)),
+                  "worst_step_ms": float(steps.max()),
                   "per_system": per_system, "parts": parts}
 
 
@@ -223,17 +229,16 @@ def run_orca(world: World, start: CrowdState, seconds: list[float], seed: int) -
     goal, pos, speed = start.goal.copy(), start.xz.copy(), start.speed
     nz, nx = field.heading.shape[1:]
     field.recompute(np.arange(field.count))  # the static fields we started from, then rerouted as ours are
-    schedule = RerouteSchedule(field.count, settings.reroute, settings.reroute_batch)
+    rerouting = Rerouting()  # ours: its schedule, and its batches spread or not as our settings say
     position3 = np.zeros((len(pos), 3), np.float32)
     rows, k = [], 0
     for mark, end in checkpoints(seconds):
         while k < end:
             if k == mark:
                 metrics.mark(CrowdState(start.ids, pos, goal.copy(), start.radius, speed, k * DT))
-            due = schedule.due(DT) if settings.congestion > 0 else ()
-            if len(due):
+            if settings.congestion > 0:
                 position3[:, 0], position3[:, 2] = pos[:, 0], pos[:, 1]
-                field.recompute(due, congestion_factor(position3, field, settings.congestion))
+                rerouting.step(field, settings, position3, DT)
             next_goals(start.ids, goal, pos, field, settings, rng)
             i = np.clip(((pos[:, 1] - field.z0) / field.cell).astype(int), 0, nz - 1)
             j = np.clip(((pos[:, 0] - field.x0) / field.cell).astype(int), 0, nx - 1)
@@ -352,10 +357,14 @@ def main(argv: list[str] | None = None) -> int:
         ours, timing = run_ours(world, args.seconds, timed=timed_steps(world, n))
         for m in ours:
             report.add(**metrics_row("ours", n, timing["simulate_ms"], m), threads=used, setup_s=setup,
+                       median_step_ms=timing["median_step_ms"], p99_step_ms=timing["p99_step_ms"],
+                       worst_step_ms=timing["worst_step_ms"],
                        settings=overrides, plugin=plugin, seed=args.seed,
                        **{f"{part}_ms": ms for part, ms in timing["parts"].items()})
             print(row("ours", n, timing["simulate_ms"], m))
-        print(f"       setup {setup:.1f} s, wall {timing['wall_ms']:.2f} ms/step: "
+        print(f"       setup {setup:.1f} s, wall {timing['wall_ms']:.2f} ms/step; SIMULATE's median step "
+              f"{timing['median_step_ms']:.2f} ms, 99th percentile {timing['p99_step_ms']:.2f}, the slowest "
+              f"{timing['worst_step_ms']:.2f}; by system "
               + ", ".join(f"{k} {v:.2f}" for k, v in timing["per_system"].items()))
         if timing["parts"]:
             print("       of which " + ", ".join(f"{k} {v:.2f}" for k, v in timing["parts"].items()))

@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
                                mirror=args.mirror, polygon_lods=args.polygon_lods, activation=args.activation,
                                scene=args.scene, lamps=args.lamps, shadows=args.shadows, sun=args.sun,
                                sun_time=args.sun_time, latitude=args.latitude, date=args.date,
-                               culling=args.culling)
+                               culling=args.culling, rerouting=args.rerouting)
         if not args.headless:
             from game.window import display_available, run_window
 

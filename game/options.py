@@ -108,6 +108,9 @@ OPTIONS: tuple[Option, ...] = (
     Option("date", str, "06-21", "date for --sun-time, MM-DD"),
     Option("culling", str, "2.5d", "occlusion culling of the crowd: none (frustum only); 2.5d (the thesis' kd-tree "
            "and occlusion horizon); hiz (the buildings' depth pyramid)", choices=CULLING_METHODS),
+    Option("rerouting", str, "spread", "the crowd's rerouting round congestion: spread (each batch of flow fields "
+           "over the steps until the next, for an even frame rate) or at_once (one step pays a batch: the "
+           "benchmarks' and the library's default)", choices=("spread", "at_once")),
     Option("out", str, "out/demo", "headless output folder"),
 )
 

@@ -39,6 +39,7 @@ from game.night import NIGHT_SKY, NIGHT_SUN, light_the_night
 from systems.lighting import LightingPlugin
 from systems.locomotion import Gait
 from systems.navigation import NavigationPlugin
+from systems.navigation_settings import NavigationSettings
 from systems.culling import CullingPlugin, CullingSettings
 from systems.rendering import RenderPlugin
 from systems.shadows import ShadowPlugin
@@ -73,6 +74,7 @@ class SceneOptions:
     latitude: float = DEFAULT_LATITUDE
     date: str = DEFAULT_DATE
     culling: str = "2.5d"  # none | 2.5d | hiz (systems/culling)
+    rerouting: str = "at_once"  # at_once | spread (NavigationSettings.rerouting; the demo's command line: spread)
 
     def sun_direction(self) -> np.ndarray | None:
         """The day sun's direction asked for (None: the default sun); a clear error for both or bad values."""
@@ -141,7 +143,7 @@ def build_scene(options: SceneOptions, ctx: moderngl.Context | None = None,
         size = options.city_size or max(240.0 * math.sqrt(max(options.agents, 10_000) / 10_000),
                                         NIGHT_CITY_SIZE if night else 0.0)
         city = make_city(seed=options.seed, size=size)
-    navigation = NavigationPlugin(city=city)
+    navigation = NavigationPlugin(city=city, settings=NavigationSettings(rerouting=options.rerouting))
     world.add_plugin(navigation)
     sun = options.sun_direction()
     if night:

@@ -5,7 +5,9 @@ same shortest streets: where two such streams cross, a knot forms and
 keeps being fed, and over minutes the knots grow into jams. Here each
 goal's field is recomputed in turn (all of them once every
 ``NavigationSettings.reroute`` s, ``reroute_batch`` at a time, in
-parallel, so no frame pays for all and any thread count gives the same crowd) with the cost of a metre raised by
+parallel, so no frame pays for all and any thread count gives the same
+crowd; with ``rerouting="spread"`` each batch's work is spread over the
+steps until the next, :class:`Rerouting`) with the cost of a metre raised by
 how much the crowd there slows walking: the local density rho (agents
 per walkable m^2 over a square about ``WINDOW`` m a side) gives
 Weidmann's walking speed ``v(rho) = v0 (1 - exp(-gamma (1/rho -
@@ -28,12 +30,14 @@ import numpy as np
 
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
-from systems.goals import FlowField, Goals
+from systems.goals import FieldBatch, FlowField, Goals
 from systems.navigation_settings import NavigationSettings
 
 GAMMA, RHO_MAX = 1.913, 5.4  # Weidmann (1993): /m^2
 WINDOW = 2.5  # m, about the side of the square the density is averaged over (:func:`window_half`)
 MAX_SLOWDOWN = 20.0  # the largest v0 / v(rho) counted (at and past rho_max v is 0)
+SPREAD_MARGIN = 1.25  # a spread batch's budget over its share of the time: its work is an upper bound, this too
+ALL_WORK = 2 ** 62  # a budget that finishes any batch
 
 
 def weidmann_speed(rho: np.ndarray, v0: float = 1.34) -> np.ndarray:
@@ -223,6 +227,50 @@ class RerouteSchedule:
         return goals
 
 
+class Rerouting:
+    """What :class:`Congestion` keeps between steps and does on each: the schedule, the walkable area of the
+    density windows, and with ``rerouting="spread"`` the batch under way (``NavigationSettings.rerouting``).
+    Benchmarks reroute other simulators' crowds with it, on the same terms."""
+
+    def __init__(self) -> None:
+        self._schedule: RerouteSchedule | None = None
+        self._area: tuple[FlowField, np.ndarray] | None = None  # the field's walkable_area, kept for that field
+        self._batch: FieldBatch | None = None  # rerouting "spread": the batch under way, or the last one done
+
+    def step(self, field: FlowField, settings: NavigationSettings, position: np.ndarray, dt: float) -> None:
+        """Reroute the goals due after a step of ``dt`` s round the crowd at ``position`` (n, 3) float32."""
+        if self._schedule is None or self._schedule.count != field.count:
+            self._schedule = RerouteSchedule(field.count, settings.reroute, settings.reroute_batch)
+        dt = settings.clamp_dt(dt)
+        goals = self._schedule.due(dt)
+        factor = None
+        if goals.size:
+            if self._area is None or self._area[0] is not field:
+                self._area = field, walkable_area(field)
+            factor = congestion_factor(position, field, settings.congestion, self._area[1])
+        if settings.rerouting == "at_once":
+            if goals.size:
+                field.recompute(goals, factor)
+            return
+        batch = self._batch
+        if batch is not None and batch.field is not field:  # a new field (a plugin rebuilt it): start afresh
+            batch = self._batch = None
+        if batch is not None and not batch.done:  # under way: this step's share, or all of it when the next is due
+            if batch.advance(ALL_WORK if goals.size else self._budget(batch, settings, dt)):
+                batch.publish()
+        if goals.size:
+            batch = self._batch = FieldBatch(field, goals, factor, reuse=batch)
+            if batch.advance(self._budget(batch, settings, dt)):
+                batch.publish()
+
+    @staticmethod
+    def _budget(batch: FieldBatch, settings: NavigationSettings, dt: float) -> int:
+        """The work a step of ``dt`` s does on a spread batch: its share of the time until the next batch is due
+        (``reroute`` s over the goals, a batch of them), a little over so it is done by then; 0 for dt 0."""
+        span = settings.reroute * len(batch.goals) / batch.field.count
+        return 0 if dt <= 0.0 else int(math.ceil(batch.work * min(dt / span * SPREAD_MARGIN, 1.0)))
+
+
 class Congestion(System):
     """Recompute goals' flow fields in turn with the crowd's congestion in their costs (module docstring)."""
 
@@ -233,20 +281,12 @@ class Congestion(System):
     needs_mut = (FlowField,)
 
     def setup(self, world) -> None:
-        self._schedule: RerouteSchedule | None = None
-        self._area: tuple[FlowField, np.ndarray] | None = None  # the field's walkable_area, kept for that field
+        self._rerouting = Rerouting()
 
     def run_if(self) -> bool:
         field = self.world.resource(FlowField)
         return self.world.resource(NavigationSettings).congestion > 0 and field.recomputable
 
     def run(self, dt: float) -> None:
-        field, settings = self.world.resource(FlowField), self.world.resource(NavigationSettings)
-        if self._schedule is None or self._schedule.count != field.count:
-            self._schedule = RerouteSchedule(field.count, settings.reroute, settings.reroute_batch)
-        goals = self._schedule.due(settings.clamp_dt(dt))
-        if goals.size:
-            if self._area is None or self._area[0] is not field:
-                self._area = field, walkable_area(field)
-            field.recompute(goals, congestion_factor(self.world.agents["position"], field, settings.congestion,
-                                                     self._area[1]))
+        self._rerouting.step(self.world.resource(FlowField), self.world.resource(NavigationSettings),
+                             self.world.agents["position"], dt)

@@ -94,6 +94,15 @@ class NavigationSettings:
         threads (2: the cores of the machine the figures come from).
     reroute : s in which every goal's flow field is recomputed once with
         the crowd's congestion (a goal or a few per step).
+    rerouting : ``"at_once"``: a batch of goals is recomputed on the step
+        it is due, so that step pays all of it (about 3.5x the median
+        step at 10,000 and 100,000 agents, README, Measured);
+        ``"spread"``: its work is spread over the steps until the next
+        batch is due (:class:`systems.goals.FieldBatch`), each paying its
+        share, and the new fields come into use together when done, up
+        to ``reroute * reroute_batch / goals`` s after the positions they
+        were computed from (for a real-time frame rate; the same fields
+        bit for bit, later).
     resteer : steps between an agent's looks round its neighbours: in
         between it keeps its last turn from the planned direction and its
         last speed (capped by the plan's), a reaction time (4: 0.13 s at 30
@@ -151,6 +160,7 @@ class NavigationSettings:
     congestion: float = 9.0
     reroute: float = 4.0
     reroute_batch: int = 2
+    rerouting: str = "at_once"
     resteer: int = 4
     relaxation: float = 0.65
 
@@ -168,6 +178,9 @@ class NavigationSettings:
             raise InvalidValueError(f"NavigationSettings.patience must be > 0 s (inf: never), got {self.patience!r}")
         if self.route not in ("random", "cycle"):
             raise InvalidValueError(f"NavigationSettings.route must be 'random' or 'cycle', got {self.route!r}")
+        if self.rerouting not in ("at_once", "spread"):
+            raise InvalidValueError(f"NavigationSettings.rerouting must be 'at_once' or 'spread', got "
+                                    f"{self.rerouting!r}")
         if not (isinstance(self.passing, (int, float)) and -1.0 <= self.passing <= 1.0):
             raise InvalidValueError(f"NavigationSettings.passing must be in -1..1, got {self.passing!r}")
         if not (isinstance(self.keep_right, (int, float)) and -2.0 <= self.keep_right <= 2.0):

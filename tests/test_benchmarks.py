@@ -347,6 +347,24 @@ def test_the_navigation_benchmark_refuses_unknown_or_bad_overrides_by_name(argv,
     assert says in capsys.readouterr().err
 
 
+def test_the_navigation_benchmark_times_the_mean_median_and_slowest_step_over_whole_reroute_periods():
+    """Our timed steps span whole periods of the rerouting (its batches land on some steps only, so the mean
+    counts each in proportion): the slowest step is at least the median and the mean, and the systems' means,
+    the rerouting's among them, add up to SIMULATE's."""
+    from benchmarks import navigation
+
+    world = navigation.build(2000)  # the smallest city the benchmark builds (--quick)
+    timed = navigation.timed_steps(world, 2000)
+    assert timed % round(world.resource(navigation.NavigationSettings).reroute / navigation.DT) == 0
+    rows, timing = navigation.run_ours(world, [0.2], timed=timed)
+    world.close()
+    assert [row["t_s"] for row in rows] == [pytest.approx(0.2)]
+    assert 0 < timing["median_step_ms"] <= timing["p99_step_ms"] <= timing["worst_step_ms"]
+    assert timing["simulate_ms"] <= timing["worst_step_ms"]
+    assert timing["simulate_ms"] == pytest.approx(sum(timing["per_system"].values()))
+    assert timing["per_system"]["Congestion"] > 0
+
+
 def test_the_threads_benchmark_times_one_thread_against_all_and_states_what_a_world_does(tmp_path, capsys):
     """One row per count with both times, the paired ratio inside its interval and the thread count a default
     world steps that crowd on (one below engine.threads.PARALLEL_FROM); a city too small to build is refused."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -220,3 +221,91 @@ def test_a_crowd_in_the_short_street_sends_the_field_round_the_long_one():
     static, field, heading = run(NavigationSettings(congestion=0.0))
     assert math.cos(heading) > 0.5, heading  # north, the short way: congestion 0 keeps the static fields
     np.testing.assert_array_equal(field.distance, static)
+
+
+def test_a_field_batch_in_slices_is_the_recomputed_field_bit_for_bit():
+    """FieldBatch spreads FlowField.recompute over budgets of any size (one unit, a few, the whole): the same
+    distances and headings bit for bit, nothing written before publish, a budget of 0 doing nothing, its scratch
+    taken over by the next batch, an empty batch done at once, and publishing an unfinished batch refused."""
+    from systems.goals import FieldBatch
+
+    footprints = [box(-2.0, -8.0, 2.0, 3.0), box(5.0, -2.0, 9.0, 9.0)]
+    world, _ = field_world(footprints, [-10, -10, 12, 12], [(-6.0, 0.0), (10.0, -6.0), (0.0, 8.0)])
+    field = world.resource(FlowField)
+    rng = np.random.default_rng(5)
+    factor = rng.uniform(1.0, 40.0, field.cost.shape).astype(np.float32)
+    goals = np.array([2, 0])
+    want = field.distance.copy(), field.heading.copy()
+    field.recompute(goals, factor)
+    want_d, want_h = field.distance.copy(), field.heading.copy()
+    field.distance[...], field.heading[...] = want  # back to the built fields
+    previous = None
+    for budget in (1, 7, 1000, 10 ** 9):
+        batch = FieldBatch(field, goals, factor, reuse=previous)
+        assert not batch.advance(0) and batch.state[:, 2].max() == 0
+        with pytest.raises(InvalidValueError, match="only when done"):
+            batch.publish()
+        calls = 0
+        while not batch.advance(budget):
+            calls += 1
+            np.testing.assert_array_equal(field.distance, want[0])  # the field untouched until publish
+        assert calls <= batch.work // budget + 1
+        batch.publish()
+        np.testing.assert_array_equal(field.distance, want_d)
+        np.testing.assert_array_equal(field.heading, want_h)
+        field.distance[...], field.heading[...] = want
+        if previous is not None:
+            assert batch.dist is previous.dist  # the scratch taken over
+        previous = batch
+    empty = FieldBatch(field, np.zeros(0, np.int64), factor)
+    assert empty.done and empty.advance(5)
+    empty.publish()
+    with pytest.raises(InvalidValueError, match="outside"):
+        FieldBatch(field, np.array([3]), factor)
+    for bad in (np.nan, -1.0, 0.0, np.inf):  # a static cost of its own (a field built by hand): never a Dijkstra
+        broken = dataclasses.replace(field, cost=field.cost.copy())
+        broken.cost[field.walkable.nonzero()[0][0], field.walkable.nonzero()[1][0]] = bad
+        with pytest.raises(InvalidValueError, match="positive and finite"):
+            FieldBatch(broken, goals)
+        with pytest.raises(InvalidValueError, match="positive and finite"):
+            broken.recompute(goals)
+
+
+def spread_run(settings, steps, dts=None):
+    """The short street's jam (standing still) routed with ``settings``: the field after ``steps`` steps."""
+    footprints = [box(-10.0, -3.0, 10.0, 3.0), box(-10.0, 6.0, 10.0, 40.0), box(-10.0, -40.0, 10.0, -9.0)]
+    xs, zs = np.meshgrid(np.arange(-8.0, 8.0, 0.62), np.arange(3.4, 5.8, 0.62))
+    jam = np.c_[xs.ravel(), np.zeros(xs.size), zs.ravel()]
+    world, plugin = field_world(footprints, [-20, -12, 20, 12], [(15.0, 4.5), (-15.0, -6.0), (-15.0, 10.0)],
+                                capacity=len(jam), settings=settings)
+    field = world.resource(FlowField)
+    plugin.place(world, jam, radius=0.3)
+    world.agents["speed"] = 0.0
+    seen = [field.distance.copy()]
+    for dt in (dts if dts is not None else [1 / 30] * steps):
+        world.step(dt)
+        seen.append(field.distance.copy())
+    return field, seen
+
+
+def test_spread_rerouting_publishes_the_at_once_fields_a_batch_later_and_never_half_made():
+    """With rerouting "spread" a batch's fields come into use together, within the time until the next batch is
+    due; for a crowd standing still they are the at-once fields bit for bit. A step of dt 0 does no work on a
+    batch; a step as long as a batch's span finishes it at once; a bad mode is refused by name."""
+    settings = NavigationSettings(reroute=1.0, reroute_batch=1)  # a goal every 1/3 s
+    steps = 61
+    at_once, seen_at_once = spread_run(settings, steps)
+    spread, seen = spread_run(dataclasses.replace(settings, rerouting="spread"), steps)
+    changes = [t for t in range(1, len(seen)) if not np.array_equal(seen[t], seen[t - 1])]
+    changes_at_once = [t for t in range(1, len(seen)) if not np.array_equal(seen_at_once[t], seen_at_once[t - 1])]
+    assert changes_at_once == [10, 20, 30]  # each goal on the step it is due (a third of a second), then the same
+    assert len(changes) == 3
+    for a, b in zip(changes, changes_at_once):
+        np.testing.assert_array_equal(seen[a], seen_at_once[b])  # whole fields, the at-once ones
+        assert 0 < a - b < 10  # published before the next batch is due (10 steps on), after its own due step
+    _, paused = spread_run(dataclasses.replace(settings, rerouting="spread"), 0, [1 / 30] * 10 + [0.0] * 30)
+    assert all(np.array_equal(paused[t], paused[10]) for t in range(10, 41))  # dt 0: no work, nothing published
+    _, long = spread_run(dataclasses.replace(settings, rerouting="spread", max_dt=0.5), 0, [0.34])
+    np.testing.assert_array_equal(long[1][0], seen_at_once[10][0])  # a step of the whole span: done in it
+    with pytest.raises(InvalidValueError, match="rerouting must be 'at_once' or 'spread'"):
+        NavigationSettings(rerouting="later")

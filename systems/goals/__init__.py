@@ -1,5 +1,5 @@
 """Goals: flow fields to destinations and steering along them."""
 
-from systems.goals.system import FlowField, Goals, build_flow_field
+from systems.goals.system import FieldBatch, FlowField, Goals, build_flow_field
 
-__all__ = ["FlowField", "Goals", "build_flow_field"]
+__all__ = ["FieldBatch", "FlowField", "Goals", "build_flow_field"]

@@ -82,10 +82,23 @@ def _move_offsets(nx, cell):
 
 
 @nb.njit(cache=True)
-def _settle_by_buckets(moves, cost, first, nx, cell, dist, width, buckets):
-    """Dijkstra with Dial's buckets ``width`` m wide (at most half the cheapest move), ``buckets`` of them (a
+def start_buckets(first, dist, head, nxt, prv, queue):
+    """Empty buckets (``head`` all -1), ``dist`` all inf but cell ``first``'s 0, that cell queued in bucket 0:
+    ``queue`` int64 [the bucket reached, the cells queued] as :func:`_settle_by_buckets` carries it."""
+    dist[:] = np.inf
+    head[:] = -1
+    dist[first] = 0.0
+    nxt[first], prv[first], head[0] = -1, -1, first
+    queue[0], queue[1] = 0, 1
+
+
+@nb.njit(cache=True)
+def _settle_by_buckets(moves, cost, nx, cell, dist, width, head, nxt, prv, queue, budget):
+    """Dijkstra with Dial's buckets ``width`` m wide (at most half the cheapest move), ``head.size`` of them (a
     power of two, more than the dearest move spans) used round and round, on flat (row-major) arrays: ``moves``
-    the cells' :func:`open_moves`, ``cost`` float32, ``dist`` float64 all inf but the goal cell ``first``'s 0.
+    the cells' :func:`open_moves`, ``cost`` float32, ``dist`` float64 (:func:`start_buckets`); ``nxt`` and
+    ``prv`` link a queued cell to its neighbours in its bucket's list. Settles at most ``budget`` cells and
+    returns how many; ``queue`` carries where it stopped, so the next call goes on (0 cells queued: done).
 
     A cell's move lands at least two buckets on (it costs at least twice ``width``), so a settled cell is never
     reached by a shorter way: no cell is marked done, the distance test alone turns those moves away. A
@@ -94,63 +107,87 @@ def _settle_by_buckets(moves, cost, first, nx, cell, dist, width, buckets):
     buckets need (the distances themselves are the heap's sums whatever the order within a bucket).
     """
     offset, half = _move_offsets(nx, cell)
-    per_width, last = 1.0 / width, buckets - 1
-    n = dist.shape[0]
-    head = np.full(buckets, -1, np.int32)  # the first cell queued in each bucket, -1: none
-    nxt = np.empty(n, np.int32)  # a queued cell's neighbours in its bucket's list
-    prv = np.empty(n, np.int32)
-    nxt[first], prv[first], head[0] = -1, -1, first
-    queued, b = 1, 0
+    per_width, last = 1.0 / width, head.shape[0] - 1
+    b, queued, settled = queue[0], queue[1], 0
     while queued > 0:
         slot = b & last
-        while head[slot] >= 0:
-            c = head[slot]
-            head[slot] = nxt[c]
-            if nxt[c] >= 0:
-                prv[nxt[c]] = -1
-            queued -= 1
-            d, here, bits = dist[c], cost[c], moves[c]
-            for k in range(8):
-                if not (bits >> k) & 1:
-                    continue
-                t = c + offset[k]
-                nd = d + half[k] * (here + cost[t])  # the two float32 costs added in float32
-                old = dist[t]
-                if not nd < old:
-                    continue
-                if old < np.inf:  # queued further on: out of that bucket's list first
-                    if prv[t] >= 0:
-                        nxt[prv[t]] = nxt[t]
-                    else:
-                        head[int(old * per_width) & last] = nxt[t]
-                    if nxt[t] >= 0:
-                        prv[nxt[t]] = prv[t]
+        c = head[slot]
+        if c < 0:
+            b += 1
+            continue
+        if settled >= budget:
+            break
+        settled += 1
+        head[slot] = nxt[c]
+        if nxt[c] >= 0:
+            prv[nxt[c]] = -1
+        queued -= 1
+        d, here, bits = dist[c], cost[c], moves[c]
+        for k in range(8):
+            if not (bits >> k) & 1:
+                continue
+            t = c + offset[k]
+            nd = d + half[k] * (here + cost[t])  # the two float32 costs added in float32
+            old = dist[t]
+            if not nd < old:
+                continue
+            if old < np.inf:  # queued further on: out of that bucket's list first
+                if prv[t] >= 0:
+                    nxt[prv[t]] = nxt[t]
                 else:
-                    queued += 1
-                dist[t] = nd
-                s = int(nd * per_width) & last
-                nxt[t], prv[t] = head[s], -1
-                if head[s] >= 0:
-                    prv[head[s]] = t
-                head[s] = t
-        b += 1
+                    head[int(old * per_width) & last] = nxt[t]
+                if nxt[t] >= 0:
+                    prv[nxt[t]] = prv[t]
+            else:
+                queued += 1
+            dist[t] = nd
+            s = int(nd * per_width) & last
+            nxt[t], prv[t] = head[s], -1
+            if head[s] >= 0:
+                prv[head[s]] = t
+            head[s] = t
+    queue[0], queue[1] = b, queued
+    return settled
 
 
 @nb.njit(cache=True)
-def _cost_range(walkable, cost):
-    """The cheapest and the dearest walkable cost (inf, 0 with none walkable); ValueError for a grid of 2**31
-    cells or more, a walkable cost not positive and finite, or costs more than ``MAX_COST_RATIO`` apart."""
+def bucket_width(cell, lo):
+    """The buckets' width (m): half the cheapest move, for cells of ``cell`` m whose cheapest cost is ``lo``."""
+    return 0.5 * cell * lo
+
+
+@nb.njit(cache=True)
+def bucket_count(cell, lo, hi):
+    """The buckets used round and round: the power of two past the dearest move's span (and three more)."""
+    return 1 << int(math.ceil(math.log2(math.ceil(SQRT2 * cell * hi / bucket_width(cell, lo)) + 3)))
+
+
+@nb.njit(cache=True)
+def cost_bounds(walkable, cost):
+    """The cheapest and the dearest walkable cost (inf, 0 with none walkable), and whether every walkable cost
+    is positive and finite (NaN is not)."""
     nz, nx = walkable.shape
-    if nz * nx >= 2 ** 31:
-        raise ValueError("distance_field: a grid of 2**31 cells or more")
-    lo, hi = np.inf, 0.0
+    lo, hi, ok = np.inf, 0.0, True
     for i in range(nz):
         for j in range(nx):
             if walkable[i, j]:
                 c = np.float64(cost[i, j])
-                if not (c > 0.0 and c < np.inf):  # NaN too
-                    raise ValueError("distance_field: a walkable cell's cost is not positive and finite")
+                if not (c > 0.0 and c < np.inf):
+                    ok = False
                 lo, hi = min(lo, c), max(hi, c)
+    return lo, hi, ok
+
+
+@nb.njit(cache=True)
+def cost_range(walkable, cost):
+    """:func:`cost_bounds`' cheapest and dearest walkable cost; ValueError for a grid of 2**31 cells or more, a
+    walkable cost not positive and finite, or costs more than ``MAX_COST_RATIO`` apart."""
+    nz, nx = walkable.shape
+    if nz * nx >= 2 ** 31:
+        raise ValueError("distance_field: a grid of 2**31 cells or more")
+    lo, hi, ok = cost_bounds(walkable, cost)
+    if not ok:
+        raise ValueError("distance_field: a walkable cell's cost is not positive and finite")
     if hi > MAX_COST_RATIO * lo:
         raise ValueError("distance_field: the dearest walkable cost is more than MAX_COST_RATIO times the cheapest")
     return lo, hi
@@ -158,19 +195,18 @@ def _cost_range(walkable, cost):
 
 @nb.njit(cache=True)
 def _distance_field(moves, walkable, cost, lo, hi, goal_i, goal_j, cell, out):
-    """:func:`distance_field` with the cells' :func:`open_moves` and :func:`_cost_range` given (the flow fields
+    """:func:`distance_field` with the cells' :func:`open_moves` and :func:`cost_range` given (the flow fields
     share them)."""
     nz, nx = walkable.shape
     out[:, :] = np.inf
     if not walkable[goal_i, goal_j]:
         return 0
-    dist = np.full(nz * nx, np.inf)
-    first = goal_i * nx + goal_j
-    dist[first] = 0.0
-    width = 0.5 * cell * lo
-    buckets = 1 << int(math.ceil(math.log2(math.ceil(SQRT2 * cell * hi / width) + 3)))
-    _settle_by_buckets(np.ascontiguousarray(moves).reshape(-1), np.ascontiguousarray(cost).reshape(-1), first, nx,
-                       cell, dist, width, buckets)
+    n, width = nz * nx, bucket_width(cell, lo)
+    dist, nxt, prv = np.empty(n), np.empty(n, np.int32), np.empty(n, np.int32)
+    head, queue = np.empty(bucket_count(cell, lo, hi), np.int32), np.empty(2, np.int64)
+    start_buckets(goal_i * nx + goal_j, dist, head, nxt, prv, queue)
+    _settle_by_buckets(np.ascontiguousarray(moves).reshape(-1), np.ascontiguousarray(cost).reshape(-1), nx, cell,
+                       dist, width, head, nxt, prv, queue, n)
     out[:, :] = dist.reshape((nz, nx))
     return 1
 
@@ -204,7 +240,7 @@ def distance_field(walkable, cost, blocked, goal_i, goal_j, cell, out):
     """
     moves = np.empty(walkable.shape, np.uint8)
     open_moves(walkable, blocked, moves)
-    lo, hi = _cost_range(walkable, cost)
+    lo, hi = cost_range(walkable, cost)
     return _distance_field(moves, walkable, cost, lo, hi, goal_i, goal_j, cell, out)
 
 
@@ -220,6 +256,19 @@ def _move_headings() -> np.ndarray:
 MOVE_HEADINGS = _move_headings()
 
 
+@nb.njit(cache=True, inline="always")
+def _descend_row(flat, moves, i, nx, offset, out):
+    """:func:`_descent_headings` of row ``i``: ``flat`` the distances row-major, ``offset`` the moves' steps in
+    it (:func:`_move_offsets`), ``out`` (nz, nx)."""
+    for j in range(nx):
+        c = i * nx + j
+        best, way, bits = flat[c], -1, moves[i, j]
+        for k in range(8):
+            if (bits >> k) & 1 and flat[c + offset[k]] < best:
+                best, way = flat[c + offset[k]], k
+        out[i, j] = np.nan if way < 0 else MOVE_HEADINGS[way]
+
+
 @nb.njit(cache=True)
 def _descent_headings(dist, moves, out):
     """:func:`descent_headings` with the cells' :func:`open_moves` given (moves onto unwalkable cells, whose
@@ -228,13 +277,7 @@ def _descent_headings(dist, moves, out):
     flat = np.ascontiguousarray(dist).reshape(-1)
     offset, _ = _move_offsets(nx, 1.0)
     for i in range(nz):
-        for j in range(nx):
-            c = i * nx + j
-            best, way, bits = flat[c], -1, moves[i, j]
-            for k in range(8):
-                if (bits >> k) & 1 and flat[c + offset[k]] < best:
-                    best, way = flat[c + offset[k]], k
-            out[i, j] = np.nan if way < 0 else MOVE_HEADINGS[way]
+        _descend_row(flat, moves, i, nx, offset, out)
 
 
 @nb.njit(cache=True)
@@ -260,7 +303,7 @@ def flow_fields(walkable, cost, blocked, cells, which, cell, distance, heading):
     for i in nb.prange(nz):
         for j in range(nx):
             moves[i, j] = _open_moves(walkable, blocked, i, j)
-    lo, hi = _cost_range(walkable, cost)
+    lo, hi = cost_range(walkable, cost)
     bad = 0
     for t in nb.prange(which.shape[0]):
         g = which[t]
@@ -268,6 +311,56 @@ def flow_fields(walkable, cost, blocked, cells, which, cell, distance, heading):
             bad += 1
         _descent_headings(distance[g], moves, heading[g])
     return bad
+
+
+SETTLE_UNITS = 8  # a field's work units for a cell settled by Dijkstra: a cell descended is 1, converted 1/4
+CONVERT_CELLS = 4  # (on this host a settled cell took about 8 times a descended one)
+
+
+@nb.njit(cache=True)
+def field_work(nz, nx, walkable):
+    """A field's work in :func:`advance_fields`' units: ``walkable`` cells settled at most, every row converted
+    and descended."""
+    return SETTLE_UNITS * walkable + nz * (nx // CONVERT_CELLS + 1) + nz * nx
+
+
+@nb.njit(cache=True, parallel=True)
+def advance_fields(moves, cost, cell, width, dist, head, nxt, prv, state, distance, heading, budget):
+    """Go on with m goals' fields (one a thread), each by at most ``budget`` units of work; returns how many are
+    not finished.
+
+    The work of a field (:func:`field_work` units) is its Dijkstra (:func:`_settle_by_buckets`), then its
+    rows turned to float32 ``distance``, then descended to ``heading`` (:func:`_descend_row`), each weighed by
+    what it costs (:data:`SETTLE_UNITS`): the fields of :func:`flow_fields`, bit for bit, in as many calls as
+    the budget makes.
+    ``moves`` (nz, nx) uint8 :func:`open_moves`, ``cost`` (nz, nx) float32 (C order) and ``width``
+    (:func:`bucket_width`) are the batch's; per field ``dist`` (m, n) float64, ``head`` (m, buckets) int32,
+    ``nxt`` and ``prv`` (m, n) int32 and ``state`` (m, 3) int64 [bucket, cells queued, rows done of 2 nz] as
+    :func:`start_buckets` left them (rows 0); ``distance`` and ``heading`` (m, nz, nx) float32, written.
+    """
+    nz, nx = moves.shape
+    flat_moves, flat_cost = moves.reshape(-1), cost.reshape(-1)
+    offset, _ = _move_offsets(nx, 1.0)
+    left = 0
+    for t in nb.prange(state.shape[0]):
+        spent = 0
+        if state[t, 1] > 0:
+            cells = (budget + SETTLE_UNITS - 1) // SETTLE_UNITS
+            spent = SETTLE_UNITS * _settle_by_buckets(flat_moves, flat_cost, nx, cell, dist[t], width, head[t],
+                                                      nxt[t], prv[t], state[t], cells)
+        while state[t, 1] == 0 and state[t, 2] < 2 * nz and spent < budget:
+            r = state[t, 2]
+            if r < nz:
+                for j in range(nx):
+                    distance[t, r, j] = dist[t, r * nx + j]
+                spent += nx // CONVERT_CELLS + 1
+            else:
+                _descend_row(distance[t].reshape(-1), moves, r - nz, nx, offset, heading[t])
+                spent += nx
+            state[t, 2] = r + 1
+        if state[t, 2] < 2 * nz:
+            left += 1
+    return left
 
 
 @nb.njit(cache=True, inline="always")

@@ -30,7 +30,8 @@ from engine.city.heightmap import Heightmap
 from engine.city.walls import Walls
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
-from systems.goals.kernels import GAVE_UP, MAX_COST_RATIO, GoalRules, HeadingField, flow_fields, steer
+from systems.goals.kernels import (GAVE_UP, MAX_COST_RATIO, GoalRules, HeadingField, advance_fields, bucket_count,
+                                   bucket_width, cost_bounds, field_work, flow_fields, open_moves, start_buckets, steer)
 from systems.navigation_settings import NavigationSettings
 
 
@@ -67,8 +68,16 @@ class FlowField:
     def recompute(self, goals: np.ndarray, factor: np.ndarray | None = None) -> None:
         """Redo the fields of ``goals`` with the cost per metre times ``factor`` (nz, nx) (>= 1; None: the static
         cost alone), in place."""
+        goals, cost, _, _ = self.checked(goals, factor)
+        flow_fields(self.walkable, cost, self.blocked, self.cells, goals, self.cell, self.distance, self.heading)
+
+    def checked(self, goals: np.ndarray, factor: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """:meth:`recompute`'s input checked (:class:`InvalidValueError` naming the fault): the goals (m,) int64,
+        the cost per metre (nz, nx) float32 to compute them with, and its cheapest and dearest walkable cell."""
         if not self.recomputable:
             raise InvalidValueError("this flow field was given outright and keeps no grid to recompute from")
+        if self.walkable.size >= 2 ** 31:
+            raise InvalidValueError(f"a flow field of {self.walkable.size:,} cells: 2**31 or more")
         goals = np.asarray(goals, np.int64).reshape(-1)
         if goals.size and (goals.min() < 0 or goals.max() >= self.count):
             raise InvalidValueError(f"goals {goals.tolist()} outside 0..{self.count - 1}")
@@ -77,11 +86,14 @@ class FlowField:
             if factor.shape != cost.shape or not (factor >= 1.0).all():  # NaN fails too
                 raise InvalidValueError(f"a cost factor must be {cost.shape} and >= 1 everywhere")
             cost = (cost * factor).astype(np.float32)
-        costs = cost[self.walkable]
-        if costs.size and costs.max() > MAX_COST_RATIO * costs.min():
-            raise InvalidValueError(f"a flow field's costs span {costs.min():g}..{costs.max():g}: more than "
-                                    f"{MAX_COST_RATIO:g} times apart (a congestion weight too large?)")
-        flow_fields(self.walkable, cost, self.blocked, self.cells, goals, self.cell, self.distance, self.heading)
+        cost = np.ascontiguousarray(cost, np.float32)
+        lo, hi, ok = cost_bounds(self.walkable, cost)
+        if not ok:
+            raise InvalidValueError("a flow field's cost per metre must be positive and finite on every walkable cell")
+        if hi > MAX_COST_RATIO * lo:
+            raise InvalidValueError(f"a flow field's costs span {lo:g}..{hi:g}: more than {MAX_COST_RATIO:g} times "
+                                    f"apart (a congestion weight too large?)")
+        return goals, cost, lo, hi
 
     def distance_at(self, goal: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Walking distance (n,) float32 of points to their goals; inf outside the map or unreachable."""
@@ -92,6 +104,62 @@ class FlowField:
         out = np.full(len(i), np.inf, np.float32)
         out[inside] = self.distance[np.asarray(goal)[inside], i[inside], j[inside]]
         return out
+
+
+class FieldBatch:
+    """:meth:`FlowField.recompute` of some goals spread over calls: :meth:`advance` goes on with every goal's
+    field (one a thread) by a budget of work, :meth:`publish` writes them into the field at once when all are
+    done, so the steps between never see a field half made. The fields are :meth:`FlowField.recompute`'s bit
+    for bit, whatever the budgets (:func:`systems.goals.kernels.advance_fields`).
+    """
+
+    def __init__(self, field: FlowField, goals: np.ndarray, factor: np.ndarray | None = None,
+                 reuse: FieldBatch | None = None) -> None:
+        """``reuse``: a finished batch of as many goals of this field, whose scratch arrays this one takes over
+        (fresh memory costs its first touch: about as much as the work, on this host)."""
+        goals, cost, lo, hi = field.checked(goals, factor)
+        nz, nx = field.walkable.shape
+        n, m = nz * nx, len(goals)
+        self.field, self.goals, self.cost = field, goals, cost
+        self.width = bucket_width(field.cell, lo) if m else 1.0
+        if reuse is not None and reuse.field is field and len(reuse.goals) == m and reuse.done:
+            self.moves, self.dist, self.nxt, self.prv = reuse.moves, reuse.dist, reuse.nxt, reuse.prv
+            self.distance, self.heading = reuse.distance, reuse.heading
+        else:
+            self.moves = np.empty((nz, nx), np.uint8)
+            open_moves(field.walkable, field.blocked, self.moves)
+            self.dist, self.nxt, self.prv = np.empty((m, n)), np.empty((m, n), np.int32), np.empty((m, n), np.int32)
+            self.distance = np.empty((m, nz, nx), np.float32)
+            self.heading = np.empty_like(self.distance)
+        self.head = np.empty((m, bucket_count(field.cell, lo, hi) if m else 1), np.int32)
+        self.state = np.zeros((m, 3), np.int64)
+        for t, g in enumerate(goals):
+            i, j = field.cells[g]
+            if field.walkable[i, j]:
+                start_buckets(i * nx + j, self.dist[t], self.head[t], self.nxt[t], self.prv[t], self.state[t])
+            else:  # nothing to settle: all inf, all NaN, as recompute leaves it
+                self.dist[t] = np.inf
+        self.work = int(field_work(nz, nx, int(field.walkable.sum())))  # a field's whole, in advance's units
+        self._left = m
+
+    @property
+    def done(self) -> bool:
+        return self._left == 0
+
+    def advance(self, budget: int) -> bool:
+        """Go on with each field by at most ``budget`` units (>= 0; a field's whole is :attr:`work`); True once
+        all are done."""
+        if self._left and budget > 0:
+            self._left = advance_fields(self.moves, self.cost, self.field.cell, self.width, self.dist, self.head,
+                                        self.nxt, self.prv, self.state, self.distance, self.heading, int(budget))
+        return self.done
+
+    def publish(self) -> None:
+        """Write the finished fields into the field (:class:`InvalidValueError` before they are)."""
+        if not self.done:
+            raise InvalidValueError("a field batch is published only when done")
+        self.field.distance[self.goals] = self.distance
+        self.field.heading[self.goals] = self.heading
 
 
 def coarse_walkable(walkable: np.ndarray, factor: int) -> np.ndarray:
