@@ -262,6 +262,11 @@ def test_a_field_batch_in_slices_is_the_recomputed_field_bit_for_bit():
     empty.publish()
     with pytest.raises(InvalidValueError, match="outside"):
         FieldBatch(field, np.array([3]), factor)
+    for cells in ([[0, 0], [-1, 3], [2, 2]], [[0, 0], [1, 1], [2, 10 ** 6]], [[0, 0]]):  # by hand, off the grid
+        with pytest.raises(InvalidValueError, match="goal cells"):
+            FieldBatch(dataclasses.replace(field, cells=np.array(cells)), goals)
+        with pytest.raises(InvalidValueError, match="goal cells"):
+            dataclasses.replace(field, cells=np.array(cells)).recompute(goals)
     for bad in (np.nan, -1.0, 0.0, np.inf):  # a static cost of its own (a field built by hand): never a Dijkstra
         broken = dataclasses.replace(field, cost=field.cost.copy())
         broken.cost[field.walkable.nonzero()[0][0], field.walkable.nonzero()[1][0]] = bad

@@ -298,11 +298,8 @@ def flow_fields(walkable, cost, blocked, cells, which, cell, distance, heading):
     listed goals only. Returns how many listed goals were not walkable
     (left all +inf / NaN).
     """
-    nz, nx = walkable.shape
-    moves = np.empty((nz, nx), np.uint8)
-    for i in nb.prange(nz):
-        for j in range(nx):
-            moves[i, j] = _open_moves(walkable, blocked, i, j)
+    moves = np.empty(walkable.shape, np.uint8)
+    open_moves(walkable, blocked, moves)
     lo, hi = cost_range(walkable, cost)
     bad = 0
     for t in nb.prange(which.shape[0]):

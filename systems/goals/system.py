@@ -78,6 +78,11 @@ class FlowField:
             raise InvalidValueError("this flow field was given outright and keeps no grid to recompute from")
         if self.walkable.size >= 2 ** 31:
             raise InvalidValueError(f"a flow field of {self.walkable.size:,} cells: 2**31 or more")
+        nz, nx = self.walkable.shape
+        cells = np.asarray(self.cells)
+        if cells.shape != (self.count, 2) or not ((cells >= 0) & (cells < (nz, nx))).all():
+            raise InvalidValueError(f"a flow field's goal cells must be {self.count} (row, column) pairs on its "
+                                    f"{nz} x {nx} grid")  # the kernels index the grid with them
         goals = np.asarray(goals, np.int64).reshape(-1)
         if goals.size and (goals.min() < 0 or goals.max() >= self.count):
             raise InvalidValueError(f"goals {goals.tolist()} outside 0..{self.count - 1}")
@@ -116,7 +121,7 @@ class FieldBatch:
     def __init__(self, field: FlowField, goals: np.ndarray, factor: np.ndarray | None = None,
                  reuse: FieldBatch | None = None) -> None:
         """``reuse``: a finished batch of as many goals of this field, whose scratch arrays this one takes over
-        (fresh memory costs its first touch: about as much as the work, on this host)."""
+        (fresh memory costs its first touch)."""
         goals, cost, lo, hi = field.checked(goals, factor)
         nz, nx = field.walkable.shape
         n, m = nz * nx, len(goals)
