@@ -7,7 +7,8 @@ another commit, or two settings). This compares whole trees: REV is
 checked out into a temporary git worktree; one worker process runs there
 and one in this tree. Each builds the default city crowd of
 ``benchmarks.navigation`` (``--agents``, seed 0) and walks it
-``--seconds`` of simulated time (20 by default: past the start-up), REV's
+``--seconds`` of simulated time (20 by default: past the start-up; both with
+the ``--set`` overrides of :class:`NavigationSettings`), REV's
 first, then this tree's, never both at once. Then the driver asks each in
 turn (REV first, ``--rounds`` rounds) to step ``--steps`` more (48 rounds
 of 2 by default: the host's speed changes by 10-30% within seconds, so
@@ -27,7 +28,7 @@ steps bit for bit. A REV's worktree has no numba cache: its kernels
 compile first.
 
     python -m benchmarks.navigation_commits [--against REV] [--agents N] [--seconds S] [--rounds R] [--steps K]
-                                            [--json PATH] [--quick]
+                                            [--set NAME=VALUE ...] [--json PATH] [--quick]
 """
 
 from __future__ import annotations
@@ -45,13 +46,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks.protocol import (Report, Timing, arguments, checked_crowd_rounds, crowd_rounds,  # noqa: E402
                                  paired_ratio)
 from benchmarks.revisions import ROOT, git  # noqa: E402
+from engine.errors import InvalidValueError  # noqa: E402
+from systems.navigation_settings import NavigationSettings  # noqa: E402
 
 WORKER = r'''
 import json, sys
 sys.path.insert(0, ".")
 from benchmarks.navigation import DT, build
-n, seconds = int(sys.argv[1]), float(sys.argv[2])
-world = build(n)
+n, seconds, settings = int(sys.argv[1]), float(sys.argv[2]), json.loads(sys.argv[3])
+world = build(n, settings=settings)
 for _ in range(round(seconds / DT)):
     world.step(DT)
 import numba
@@ -78,10 +81,11 @@ SIMULATE = "(SIMULATE)"  # the systems' sum; a part's name has a dot
 class Worker:
     """The worker process in ``tree``: the crowd walked (:attr:`ready`), then :meth:`step` on demand."""
 
-    def __init__(self, tree: Path, agents: int, seconds: float) -> None:
+    def __init__(self, tree: Path, agents: int, seconds: float, settings: dict | None = None) -> None:
         self.tree = tree
-        self.process = subprocess.Popen([sys.executable, "-c", WORKER, str(agents), str(seconds)], cwd=tree,
-                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.process = subprocess.Popen([sys.executable, "-c", WORKER, str(agents), str(seconds),
+                                         json.dumps(settings or {})], cwd=tree, stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE, text=True)
         self.ready = self._answer()
 
     def _answer(self) -> dict:
@@ -133,8 +137,14 @@ def main(argv: list[str] | None = None) -> int:
     crowd_rounds(parser, agents=1_000_000, rounds=48, steps=2,
                  steps_help="steps a round, per side (2: this host's speed changes by 10-30%% within seconds, so "
                             "many short rounds cancel it better than a few long ones)")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="override one of the NavigationSettings, for both crowds (rerouting=spread, ...)")
     args = parser.parse_args(argv)
     checked_crowd_rounds(parser, args, quick=(2_000, 0.5, 3, 4))
+    try:
+        overrides = NavigationSettings.overrides(args.set)
+    except InvalidValueError as error:
+        parser.error(str(error))
     rev = git(f"no commit {args.against!r}", "rev-parse", "--verify", "--quiet", f"{args.against}^{{commit}}").strip()
     report = Report("benchmarks.navigation_commits")
     with tempfile.TemporaryDirectory() as scratch:
@@ -142,8 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         git(f"cannot check out {args.against!r}", "worktree", "add", "--detach", "-q", str(tree), rev)
         workers: list[Worker] = []
         try:
-            workers.append(Worker(tree, args.agents, args.seconds))
-            workers.append(Worker(ROOT, args.agents, args.seconds))
+            workers.append(Worker(tree, args.agents, args.seconds, overrides))
+            workers.append(Worker(ROOT, args.agents, args.seconds, overrides))
             old, new = workers
             timings = compare(old, new, args.rounds, args.steps)
             walked_same = old.ready["hash"] == new.ready["hash"]
@@ -157,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
         ratio, low, high = paired_ratio(b, a) if timed else (None, None, None)
         q1, q3 = np.percentile(np.divide(b.samples, a.samples), [25, 75]).tolist() if timed else (None, None)
         ms_rev, ms_tree = float(np.mean(a.samples)), float(np.mean(b.samples))  # over every timed step
-        row = report.add(agents=args.agents, name=name, against=args.against, ms_rev=ms_rev, ms_tree=ms_tree,
+        row = report.add(agents=args.agents, name=name, against=args.against, settings=overrides, ms_rev=ms_rev,
+                         ms_tree=ms_tree,
                          means_tree_over_rev=ms_tree / ms_rev if ms_rev > 0 else None, ratio_tree_over_rev=ratio,
                          ratio_q1=q1, ratio_q3=q3, ratio_low=low, ratio_high=high)
         if name == SIMULATE:
@@ -168,6 +179,8 @@ def main(argv: list[str] | None = None) -> int:
                        threads_tree=new.ready["threads"], same_after_walk=walked_same, same_at_end=ended_same)
     print("mean ms a step over the timed steps and their ratio (the measure for a system that runs in some rounds "
           "only, as the rerouting); the ratio tree / REV within each round: median, quartiles, range")
+    if overrides:
+        print(f"both crowds' settings changed: {overrides}")
     report.print(columns=["name", "ms_rev", "ms_tree", "means_tree_over_rev", "ratio_tree_over_rev", "ratio_q1",
                           "ratio_q3", "ratio_low", "ratio_high"])
     total = next(row for row in report.rows if row["name"] == SIMULATE)

@@ -303,8 +303,8 @@ class AgentStore:
             seen[order[inside]] = True
         if order.size != self._count or not seen.all():
             raise InvalidValueError(f"order must be a permutation of the {self._count} live rows")
-        for data in self._data.values():
-            data[: self._count] = data[order]
+        for data in self._data.values():  # np.take gathers whole rows: several times faster than data[order] on (n, k)
+            data[: self._count] = np.take(data[: self._count], order, axis=0)
         self._ids[: self._count] = self._ids[order]
         self._row_of_id[self._ids[: self._count]] = np.arange(self._count, dtype=np.int64)
         self.row_version += 1

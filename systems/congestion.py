@@ -31,13 +31,14 @@ import numpy as np
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
 from systems.goals import FieldBatch, FlowField, Goals
+from systems.goals.kernels import field_work
 from systems.navigation_settings import NavigationSettings
 
 GAMMA, RHO_MAX = 1.913, 5.4  # Weidmann (1993): /m^2
 WINDOW = 2.5  # m, about the side of the square the density is averaged over (:func:`window_half`)
 MAX_SLOWDOWN = 20.0  # the largest v0 / v(rho) counted (at and past rho_max v is 0)
 SPREAD_MARGIN = 1.25  # a spread batch's budget over its share of the time: its work is an upper bound, this too
-ALL_WORK = 2 ** 62  # a budget that finishes any batch
+ALL_WORK = 2 ** 62  # a budget that finishes any batch (and any factor pass)
 
 
 def weidmann_speed(rho: np.ndarray, v0: float = 1.34) -> np.ndarray:
@@ -149,9 +150,10 @@ FACTOR_ROWS = 32  # the rows of the grid one thread's share of :func:`_factors` 
 
 
 @nb.njit(cache=True, parallel=True)
-def _factors(counts, area, half, square, table, out):
-    """:func:`congestion_factor` of agents per cell ``counts`` (nz, nx) float32 into ``out`` (nz, nx) float32,
-    read from its :func:`factor_table` (``area`` :func:`walkable_area`'s, whole cells of ``square`` m^2).
+def _factors(counts, area, half, square, table, out, r0, r1):
+    """:func:`congestion_factor` of agents per cell ``counts`` (nz, nx) float32 into rows ``r0``..``r1`` of ``out``
+    (nz, nx) float32, read from its :func:`factor_table` (``area`` :func:`walkable_area`'s, whole cells of
+    ``square`` m^2); ``r0`` a multiple of ``FACTOR_ROWS``.
 
     Each block of ``FACTOR_ROWS`` rows (in parallel) keeps the column sums of its current row's window (a row
     added and a row taken away as it goes down) and differences their running sum along the row: the counts
@@ -159,8 +161,9 @@ def _factors(counts, area, half, square, table, out):
     """
     nz, nx = counts.shape
     top, cells = table.shape[0] - 1, table.shape[1] - 1
-    for block in nb.prange((nz + FACTOR_ROWS - 1) // FACTOR_ROWS):
-        i0, i1 = block * FACTOR_ROWS, min(nz, block * FACTOR_ROWS + FACTOR_ROWS)
+    b0 = r0 // FACTOR_ROWS
+    for block in nb.prange(b0, (r1 + FACTOR_ROWS - 1) // FACTOR_ROWS):
+        i0, i1 = block * FACTOR_ROWS, min(r1, block * FACTOR_ROWS + FACTOR_ROWS)
         column = np.zeros(nx)
         for i in range(max(i0 - half, 0), min(i0 + half, nz - 1) + 1):
             for j in range(nx):
@@ -184,29 +187,67 @@ def _factors(counts, area, half, square, table, out):
                 out[i, j] = table[min(int(count), top), int(w) if w == w else 0]
 
 
+class FactorPass:
+    """:func:`congestion_factor` of the crowd at ``position`` as it stands now, its rows made by :meth:`advance`
+    over calls: the agents are counted at once (one pass over the crowd), the factor (one pass over the grid) by
+    a budget of cells, so a spread batch's first step does not pay for the whole grid. ``factor`` is the whole
+    factor once :attr:`done`."""
+
+    def __init__(self, position: np.ndarray, field: FlowField, congestion: float,
+                 area: np.ndarray | None = None, reuse: FactorPass | None = None) -> None:
+        """``reuse``: a finished pass on a grid of this shape, whose arrays this one takes over (fresh memory
+        costs its first touch); its ``factor`` is overwritten."""
+        self.field, self.half = field, window_half(field.cell)
+        shape = field.walkable.shape
+        if reuse is not None and reuse.done and reuse.factor.shape == shape:
+            self.counts, self.factor = reuse.counts, reuse.factor
+        else:
+            self.counts, self.factor = np.empty(shape, np.float32), np.empty(shape, np.float32)
+        crowd_counts(position, field.x0, field.z0, 1.0 / field.cell, self.counts)
+        self.area = walkable_area(field) if area is None else np.ascontiguousarray(area, np.float64)
+        if self.area.shape != self.counts.shape:
+            raise InvalidValueError(f"congestion_factor: a walkable area of shape {self.area.shape} for a field of "
+                                    f"{self.counts.shape}")
+        self.square = field.cell ** 2
+        self.table = factor_table((2 * self.half + 1) ** 2, self.square, float(congestion))
+        self.rows = 0
+
+    @property
+    def work(self) -> int:
+        """The cells of the grid: the pass's whole, in :meth:`advance`'s units."""
+        return self.factor.size
+
+    @property
+    def done(self) -> bool:
+        return self.rows >= self.factor.shape[0]
+
+    def advance(self, budget: int) -> int:
+        """Make the next rows, about ``budget`` cells of them in whole blocks of ``FACTOR_ROWS`` (none for a
+        budget of 0); returns the cells made."""
+        nz, nx = self.factor.shape
+        if self.done or budget <= 0:
+            return 0
+        blocks = -(-int(budget) // max(nx * FACTOR_ROWS, 1))
+        r0, r1 = self.rows, min(nz, self.rows + blocks * FACTOR_ROWS)
+        if nx:
+            _factors(self.counts, self.area, self.half, self.square, self.table, self.factor, r0, r1)
+        self.rows = nz if nx == 0 else r1
+        return (r1 - r0) * nx
+
+
 def congestion_factor(position: np.ndarray, field: FlowField, congestion: float,
                       area: np.ndarray | None = None) -> np.ndarray:
     """The factor (nz, nx) float32 >= 1 on each cell's cost: ``1 + congestion (v0 / v(rho) - 1)``, capped, with
     rho :func:`crowd_density`'s (``area``: :func:`walkable_area` of the field, when kept).
 
     A window holds a whole number of agents on a whole number of walkable cells, so the factor is read from a
-    small :func:`factor_table` in one pass over the grid (:func:`_factors`). The table's exponential is the C
-    library's: a cell may differ from numpy's composition of those functions in the last bit (a test holds the
-    two together).
+    small :func:`factor_table` in one pass over the grid (:func:`_factors`, by :class:`FactorPass`). The
+    table's exponential is the C library's: a cell may differ from numpy's composition of those functions in
+    the last bit (a test holds the two together).
     """
-    half = window_half(field.cell)
-    counts = np.empty(field.walkable.shape, np.float32)
-    crowd_counts(position, field.x0, field.z0, 1.0 / field.cell, counts)
-    area = walkable_area(field) if area is None else np.ascontiguousarray(area, np.float64)
-    if area.shape != counts.shape:
-        raise InvalidValueError(f"congestion_factor: a walkable area of shape {area.shape} for a field of "
-                                f"{counts.shape}")
-    square = field.cell ** 2
-    table = factor_table((2 * half + 1) ** 2, square, float(congestion))
-    out = np.empty(counts.shape, np.float32)
-    if out.size:
-        _factors(counts, area, half, square, table, out)
-    return out
+    factor = FactorPass(position, field, congestion, area)
+    factor.advance(ALL_WORK)
+    return factor.factor
 
 
 class RerouteSchedule:
@@ -229,13 +270,18 @@ class RerouteSchedule:
 
 class Rerouting:
     """What :class:`Congestion` keeps between steps and does on each: the schedule, the walkable area of the
-    density windows, and with ``rerouting="spread"`` the batch under way (``NavigationSettings.rerouting``).
+    density windows, and with ``rerouting="spread"`` the batch under way (``NavigationSettings.rerouting``): its
+    :class:`FactorPass` of the crowd as it stood when the batch was due, then its :class:`FieldBatch`.
     Benchmarks reroute other simulators' crowds with it, on the same terms."""
 
     def __init__(self) -> None:
         self._schedule: RerouteSchedule | None = None
         self._area: tuple[FlowField, np.ndarray] | None = None  # the field's walkable_area, kept for that field
-        self._batch: FieldBatch | None = None  # rerouting "spread": the batch under way, or the last one done
+        self._factor: FactorPass | None = None  # rerouting "spread": the factor of the batch due, being made
+        self._factor_done: FactorPass | None = None  # the last one made (its arrays taken over by the next)
+        self._goals = np.zeros(0, np.int64)  # the goals of that batch
+        self._batch: FieldBatch | None = None  # then its fields under way, or the last batch done
+        self._work = 0  # the batch's whole (factor and fields), in the units of their advance
 
     def step(self, field: FlowField, settings: NavigationSettings, position: np.ndarray, dt: float) -> None:
         """Reroute the goals due after a step of ``dt`` s round the crowd at ``position`` (n, 3) float32."""
@@ -243,32 +289,43 @@ class Rerouting:
             self._schedule = RerouteSchedule(field.count, settings.reroute, settings.reroute_batch)
         dt = settings.clamp_dt(dt)
         goals = self._schedule.due(dt)
-        factor = None
-        if goals.size:
-            if self._area is None or self._area[0] is not field:
-                self._area = field, walkable_area(field)
-            factor = congestion_factor(position, field, settings.congestion, self._area[1])
+        if goals.size and (self._area is None or self._area[0] is not field):
+            self._area = field, walkable_area(field)
         if settings.rerouting == "at_once":
             if goals.size:
-                field.recompute(goals, factor)
+                field.recompute(goals, congestion_factor(position, field, settings.congestion, self._area[1]))
             return
-        batch = self._batch
-        if batch is not None and batch.field is not field:  # a new field (a plugin rebuilt it): start afresh
-            batch = self._batch = None
-        if batch is not None and not batch.done:  # under way: this step's share, or all of it when the next is due
-            if batch.advance(ALL_WORK if goals.size else self._budget(batch, settings, dt)):
-                batch.publish()
+        if self._factor is not None and self._factor.field is not field:  # a new field (a plugin rebuilt it)
+            self._factor = None
+        if self._batch is not None and self._batch.field is not field:
+            self._batch = None
+        if self._factor is not None or (self._batch is not None and not self._batch.done):
+            self._go_on(ALL_WORK if goals.size else self._budget(settings, field, dt))  # all when the next is due
         if goals.size:
-            batch = self._batch = FieldBatch(field, goals, factor, reuse=batch)
-            if batch.advance(self._budget(batch, settings, dt)):
-                batch.publish()
+            self._factor = FactorPass(position, field, settings.congestion, self._area[1], reuse=self._factor_done)
+            self._goals = goals
+            nz, nx = field.walkable.shape
+            self._work = self._factor.work + int(field_work(nz, nx, int(field.walkable.sum())))
+            self._go_on(self._budget(settings, field, dt))
 
-    @staticmethod
-    def _budget(batch: FieldBatch, settings: NavigationSettings, dt: float) -> int:
+    def _go_on(self, budget: int) -> None:
+        """Spend ``budget`` on the batch under way: its factor first, then its fields; publish them when done."""
+        if self._factor is not None:
+            budget -= self._factor.advance(budget)
+            if not self._factor.done:
+                return
+            self._batch = FieldBatch(self._factor.field, self._goals, self._factor.factor, reuse=self._batch)
+            self._factor, self._factor_done = None, self._factor  # the batch has its cost: the factor is free
+            if self._batch.done:  # no goals: nothing to make
+                return
+        if self._batch is not None and not self._batch.done and budget > 0 and self._batch.advance(budget):
+            self._batch.publish()
+
+    def _budget(self, settings: NavigationSettings, field: FlowField, dt: float) -> int:
         """The work a step of ``dt`` s does on a spread batch: its share of the time until the next batch is due
         (``reroute`` s over the goals, a batch of them), a little over so it is done by then; 0 for dt 0."""
-        span = settings.reroute * len(batch.goals) / batch.field.count
-        return 0 if dt <= 0.0 else int(math.ceil(batch.work * min(dt / span * SPREAD_MARGIN, 1.0)))
+        span = settings.reroute * len(self._goals) / field.count
+        return 0 if dt <= 0.0 else int(math.ceil(self._work * min(dt / span * SPREAD_MARGIN, 1.0)))
 
 
 class Congestion(System):

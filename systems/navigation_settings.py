@@ -95,10 +95,12 @@ class NavigationSettings:
     reroute : s in which every goal's flow field is recomputed once with
         the crowd's congestion (a goal or a few per step).
     rerouting : ``"at_once"``: a batch of goals is recomputed on the step
-        it is due, so that step pays all of it (about 3.5x the median
+        it is due, so that step pays all of it (3-4x the median
         step at 10,000 and 100,000 agents, README, Measured);
         ``"spread"``: its work is spread over the steps until the next
-        batch is due (:class:`systems.goals.FieldBatch`), each paying its
+        batch is due (the crowd's congestion factor,
+        :class:`systems.congestion.FactorPass`, then the fields,
+        :class:`systems.goals.FieldBatch`), each step paying its
         share, and the new fields come into use together when done, up
         to ``reroute * reroute_batch / goals`` s after the positions they
         were computed from (for a real-time frame rate; the same fields

@@ -244,14 +244,17 @@ def test_the_navigation_commits_ab_steps_a_worktree_and_this_tree_in_turn(tmp_pa
 
     with pytest.raises(SystemExit, match="no commit 'no-such-commit'"):
         navigation_commits.main(["--quick", "--against", "no-such-commit"])
+    with pytest.raises(SystemExit):  # a bad setting: refused by the parser, before any worktree
+        navigation_commits.main(["--quick", "--set", "rerouting=later"])
     committed = subprocess.run(["git", "diff", "--quiet", "HEAD"], cwd=ROOT)
     worktrees = subprocess.run(["git", "worktree", "list"], cwd=ROOT, capture_output=True, text=True).stdout
     path = tmp_path / "commits.json"
-    assert navigation_commits.main(["--quick", "--json", str(path)]) == 0
+    assert navigation_commits.main(["--quick", "--set", "rerouting=spread", "--json", str(path)]) == 0
     rows = {row["name"]: row for row in json.loads(path.read_text())["rows"]}
     assert {navigation_commits.SIMULATE, "Goals", "InterCollision", "InterCollision.steer"} <= set(rows)
     for row in rows.values():
         assert row["agents"] == 2000 and row["ms_rev"] >= 0 and row["ms_tree"] >= 0
+        assert row["settings"] == {"rerouting": "spread"}
         if row["ms_rev"] > 0:  # the ratio of the means, for a system that runs in some rounds only
             assert row["means_tree_over_rev"] == pytest.approx(row["ms_tree"] / row["ms_rev"])
         if row["ratio_tree_over_rev"] is not None:  # both ran in every round

@@ -11,10 +11,12 @@ import pytest
 from engine import World
 from engine.city.model import City
 from engine.errors import InvalidValueError
-from systems.congestion import (MAX_SLOWDOWN, WINDOW, Congestion, RerouteSchedule, box_sum, congestion_factor,
-                                crowd_counts, crowd_density, factor_table, walkable_area, weidmann_speed, window_half)
+from systems.congestion import (ALL_WORK, FACTOR_ROWS, MAX_SLOWDOWN, WINDOW, Congestion, FactorPass, RerouteSchedule,
+                                box_sum, congestion_factor, crowd_counts, crowd_density, factor_table, walkable_area,
+                                weidmann_speed, window_half)
 from systems.goals import FlowField
 from systems.goals import reference as goal_reference
+from systems.goals.kernels import cost_bounds, weighted_cost
 from systems.navigation import NavigationPlugin
 from systems.navigation_settings import NavigationSettings
 
@@ -148,6 +150,35 @@ def test_congestion_factor_table_pass_is_the_numpy_composition(cell):
         congestion_factor(position, field, 3.0, np.ones((3, 3)))
 
 
+def test_factor_pass_in_slices_is_the_whole_factor_bit_for_bit():
+    """A FactorPass made over many calls (budgets of a cell, a block, odd sizes) is congestion_factor's factor, the
+    crowd counted when the pass began; a budget of 0 makes nothing and a done pass takes no more. A new pass takes
+    over a finished pass's arrays (and makes its own factor in them), not an unfinished one's."""
+    world, _ = field_world([box(-2.0, -8.0, 2.0, 8.0)], [-30, -25, 30, 25], [(-6.0, 0.0), (6.0, 0.0)])
+    field = world.resource(FlowField)
+    rng = np.random.default_rng(3)
+    position = np.c_[rng.uniform(-30, 30, 4000), np.zeros(4000), rng.uniform(-25, 25, 4000)].astype(np.float32)
+    want = congestion_factor(position, field, 0.8)
+    nz, nx = field.walkable.shape
+    assert nz > 3 * FACTOR_ROWS  # several blocks
+    for budget in (1, nx * FACTOR_ROWS, 3 * nx * FACTOR_ROWS + 5, ALL_WORK):
+        factor = FactorPass(position.copy(), field, 0.8)
+        position[:, 0] += 1.0  # the crowd moves on: the pass keeps its counts
+        assert factor.advance(0) == 0 and factor.rows == 0
+        made = 0
+        while not factor.done:
+            made += factor.advance(budget)
+        assert made == nz * nx == factor.work and factor.advance(budget) == 0
+        position[:, 0] -= 1.0
+        np.testing.assert_array_equal(factor.factor, want)
+    again = FactorPass(position[::2], field, 0.8, reuse=factor)  # another crowd on the finished pass's arrays
+    assert again.factor is factor.factor and again.advance(ALL_WORK) == nz * nx
+    np.testing.assert_array_equal(again.factor, congestion_factor(position[::2], field, 0.8))
+    assert FactorPass(position, field, 0.8, reuse=FactorPass(position, field, 0.8)).factor is not factor.factor
+    with pytest.raises(InvalidValueError, match="walkable area of shape"):
+        FactorPass(position, field, 0.8, np.zeros((2, 2)))
+
+
 def test_factor_table_ends_in_the_cap_and_is_one_on_empty_windows():
     for cells, square in ((25, 0.25), (9, 4.0), (49, 0.09)):
         table = factor_table(cells, square, 3.0)
@@ -186,8 +217,9 @@ def test_recompute_with_no_factor_is_the_built_field_and_refuses_bad_input():
     np.testing.assert_allclose(field.distance[0], goal_reference.distance_field(field.walkable, field.cost,
                                                                                 field.blocked, i, j, field.cell),
                                rtol=1e-6)
-    for bad in (np.full_like(field.cost, np.nan), np.full_like(field.cost, 0.5), np.ones((3, 3), np.float32)):
-        with pytest.raises(InvalidValueError):
+    for bad, message in ((np.full_like(field.cost, np.nan), ">= 1"), (np.full_like(field.cost, 0.5), ">= 1"),
+                         (np.ones((3, 3), np.float32), "must be"), (np.ones_like(field.cost, bool), "numbers")):
+        with pytest.raises(InvalidValueError, match=message):
             field.recompute(np.array([0]), bad)
     with pytest.raises(InvalidValueError, match="outside"):
         field.recompute(np.array([2]))
@@ -195,6 +227,27 @@ def test_recompute_with_no_factor_is_the_built_field_and_refuses_bad_input():
     given = FlowField(field.goals_xz, distance, heading, field.x0, field.z0, field.cell)
     with pytest.raises(InvalidValueError, match="outright"):
         given.recompute(np.array([0]))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.int64])
+def test_weighted_cost_is_numpys_product_and_its_bounds(dtype):
+    """The one-pass product of cost and factor is numpy's (cost * factor).astype(float32) bit for bit, for any
+    factor dtype, with cost_bounds' answer over the walkable cells and the factor's >= 1 check (NaN fails)."""
+    rng = np.random.default_rng(7)
+    for nz, nx in ((1, 1), (33, 5), (70, 41), (0, 4)):
+        walkable = rng.random((nz, nx)) < 0.6
+        cost = (1.0 + 3.0 * rng.random((nz, nx))).astype(np.float32)
+        factor = (1.0 + 5.0 * rng.random((nz, nx))).astype(dtype)
+        out = np.empty_like(cost)
+        lo, hi, ok, raised = weighted_cost(walkable, cost, factor, out)
+        want = (cost * factor).astype(np.float32)
+        np.testing.assert_array_equal(out, want)
+        assert (lo, hi, ok) == cost_bounds(walkable, want) and raised
+        if nz and dtype is not np.int64:
+            factor[nz - 1, nx - 1] = np.nan
+            cost[0, 0], walkable[0, 0] = np.inf, True
+            lo, hi, ok, raised = weighted_cost(walkable, cost, factor, out)
+            assert not ok and not raised
 
 
 def test_a_crowd_in_the_short_street_sends_the_field_round_the_long_one():
@@ -276,8 +329,9 @@ def test_a_field_batch_in_slices_is_the_recomputed_field_bit_for_bit():
             broken.recompute(goals)
 
 
-def spread_run(settings, steps, dts=None):
-    """The short street's jam (standing still) routed with ``settings``: the field after ``steps`` steps."""
+def spread_run(settings, steps, dts=None, speed=0.0):
+    """The short street's jam (standing still, or walking at ``speed``) routed with ``settings``: the field after
+    each of ``steps`` steps."""
     footprints = [box(-10.0, -3.0, 10.0, 3.0), box(-10.0, 6.0, 10.0, 40.0), box(-10.0, -40.0, 10.0, -9.0)]
     xs, zs = np.meshgrid(np.arange(-8.0, 8.0, 0.62), np.arange(3.4, 5.8, 0.62))
     jam = np.c_[xs.ravel(), np.zeros(xs.size), zs.ravel()]
@@ -285,7 +339,7 @@ def spread_run(settings, steps, dts=None):
                                 capacity=len(jam), settings=settings)
     field = world.resource(FlowField)
     plugin.place(world, jam, radius=0.3)
-    world.agents["speed"] = 0.0
+    world.agents["speed"] = speed
     seen = [field.distance.copy()]
     for dt in (dts if dts is not None else [1 / 30] * steps):
         world.step(dt)
@@ -308,6 +362,11 @@ def test_spread_rerouting_publishes_the_at_once_fields_a_batch_later_and_never_h
     for a, b in zip(changes, changes_at_once):
         np.testing.assert_array_equal(seen[a], seen_at_once[b])  # whole fields, the at-once ones
         assert 0 < a - b < 10  # published before the next batch is due (10 steps on), after its own due step
+    walking, walking_at_once = (spread_run(dataclasses.replace(settings, rerouting=mode), 20, speed=1.3)[1]
+                                for mode in ("spread", "at_once"))
+    assert not np.array_equal(walking_at_once[10], seen_at_once[10])  # walking, the crowd was elsewhere by then
+    # a walking crowd, counted on the step the first batch was due (the runs differ only after): the at-once fields
+    assert any(np.array_equal(walking[t], walking_at_once[10]) for t in range(11, 20))
     _, paused = spread_run(dataclasses.replace(settings, rerouting="spread"), 0, [1 / 30] * 10 + [0.0] * 30)
     assert all(np.array_equal(paused[t], paused[10]) for t in range(10, 41))  # dt 0: no work, nothing published
     _, long = spread_run(dataclasses.replace(settings, rerouting="spread", max_dt=0.5), 0, [0.34])

@@ -57,10 +57,12 @@ def test_despawn_accepts_a_view_of_the_store_ids():
 
 def test_permute_moves_rows_and_keeps_ids_with_values():
     store = make_store()
-    store.spawn(5, tag=np.arange(5) * 10)
+    position = np.arange(15, dtype=np.float32).reshape(5, 3)
+    store.spawn(5, tag=np.arange(5) * 10, position=position)
     store.permute([4, 2, 0, 1, 3])
     assert store.ids.tolist() == [4, 2, 0, 1, 3]
     assert store["tag"].tolist() == [40, 20, 0, 10, 30]
+    np.testing.assert_array_equal(store["position"], position[[4, 2, 0, 1, 3]])  # whole rows of a (n, 3) column
     assert store.rows_of([0, 4]).tolist() == [2, 0]
     with pytest.raises(InvalidValueError, match="permutation"):
         store.permute([0, 0, 1, 2, 3])

@@ -178,6 +178,34 @@ def cost_bounds(walkable, cost):
     return lo, hi, ok
 
 
+COST_ROWS = 32  # rows of a block that :func:`weighted_cost` takes at a time, the blocks in parallel
+
+
+@nb.njit(cache=True, parallel=True)
+def weighted_cost(walkable, cost, factor, out):
+    """``out`` (nz, nx) float32 = ``cost`` times ``factor`` (as numpy's product of those dtypes, rounded to
+    float32) in one parallel pass; returns :func:`cost_bounds` of ``out`` and whether every factor is >= 1 (NaN
+    is not)."""
+    nz, nx = walkable.shape
+    blocks = (nz + COST_ROWS - 1) // COST_ROWS
+    lows, highs = np.full(blocks, np.inf), np.zeros(blocks)
+    fine, raised = np.ones(blocks, np.bool_), np.ones(blocks, np.bool_)
+    for b in nb.prange(blocks):
+        lo, hi, ok, up = np.inf, 0.0, True, True
+        for i in range(b * COST_ROWS, min(nz, b * COST_ROWS + COST_ROWS)):
+            for j in range(nx):
+                f = factor[i, j]
+                up = up and f >= 1.0
+                c = np.float32(np.float64(cost[i, j]) * np.float64(f))
+                out[i, j] = c
+                if walkable[i, j]:
+                    w = np.float64(c)
+                    ok = ok and w > 0.0 and w < np.inf
+                    lo, hi = min(lo, w), max(hi, w)
+        lows[b], highs[b], fine[b], raised[b] = lo, hi, ok, up
+    return lows.min() if blocks else np.inf, highs.max() if blocks else 0.0, fine.all(), raised.all()
+
+
 @nb.njit(cache=True)
 def cost_range(walkable, cost):
     """:func:`cost_bounds`' cheapest and dearest walkable cost; ValueError for a grid of 2**31 cells or more, a

@@ -31,7 +31,8 @@ from engine.city.walls import Walls
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
 from systems.goals.kernels import (GAVE_UP, MAX_COST_RATIO, GoalRules, HeadingField, advance_fields, bucket_count,
-                                   bucket_width, cost_bounds, field_work, flow_fields, open_moves, start_buckets, steer)
+                                   bucket_width, cost_bounds, field_work, flow_fields, open_moves, start_buckets, steer,
+                                   weighted_cost)
 from systems.navigation_settings import NavigationSettings
 
 
@@ -86,13 +87,18 @@ class FlowField:
         goals = np.asarray(goals, np.int64).reshape(-1)
         if goals.size and (goals.min() < 0 or goals.max() >= self.count):
             raise InvalidValueError(f"goals {goals.tolist()} outside 0..{self.count - 1}")
-        cost = self.cost
-        if factor is not None:
-            if factor.shape != cost.shape or not (factor >= 1.0).all():  # NaN fails too
-                raise InvalidValueError(f"a cost factor must be {cost.shape} and >= 1 everywhere")
-            cost = (cost * factor).astype(np.float32)
-        cost = np.ascontiguousarray(cost, np.float32)
-        lo, hi, ok = cost_bounds(self.walkable, cost)
+        cost = np.ascontiguousarray(self.cost, np.float32)
+        if factor is None:
+            lo, hi, ok = cost_bounds(self.walkable, cost)
+        else:
+            factor = np.asarray(factor)
+            if factor.shape != cost.shape or factor.dtype.kind not in "fiu":
+                raise InvalidValueError(f"a cost factor must be {cost.shape} numbers, got {factor.shape} "
+                                        f"{factor.dtype}")
+            cost, static = np.empty_like(cost), cost
+            lo, hi, ok, raised = weighted_cost(self.walkable, static, factor, cost)
+            if not raised:  # NaN fails too
+                raise InvalidValueError("a cost factor must be >= 1 everywhere")
         if not ok:
             raise InvalidValueError("a flow field's cost per metre must be positive and finite on every walkable cell")
         if hi > MAX_COST_RATIO * lo:
