@@ -14,7 +14,10 @@ turn (REV first, ``--rounds`` rounds) to step ``--steps`` more (48 rounds
 of 2 by default: the host's speed changes by 10-30% within seconds, so
 many short rounds cancel it better than a few long ones) and report
 every SIMULATE system's mean ms a step, and the timed parts of systems
-(:attr:`engine.system.System.parts`). Only one process steps at a time
+(:attr:`engine.system.System.parts`), with SIMULATE's time in each step
+(its median, 99th percentile and slowest over all timed steps of a side:
+what a frame pays, where a system that runs now and then, such as the
+rerouting at once, shows). Only one process steps at a time
 (the other waits on its input), and the ratio taken within each round
 cancels the host's drift (:func:`benchmarks.protocol.paired_ratio`; its
 median, quartiles and range over the rounds are given; the ms are means
@@ -63,15 +66,17 @@ for line in sys.stdin:
     steps = int(line)
     if steps == 0:
         break
-    ms = {}
+    ms, each = {}, []
     for _ in range(steps):
         world.step(DT)
+        each.append(sum(world.timings.values()))
         for name, value in world.timings.items():
             ms[name] = ms.get(name, 0.0) + value / steps
         for system in world.active_systems:
             for part, value in getattr(system, "parts", {}).items():
                 key = f"{system.label()}.{part}"
                 ms[key] = ms.get(key, 0.0) + value / steps
+    ms["_steps"] = each
     print(json.dumps(ms), flush=True)
 print(json.dumps({"hash": world.state_hash()}), flush=True)
 '''
@@ -97,13 +102,15 @@ class Worker:
         raise SystemExit(f"navigation_commits: the worker in {str(self.tree)!r} stopped "
                          f"(exit {self.process.wait()}); its error is above")
 
-    def step(self, steps: int) -> dict[str, float]:
-        """Mean ms a step over ``steps`` more, by system and part, and their SIMULATE sum."""
+    def step(self, steps: int) -> tuple[dict[str, float], list[float]]:
+        """Mean ms a step over ``steps`` more, by system and part, and their SIMULATE sum; and SIMULATE's ms in
+        each of those steps."""
         self.process.stdin.write(f"{steps}\n")
         self.process.stdin.flush()
         ms = self._answer()
+        each = ms.pop("_steps")
         ms[SIMULATE] = sum(value for name, value in ms.items() if "." not in name)
-        return ms
+        return ms, each
 
     def finish(self) -> str:
         """The world's state hash at the end; the process has exited."""
@@ -119,16 +126,21 @@ class Worker:
             self.process.wait()
 
 
-def compare(old: Worker, new: Worker, rounds: int, steps: int) -> dict[str, tuple[Timing, Timing]]:
+def compare(old: Worker, new: Worker, rounds: int,
+            steps: int) -> tuple[dict[str, tuple[Timing, Timing]], tuple[list[float], list[float]]]:
     """Each worker stepped ``steps`` steps per round, old first, for ``rounds`` rounds: per name (a system, a
-    part, :data:`SIMULATE`), the old and the new mean ms a step of each round."""
+    part, :data:`SIMULATE`), the old and the new mean ms a step of each round; and SIMULATE's ms in every step
+    of each (old, new)."""
     samples: dict[str, tuple[list[float], list[float]]] = {}
+    each: tuple[list[float], list[float]] = ([], [])
     for _ in range(rounds):
         for side, worker in enumerate((old, new)):
-            for name, ms in worker.step(steps).items():
+            means, steps_ms = worker.step(steps)
+            each[side].extend(steps_ms)
+            for name, ms in means.items():
                 samples.setdefault(name, ([], []))[side].append(ms)
     return {name: (Timing(tuple(a)), Timing(tuple(b))) for name, (a, b) in samples.items()
-            if len(a) == rounds and len(b) == rounds}
+            if len(a) == rounds and len(b) == rounds}, each
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -155,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
             workers.append(Worker(tree, args.agents, args.seconds, overrides))
             workers.append(Worker(ROOT, args.agents, args.seconds, overrides))
             old, new = workers
-            timings = compare(old, new, args.rounds, args.steps)
+            timings, each = compare(old, new, args.rounds, args.steps)
             walked_same = old.ready["hash"] == new.ready["hash"]
             ended_same = old.finish() == new.finish()
         finally:
@@ -172,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
                          means_tree_over_rev=ms_tree / ms_rev if ms_rev > 0 else None, ratio_tree_over_rev=ratio,
                          ratio_q1=q1, ratio_q3=q3, ratio_low=low, ratio_high=high)
         if name == SIMULATE:
+            for side, values in (("rev", each[0]), ("tree", each[1])):  # single steps: what a frame pays
+                row.update({f"step_median_{side}": float(np.median(values)),
+                            f"step_p99_{side}": float(np.percentile(values, 99)), f"step_max_{side}": max(values)})
             row.update(rounds_ms_rev=list(a.samples), rounds_ms_tree=list(b.samples),
                        ns_per_agent_step_rev=ms_rev * 1e6 / args.agents,
                        ns_per_agent_step_tree=ms_tree * 1e6 / args.agents, walked_s=args.seconds,
@@ -188,6 +203,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{total['ns_per_agent_step_tree']:.1f} in this tree ({args.agents:,} agents after {args.seconds:g} s, "
           f"{total['threads_tree']} thread(s)); the crowds the same bit for bit after the walk: {walked_same}, "
           f"at the end: {ended_same}")
+    sides = []
+    for label, side in ((args.against, "rev"), ("this tree", "tree")):
+        median, p99, slowest = (total[f"step_{what}_{side}"] for what in ("median", "p99", "max"))
+        sides.append(f"{label} {median:.2f} / {p99:.2f} / {slowest:.2f} ({p99 / median:.2f}x at the 99th)")
+    print("SIMULATE's single steps, median / 99th percentile / slowest ms: " + "; ".join(sides))
     report.write(args.json)
     return 0
 

@@ -263,6 +263,10 @@ def test_the_navigation_commits_ab_steps_a_worktree_and_this_tree_in_turn(tmp_pa
     assert rows["InterCollision.steer"]["ratio_tree_over_rev"] is not None
     total = rows[navigation_commits.SIMULATE]
     assert total["rounds"] == 3 and total["steps"] == 4 and total["ns_per_agent_step_tree"] > 0
+    for side in ("rev", "tree"):  # single steps: 12 a side, the slowest no less than the 99th percentile
+        assert 0 < total[f"step_median_{side}"] <= total[f"step_p99_{side}"] <= total[f"step_max_{side}"]
+        assert total[f"step_max_{side}"] >= max(total[f"rounds_ms_{side}"]) * (1 - 1e-9)  # a round's mean: at most
+        # its slowest step (to the rounding of a sum of means against a mean of sums)
     if committed.returncode == 0:
         assert total["same_after_walk"] and total["same_at_end"]
     assert subprocess.run(["git", "worktree", "list"], cwd=ROOT, capture_output=True, text=True).stdout == worktrees
