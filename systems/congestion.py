@@ -109,11 +109,20 @@ def walkable_area(field: FlowField) -> np.ndarray:
     return box_sum(field.walkable, window_half(field.cell)) * field.cell ** 2
 
 
+def _counted(position: np.ndarray, field: FlowField, out: np.ndarray) -> np.ndarray:
+    """:func:`crowd_counts` of positions (n, 3) on ``field``'s grid into ``out``, the shape checked first (the
+    kernel reads column 2 of every row)."""
+    position = np.asarray(position)
+    if position.ndim != 2 or position.shape[1] != 3:
+        raise InvalidValueError(f"crowd positions must be (n, 3) x, y, z, got {position.shape}")
+    crowd_counts(position, field.x0, field.z0, 1.0 / field.cell, out)
+    return out
+
+
 def crowd_density(position: np.ndarray, field: FlowField, area: np.ndarray | None = None) -> np.ndarray:
     """Agents per walkable m^2 (nz, nx) around each cell of ``field``'s grid (:func:`window_half`); ``area``:
     :func:`walkable_area` of the field, when kept."""
-    counts = np.empty(field.walkable.shape, np.float32)
-    crowd_counts(position, field.x0, field.z0, 1.0 / field.cell, counts)
+    counts = _counted(position, field, np.empty(field.walkable.shape, np.float32))
     area = walkable_area(field) if area is None else area
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(area > 0.0, box_sum(counts, window_half(field.cell)) / np.maximum(area, 1e-300), 0.0)
@@ -203,7 +212,7 @@ class FactorPass:
             self.counts, self.factor = reuse.counts, reuse.factor
         else:
             self.counts, self.factor = np.empty(shape, np.float32), np.empty(shape, np.float32)
-        crowd_counts(position, field.x0, field.z0, 1.0 / field.cell, self.counts)
+        _counted(position, field, self.counts)
         self.area = walkable_area(field) if area is None else np.ascontiguousarray(area, np.float64)
         if self.area.shape != self.counts.shape:
             raise InvalidValueError(f"congestion_factor: a walkable area of shape {self.area.shape} for a field of "

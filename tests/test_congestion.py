@@ -177,6 +177,11 @@ def test_factor_pass_in_slices_is_the_whole_factor_bit_for_bit():
     assert FactorPass(position, field, 0.8, reuse=FactorPass(position, field, 0.8)).factor is not factor.factor
     with pytest.raises(InvalidValueError, match="walkable area of shape"):
         FactorPass(position, field, 0.8, np.zeros((2, 2)))
+    for bad in (position[:, [0, 2]], position[0]):  # xz only, or one row: refused before the kernel reads column 2
+        with pytest.raises(InvalidValueError, match=r"must be \(n, 3\)"):
+            FactorPass(bad, field, 0.8)
+        with pytest.raises(InvalidValueError, match=r"must be \(n, 3\)"):
+            crowd_density(bad, field)
 
 
 def test_factor_table_ends_in_the_cap_and_is_one_on_empty_windows():
@@ -320,6 +325,12 @@ def test_a_field_batch_in_slices_is_the_recomputed_field_bit_for_bit():
             FieldBatch(dataclasses.replace(field, cells=np.array(cells)), goals)
         with pytest.raises(InvalidValueError, match="goal cells"):
             dataclasses.replace(field, cells=np.array(cells)).recompute(goals)
+    for shapes in ({"cost": field.cost[:-1]}, {"blocked": field.blocked[:, :-1]},
+                   {"distance": field.distance[:, :-1]}, {"heading": field.heading[:1]}):  # by hand: never a kernel
+        with pytest.raises(InvalidValueError, match="like its walkable mask"):
+            FieldBatch(dataclasses.replace(field, **shapes), goals)
+        with pytest.raises(InvalidValueError, match="like its walkable mask"):
+            dataclasses.replace(field, **shapes).recompute(goals)
     for bad in (np.nan, -1.0, 0.0, np.inf):  # a static cost of its own (a field built by hand): never a Dijkstra
         broken = dataclasses.replace(field, cost=field.cost.copy())
         broken.cost[field.walkable.nonzero()[0][0], field.walkable.nonzero()[1][0]] = bad

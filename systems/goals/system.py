@@ -80,6 +80,11 @@ class FlowField:
         if self.walkable.size >= 2 ** 31:
             raise InvalidValueError(f"a flow field of {self.walkable.size:,} cells: 2**31 or more")
         nz, nx = self.walkable.shape
+        grids = (np.shape(self.cost), np.shape(self.blocked), np.shape(self.distance), np.shape(self.heading))
+        if grids != ((nz, nx), (nz, nx), (self.count, nz, nx), (self.count, nz, nx)):  # the kernels index them so
+            raise InvalidValueError(f"a flow field's cost, blocked moves, distances and headings must be {nz} x {nx} "
+                                    f"like its walkable mask (the last two for each of {self.count} goals), got "
+                                    f"{grids}")
         cells = np.asarray(self.cells)
         if cells.shape != (self.count, 2) or not ((cells >= 0) & (cells < (nz, nx))).all():
             raise InvalidValueError(f"a flow field's goal cells must be {self.count} (row, column) pairs on its "
