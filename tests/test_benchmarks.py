@@ -272,6 +272,33 @@ def test_the_navigation_commits_ab_steps_a_worktree_and_this_tree_in_turn(tmp_pa
     assert subprocess.run(["git", "worktree", "list"], cwd=ROOT, capture_output=True, text=True).stdout == worktrees
 
 
+def test_the_column_floor_passes_over_each_systems_columns_and_leaves_the_world_as_it_was(tmp_path):
+    """The floor pass reads and writes back exactly a system's declared columns (the state hash unchanged, the MB
+    those columns' rows, a written one twice); the command gives a row per SIMULATE system with its ms, its floor
+    and, for one that ran in every round, the ratio inside its range."""
+    from benchmarks import column_floor
+    from benchmarks.navigation import build
+
+    world = build(500)
+    before = world.state_hash()
+    ms, mb = column_floor.floor_ms(world, ("position", "speed", "no_such_column"), ("step",))
+    assert world.state_hash() == before and ms > 0
+    assert mb == pytest.approx(500 * (12 + 4 + 2 * 12) / 1e6)
+    assert column_floor.words_of(world.agents["speed"]).dtype == np.uint32
+    with pytest.raises(ValueError, match="contiguous"):
+        column_floor.words_of(world.agents["position"][:, :2])
+    path = tmp_path / "floor.json"
+    assert column_floor.main(["--quick", "--json", str(path)]) == 0
+    rows = {row["system"]: row for row in json.loads(path.read_text())["rows"]}
+    assert {"Goals", "HeightmapAvoidance", "InterCollision", "Locomotion", "Facing"} <= set(rows)
+    for name in ("Goals", "HeightmapAvoidance", "InterCollision", "Locomotion", "Facing"):
+        row = rows[name]
+        assert row["ms"] > 0 and row["floor_ms"] > 0 and row["columns_mb"] > 0
+        assert 0 < row["ratio_low"] <= row["ratio_over_floor"] <= row["ratio_high"]
+    assert rows["Locomotion"]["columns"].split() == ["position", "step", "anim_phase", "template", "moved",
+                                                     "velocity"]
+
+
 def test_the_settings_ab_times_two_crowds_in_turn_and_refuses_bad_settings(tmp_path, capsys):
     """Each crowd walks with its own settings (so the two crowds part: the override took effect), the command
     writes one row per crowd with the paired ratio inside its interval and each crowd's quality, and a missing,
