@@ -31,7 +31,6 @@ import numpy as np
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
 from systems.goals import FieldBatch, FlowField, Goals
-from systems.goals.kernels import field_work
 from systems.navigation_settings import NavigationSettings
 
 GAMMA, RHO_MAX = 1.913, 5.4  # Weidmann (1993): /m^2
@@ -313,8 +312,7 @@ class Rerouting:
         if goals.size:
             self._factor = FactorPass(position, field, settings.congestion, self._area[1], reuse=self._factor_done)
             self._goals = goals
-            nz, nx = field.walkable.shape
-            self._work = self._factor.work + int(field_work(nz, nx, int(field.walkable.sum())))
+            self._work = self._factor.work + FieldBatch.work_of(field)
             self._go_on(self._budget(settings, field, dt))
 
     def _go_on(self, budget: int) -> None:

@@ -162,6 +162,13 @@ def bucket_count(cell, lo, hi):
     return 1 << int(math.ceil(math.log2(math.ceil(SQRT2 * cell * hi / bucket_width(cell, lo)) + 3)))
 
 
+@nb.njit(cache=True, inline="always")
+def _bound(lo, hi, ok, c):
+    """(lo, hi, ok) taking in one more walkable cost ``c``: the cheapest, the dearest, and all positive and
+    finite (NaN is not)."""
+    return min(lo, c), max(hi, c), ok and c > 0.0 and c < np.inf
+
+
 @nb.njit(cache=True)
 def cost_bounds(walkable, cost):
     """The cheapest and the dearest walkable cost (inf, 0 with none walkable), and whether every walkable cost
@@ -171,10 +178,7 @@ def cost_bounds(walkable, cost):
     for i in range(nz):
         for j in range(nx):
             if walkable[i, j]:
-                c = np.float64(cost[i, j])
-                if not (c > 0.0 and c < np.inf):
-                    ok = False
-                lo, hi = min(lo, c), max(hi, c)
+                lo, hi, ok = _bound(lo, hi, ok, np.float64(cost[i, j]))
     return lo, hi, ok
 
 
@@ -199,9 +203,7 @@ def weighted_cost(walkable, cost, factor, out):
                 c = np.float32(np.float64(cost[i, j]) * np.float64(f))
                 out[i, j] = c
                 if walkable[i, j]:
-                    w = np.float64(c)
-                    ok = ok and w > 0.0 and w < np.inf
-                    lo, hi = min(lo, w), max(hi, w)
+                    lo, hi, ok = _bound(lo, hi, ok, np.float64(c))
         lows[b], highs[b], fine[b], raised[b] = lo, hi, ok, up
     return lows.min() if blocks else np.inf, highs.max() if blocks else 0.0, fine.all(), raised.all()
 

@@ -155,8 +155,14 @@ class FieldBatch:
                 start_buckets(i * nx + j, self.dist[t], self.head[t], self.nxt[t], self.prv[t], self.state[t])
             else:  # nothing to settle: all inf, all NaN, as recompute leaves it
                 self.dist[t] = np.inf
-        self.work = int(field_work(nz, nx, int(field.walkable.sum())))  # a field's whole, in advance's units
+        self.work = self.work_of(field)
         self._left = m
+
+    @staticmethod
+    def work_of(field: FlowField) -> int:
+        """A field's whole work on ``field``'s grid, in :meth:`advance`'s units (an upper bound)."""
+        nz, nx = field.walkable.shape
+        return int(field_work(nz, nx, int(field.walkable.sum())))
 
     @property
     def done(self) -> bool:
