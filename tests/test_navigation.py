@@ -323,9 +323,9 @@ def test_avoid_walls_matches_reference(look_ahead):
     assert turned[np.hypot(step[:, 0], step[:, 2]) > 0].any(), "some agents faced walls and stepped aside"
 
 
-def grid_for_test(walls, cell=1.0):
+def grid_for_test(walls, cell=1.0, tile=8.0):
     hm = Heightmap(np.zeros((int(walls.depth / 0.5), int(walls.width / 0.5)), np.float32), walls.x0, walls.z0, 0.5)
-    return CollisionGrid.covering(hm, cell)
+    return CollisionGrid.covering(hm, cell, tile=tile)
 
 
 def cell_list(grid, order, starts=None):
@@ -389,7 +389,7 @@ def test_index_arrays_that_would_overflow_int32_are_refused_before_anything_chan
     np.testing.assert_array_equal(grid.starts, layout[2])
     np.testing.assert_array_equal(grid.order, layout[3])
     grid.fit(10, 49_999.0)  # a tile of 50 km: the whole grid one tile, the cell list as it was
-    assert (grid.ntz, grid.ntx, len(grid.tiles)) == (1, 1, 1) and len(grid.starts) == 20 * 20 + 1
+    assert (grid.ntz, grid.ntx) == (1, 1) and len(grid.starts) == 20 * 20 + 1
     import engine.city.walls as walls_module
 
     walls = random_walls(seed=1, k=4, size=10.0)
@@ -436,9 +436,10 @@ def test_register_puts_every_row_in_its_cell(cell, sort):
         np.testing.assert_array_equal(np.flatnonzero(finite)[want], order[np.isin(order, np.flatnonzero(finite))])
 
 
-def steer_scene(seed, n=60):
-    """Sparse agents among random walls (fewer neighbours than the cap), moving and with planned steps."""
-    walls = random_walls(seed=seed, k=10)
+def steer_scene(seed, n=60, size=20.0):
+    """Sparse agents among random walls (fewer neighbours than the cap) in a ``size`` m box, moving and with
+    planned steps."""
+    walls = random_walls(seed=seed, k=10, size=size)
     xz = clear_points(walls, n, 0.3, seed=seed)
     position = np.zeros((n, 3), np.float32)
     position[:, 0], position[:, 2] = xz[:, 0], xz[:, 1]
@@ -775,23 +776,68 @@ def test_the_cells_ahead_of_an_agent_are_one_run_found_as_the_per_cell_test_find
         a, b = grid_kernels._ahead_run(lo, hi, cell, gx0, x, ex, rz, least)
         assert list(range(a, b + 1)) == want, (h, lo, hi)
 
+@pytest.mark.parametrize("case", ["random", "one cell", "empty", "few rows", "one heavy row", "sparse", "odd"])
+def test_tile_bands_follow_the_rule_and_start_on_even_rows_two_high(case):
+    """tile_bands against the plain rule (reference) and its promises: bounds from 0 to ntz, every band but the
+    grid's last starting and ending on an even row of tiles, two rows or more each (one band below four rows),
+    at most ``pieces``; on seeded counts and on everyone in one cell, nobody (one band), too few rows, one row
+    of tiles holding nearly all, a few agents far apart and an odd number of rows of tiles."""
+    rng = np.random.default_rng(23)
+    cpt, ntz, nx, pieces = 3, 12, 5, 4
+    nz = cpt * ntz - 1  # the last row of tiles cut short by the grid's edge
+    if case == "few rows":
+        ntz, nz = 3, 3 * cpt
+    if case == "odd":
+        ntz, nz = 11, 11 * cpt
+    counts = rng.integers(0, 4, (nz, nx))
+    if case == "one cell":
+        counts[:] = 0
+        counts[17, 2] = 1000
+    elif case == "empty":
+        counts[:] = 0
+    elif case == "one heavy row":
+        counts[20] += 300
+    elif case == "sparse":
+        counts[:] = 0
+        counts[[1, 16, 33], 0] = 1
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(INDEX)
+    got = grid_kernels.tile_bands(starts, nz, nx, cpt, ntz, pieces)
+    per_row = np.add.reduceat(counts.sum(axis=1), np.arange(0, nz, cpt))
+    np.testing.assert_array_equal(got, inter_reference.tile_bands(per_row, pieces))
+    assert got[0] == 0 and got[-1] == ntz and 1 <= len(got) - 1 <= pieces
+    assert (got[1:-1] % 2 == 0).all() and (np.diff(got) >= 2).all() or len(got) == 2, got
+    if case in ("empty", "few rows"):
+        assert len(got) == 2
+    if case == "random":
+        assert len(got) - 1 == pieces
+
+
+@pytest.mark.parametrize("size, tile, pieces", [(20.0, 8.0, 2), (20.0, 4.0, 2), (32.0, 4.0, 1), (32.0, 4.0, 3),
+                                               (32.0, 4.0, 8)])
 @pytest.mark.parametrize("shift", [0.0, 1.0e5 - 0.3])  # 100 km away the float32 end points round by millimetres
-def test_resolve_matches_reference_and_leaves_no_overlap(shift):
+def test_resolve_matches_reference_and_leaves_no_overlap(shift, size, tile, pieces):
+    """The kernel gives the serial reference's steps in the colours' order bit for bit, on one band of tiles or
+    several (so the bands' sweep keeps that order and bands never interact), either way round."""
     for reverse in (False, True):
-        walls, position, step, _, radius = steer_scene(5, n=200)
+        walls, position, step, _, radius = steer_scene(5, n=200 if size == 20.0 else 400, size=size)
         step *= 8.0  # long steps: many conflicts
         if shift:
             walls = Walls(walls.segments + shift, walls.x0 + shift, walls.z0 + shift, walls.width, walls.depth,
                           walls.cell, walls.reach)
             position[:, [0, 2]] += np.float32(shift)
-        grid = grid_for_test(walls)
+        grid = grid_for_test(walls, cell=0.5, tile=tile)  # 3, 5 or 8 rows of tiles
         n = len(position)
         keys, order, done = np.empty(n, INDEX), np.empty(n, INDEX), np.empty(n, np.uint8)
         cells = cell_list(grid, order)
         grid_kernels.register(position, cells, keys)
         got = step.copy()
         reach = 2 * float(radius.max()) + 2 * 0.36 + 1e-3
-        cancelled = grid_kernels.resolve(position, got, radius, done, cells, grid.tiling, reach, walls.grid,
+        bands = grid_kernels.tile_bands(cells.starts, grid.nz, grid.nx, grid.cpt, grid.ntz, pieces)
+        i, _ = cells_of(grid, position)
+        np.testing.assert_array_equal(bands, inter_reference.tile_bands(np.bincount(i // grid.cpt,
+                                                                                    minlength=grid.ntz), pieces))
+        assert (len(bands) > 2) == (pieces > 1 and grid.ntz >= 4), bands  # several bands where there can be
+        cancelled = grid_kernels.resolve(position, got, radius, done, cells, grid.tiling, bands, reach, walls.grid,
                                          grid.sidestep, reverse)
         want, want_cancelled = inter_reference.resolve(position, step, radius, walls.segments, grid.sidestep,
                                                        processing_order(grid, position, reverse))

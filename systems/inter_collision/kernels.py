@@ -37,13 +37,12 @@ class CellList(NamedTuple):
 
 
 class Tiling(NamedTuple):
-    """The step resolution's tiles: ``cpt`` cells a side, ``ntx`` a grid row; ``tiles`` (int64) their row-major
-    indices by colour, colour c's at ``colour_starts[c]:colour_starts[c + 1]``."""
+    """The step resolution's tiles: ``cpt`` cells a side, ``ntz`` rows of ``ntx`` tiles over the grid (the last
+    row and column cut short by its edge)."""
 
     cpt: int
+    ntz: int
     ntx: int
-    tiles: np.ndarray
-    colour_starts: np.ndarray
 
 
 class GoalField(NamedTuple):
@@ -787,15 +786,59 @@ def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, 
     return 1
 
 
+@nb.njit(cache=True)
+def tile_bands(starts, nz, nx, cpt, ntz, pieces):
+    """The rows of tiles cut into at most ``pieces`` bands of about equal rows of the cell list, for
+    :func:`resolve`: (bands + 1,) int64 bounds, band b the rows of tiles bounds[b] .. bounds[b + 1] - 1, each
+    beginning on an even row and at least two rows high (so fewer than four rows are one band).
+
+    The k-th cut goes before the first even row ti, at least two rows into the band and leaving two after it,
+    whose pair of rows (ti, ti + 1) would carry the rows listed so far past k / ``pieces`` of them all (none for
+    an empty crowd: one band). The bands do not change the steps, only how the work is shared.
+    """
+    n = np.int64(starts[nz * nx])
+    out = np.empty(max(pieces, 1) + 1, np.int64)
+    out[0], count = 0, 1
+    for ti in range(2, ntz - 1, 2):
+        listed = np.int64(starts[min((ti + 2) * cpt, nz) * nx])  # the rows listed in the tiles' rows before ti + 2
+        if count < pieces and ti - out[count - 1] >= 2 and listed * pieces > count * n:
+            out[count], count = ti, count + 1
+    out[count] = ntz
+    return out[:count + 1]
+
+
+@nb.njit(cache=True, inline="always")
+def _resolve_tile_row(ti, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, cpt, ntx, reach,
+                      walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, cosines, sines,
+                      reverse):
+    """Resolve the agents of one row of tiles: its tiles of one colour (even columns), then the other's; each
+    tile's cells row by row (backwards when ``reverse``). Returns how many steps were cancelled."""
+    cancelled = 0
+    rows = min(cpt, nz - ti * cpt)
+    for parity in range(2):
+        for tj in range(parity, ntx, 2):
+            j0, j1 = tj * cpt, min(tj * cpt + cpt, nx)  # the tile's cells of a grid row: one run of the cell list
+            for a in range(rows):
+                i = ti * cpt + (rows - 1 - a if reverse else a)
+                lo, hi = starts[i * nx + j0], starts[i * nx + j1]
+                for k in range(hi - lo):
+                    r = order[hi - 1 - k] if reverse else order[lo + k]
+                    cancelled += _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
+                                              nx, reach, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
+                                              wnx, wreach, cosines, sines)
+    return cancelled
+
+
 @nb.njit(cache=True, parallel=True)
-def resolve(position, step, radius, done, cells, tiling, reach, walls, sidestep, reverse):
+def resolve(position, step, radius, done, cells, tiling, bands, reach, walls, sidestep, reverse):
     """Accept, turn, shorten or cancel each step so no pair overlaps and no disc crosses a wall; returns cancelled.
 
     Agents are taken one at a time within a tile (its cells row by row,
-    each cell's rows in order; all of it backwards when ``reverse``), the
-    tiles of one colour in parallel (a tile apart, their agents cannot
-    interact), the four colours one after another, so each agent sees
-    every step accepted before it. A step is accepted when the
+    each cell's rows in order; all of it backwards when ``reverse``), and
+    the tiles in four colours (by the parity of their row and column of
+    tiles), one colour after another: the tiles of one colour are a tile
+    apart, so their agents cannot interact, and each agent sees every step
+    accepted before it. A step is accepted when the
     disc's sweep is clear of the walls (:func:`engine.city.walls.step_clear`)
     and brings no neighbour that is apart closer to the path than
     r_i + r_j, tested on the float32 end point locomotion will store;
@@ -806,25 +849,49 @@ def resolve(position, step, radius, done, cells, tiling, reach, walls, sidestep,
     :class:`CellList`; ``tiling``: the :class:`Tiling` of its cells;
     ``walls``: the :class:`engine.city.walls.WallGrid`. done (n,) uint8 is
     scratch.
+
+    The order is the colours', met in one sweep: each of the ``bands``
+    (:func:`tile_bands`) runs in parallel down its rows of tiles, an even
+    row (its colour-0 tiles, then its colour-1 tiles) and then the odd row
+    above it (colour 2, then 3) once both even rows beside that are done;
+    the odd rows between two bands go last. Between any two adjacent tiles
+    that is the colours' order, and tiles at work together are never
+    adjacent, so the steps are those of four passes over the city one
+    colour at a time, bit for bit, on any bands; but each band reads the
+    city once, its rows still in the cache from the row before, where the
+    four passes met every agent's neighbours scattered over the whole
+    city's memory (``docs/navigation_speed.md``).
     """
     order, starts, gx0, gz0, inv, nz, nx = cells.order, cells.starts, cells.x0, cells.z0, cells.inv, cells.nz, cells.nx
-    cpt, ntx, tiles, colour_starts = tiling.cpt, tiling.ntx, tiling.tiles, tiling.colour_starts
+    cpt, ntz, ntx = tiling.cpt, tiling.ntz, tiling.ntx
     walls_starts, walls_items, segments = walls.starts, walls.items, walls.segments
     wx0, wz0, winv, wnz, wnx, wreach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
     cosines, sines = np.cos(sidestep), np.sin(sidestep)
     done[:] = 0
-    cancelled = np.zeros(tiles.shape[0], np.int64)
-    for colour in range(4):
-        for q in nb.prange(colour_starts[colour], colour_starts[colour + 1]):
-            ti, tj = tiles[q] // ntx, tiles[q] % ntx
-            rows = min(cpt, nz - ti * cpt)
-            j0, j1 = tj * cpt, min(tj * cpt + cpt, nx)  # the tile's cells of a grid row: one run of the cell list
-            for a in range(rows):
-                i = ti * cpt + (rows - 1 - a if reverse else a)
-                lo, hi = starts[i * nx + j0], starts[i * nx + j1]
-                for k in range(hi - lo):
-                    r = order[hi - 1 - k] if reverse else order[lo + k]
-                    cancelled[q] += _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
-                                                 nx, reach, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
-                                                 wnx, wreach, cosines, sines)
+    count = bands.shape[0] - 1
+    cancelled = np.zeros(count, np.int64)
+    for last in range(2):  # the bands' own rows, then the odd rows between bands
+        for b in nb.prange(count):
+            lo, hi = bands[b], bands[b + 1]
+            if last == 1:
+                if hi < ntz:  # the odd row before the next band: its even rows, either side, are done
+                    cancelled[b] += _resolve_tile_row(hi - 1, position, step, radius, done, order, starts, gx0, gz0,
+                                                      inv, nz, nx, cpt, ntx, reach, walls_starts, walls_items,
+                                                      segments, wx0, wz0, winv, wnz, wnx, wreach, cosines, sines,
+                                                      reverse)
+                continue
+            for ti in range(lo, hi):
+                if ti % 2 == 1:
+                    continue
+                todo = (ti, ti - 1) if ti - 1 > lo else (ti, -1)  # an even row, then the odd row above it
+                for t in todo:
+                    if t >= 0:
+                        cancelled[b] += _resolve_tile_row(t, position, step, radius, done, order, starts, gx0, gz0,
+                                                          inv, nz, nx, cpt, ntx, reach, walls_starts, walls_items,
+                                                          segments, wx0, wz0, winv, wnz, wnx, wreach, cosines,
+                                                          sines, reverse)
+            if hi == ntz and (hi - 1) % 2 == 1 and hi - 1 > lo:  # the grid's last row of tiles, odd: after its
+                cancelled[b] += _resolve_tile_row(hi - 1, position, step, radius, done, order, starts, gx0, gz0,
+                                                  inv, nz, nx, cpt, ntx, reach, walls_starts, walls_items, segments,
+                                                  wx0, wz0, winv, wnz, wnx, wreach, cosines, sines, reverse)
     return cancelled.sum()

@@ -204,3 +204,16 @@ def resolve(position, step, radius, segments, sidestep, order):
             step[r] = 0.0
             cancelled += 1
     return step, cancelled
+
+
+def tile_bands(row_counts, pieces):
+    """The bands of :func:`systems.inter_collision.kernels.tile_bands` from each row of tiles' count of listed rows
+    (ntz,): cut k (k = 1 .. pieces - 1) before the first even row ti >= 2 of tiles, two or more rows into the band
+    and with two or more after it, where the counts of the rows before ti + 2 exceed k / ``pieces`` of them all."""
+    ntz, total = len(row_counts), int(np.sum(row_counts))
+    bounds = [0]
+    for ti in range(2, ntz - 1, 2):
+        before = int(np.sum(row_counts[:ti + 2]))
+        if len(bounds) < pieces and ti - bounds[-1] >= 2 and before * pieces > len(bounds) * total:
+            bounds.append(ti)
+    return np.array(bounds + [ntz], np.int64)

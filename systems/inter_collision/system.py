@@ -24,7 +24,8 @@ longest step need (so any radius works). Two passes:
    second) and keeps its last turn and speed in between (the
    ``steering`` column), unless it was pushed apart or stepping aside;
 2. **resolve** (one agent at a time inside 8 m tiles, the tiles of one of
-   four colours in parallel): a step is kept only if the body's swept
+   four colours in parallel, the colours met in one sweep down bands of
+   rows of tiles): a step is kept only if the body's swept
    disc stays clear of the walls and of every neighbour (as it stands now,
    or where it has just stepped), measured on the float32 positions
    locomotion will store; else turned steps (right first) and half steps
@@ -49,7 +50,8 @@ from engine.errors import InvalidValueError
 from engine.system import Phase, System, optional
 from systems.goals import FlowField
 from systems.heightmap_avoidance import HeightmapAvoidance
-from systems.inter_collision.kernels import CellList, GoalField, SteerRules, Tiling, register, resolve, steer
+from systems.inter_collision.kernels import (CellList, GoalField, SteerRules, Tiling, register, resolve, steer,
+                                             tile_bands)
 from systems.navigation_settings import NavigationSettings
 
 
@@ -140,14 +142,10 @@ class CollisionGrid:
         self._layout(self.tile)
 
     def _layout(self, tile: float) -> None:
-        """Tiles of ``cpt`` cells a side, listed by colour then row-major index (``tiles``, ``colour_starts``)."""
+        """Tiles of ``cpt`` cells a side, ``ntz`` rows of ``ntx``."""
         cpt = max(1, math.ceil(tile / self.cell))
         self.cpt, self.tile = cpt, cpt * self.cell
         self.ntz, self.ntx = math.ceil(self.nz / cpt), math.ceil(self.nx / cpt)
-        ti, tj = np.divmod(np.arange(self.ntz * self.ntx), self.ntx)
-        colour = (ti % 2) * 2 + tj % 2
-        self.tiles = np.argsort(colour, kind="stable").astype(np.int64)
-        self.colour_starts = np.searchsorted(colour[self.tiles], np.arange(5)).astype(np.int64)
 
     def fit(self, capacity: int, reach: float) -> None:
         """Scratch for ``capacity`` rows; tiles wider than ``reach`` (the farthest one agent looks)."""
@@ -168,7 +166,7 @@ class CollisionGrid:
     @property
     def tiling(self) -> Tiling:
         """The step resolution's tiles."""
-        return Tiling(self.cpt, self.ntx, self.tiles, self.colour_starts)
+        return Tiling(self.cpt, self.ntz, self.ntx)
 
     @classmethod
     def covering(cls, hm: Heightmap, cell: float, **options) -> CollisionGrid:
@@ -233,7 +231,8 @@ class InterCollision(System):
         reach = 2.0 * r_max + 2.0 * longest(step, XZ) + 1e-3
         if not reach < grid.tile:
             grid.fit(agents.capacity, reach)  # wider tiles; the cell list is the same
-        grid.cancelled = resolve(position, step, radius, done, cells, grid.tiling, reach, walls.grid, grid.sidestep,
-                                 self.world.frame % 2 == 1)
+        bands = tile_bands(cells.starts, grid.nz, grid.nx, grid.cpt, grid.ntz, nb.get_num_threads())
+        grid.cancelled = resolve(position, step, radius, done, cells, grid.tiling, bands, reach, walls.grid,
+                                 grid.sidestep, self.world.frame % 2 == 1)
         clock.append(time.perf_counter())
         self.parts = {name: (b - a) * 1e3 for name, a, b in zip(("register", "steer", "resolve"), clock, clock[1:])}
