@@ -810,6 +810,20 @@ def test_tile_bands_follow_the_rule_and_start_on_even_rows_two_high(case):
         assert len(got) == 2
     if case == "random":
         assert len(got) - 1 == pieces
+    visits, at = grid_kernels.band_visits(got, ntz)  # the bands' schedule keeps the colours' order
+    m = len(got) - 1
+    when = {}  # row of tiles: (phase, band, place in the band's visits)
+    for k in range(2 * m):
+        for place, t in enumerate(visits[at[k]:at[k + 1]]):
+            when[int(t)] = (k // m, k % m, place)
+    assert sorted(when) == list(range(ntz)) and len(visits) == ntz, "every row of tiles once"
+    for t in range(ntz - 1):  # adjacent rows: the even one (colours 0 and 1) before the odd one (2 and 3)
+        even, odd = (when[t], when[t + 1]) if t % 2 == 0 else (when[t + 1], when[t])
+        assert even[0] < odd[0] or (even[0] == odd[0] and even[1] == odd[1] and even[2] < odd[2]), (t, when)
+    for a in when:  # rows at work together (one phase, two bands) are never adjacent
+        for c in when:
+            if when[a][0] == when[c][0] and when[a][1] != when[c][1]:
+                assert abs(a - c) >= 2, (a, c)
 
 
 @pytest.mark.parametrize("size, tile, pieces", [(20.0, 8.0, 2), (20.0, 4.0, 2), (32.0, 4.0, 1), (32.0, 4.0, 3),

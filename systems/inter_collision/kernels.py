@@ -807,12 +807,43 @@ def tile_bands(starts, nz, nx, cpt, ntz, pieces):
     return out[:count + 1]
 
 
+@nb.njit(cache=True)
+def band_visits(bands, ntz):
+    """The rows of tiles each band of :func:`tile_bands` resolves, in order: (rows, starts), band b's own rows
+    ``rows[starts[b]:starts[b + 1]]`` (each even row, then the odd row before it once both its even rows are
+    done; the grid's last row of tiles, when odd, after the even one before it), then for m bands the odd row
+    that ends band b and waits for band b + 1 at ``rows[starts[m + b]:starts[m + b + 1]]`` (none for the last)."""
+    m = bands.shape[0] - 1
+    rows = np.empty(ntz, np.int64)
+    starts = np.zeros(2 * m + 1, np.int64)
+    k = 0
+    for b in range(m):
+        lo, hi = bands[b], bands[b + 1]
+        for ti in range(lo, hi, 2):
+            rows[k] = ti
+            k += 1
+            if ti - 1 > lo:
+                rows[k] = ti - 1
+                k += 1
+        if hi == ntz and (hi - lo) % 2 == 0:
+            rows[k] = hi - 1
+            k += 1
+        starts[b + 1] = k
+    for b in range(m):
+        if bands[b + 1] < ntz:
+            rows[k] = bands[b + 1] - 1
+            k += 1
+        starts[m + b + 1] = k
+    return rows, starts
+
+
 @nb.njit(cache=True, inline="always")
 def _resolve_tile_row(ti, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, cpt, ntx, reach,
                       walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, cosines, sines,
                       reverse):
     """Resolve the agents of one row of tiles: its tiles of one colour (even columns), then the other's; each
-    tile's cells row by row (backwards when ``reverse``). Returns how many steps were cancelled."""
+    tile's cells row by row (backwards when ``reverse``). Returns how many steps were cancelled. Inlined into
+    :func:`resolve`'s one call (as a plain call it was much slower there)."""
     cancelled = 0
     rows = min(cpt, nz - ti * cpt)
     for parity in range(2):
@@ -853,7 +884,7 @@ def resolve(position, step, radius, done, cells, tiling, bands, reach, walls, si
     The order is the colours', met in one sweep: each of the ``bands``
     (:func:`tile_bands`) runs in parallel down its rows of tiles, an even
     row (its colour-0 tiles, then its colour-1 tiles) and then the odd row
-    above it (colour 2, then 3) once both even rows beside that are done;
+    before it (colour 2, then 3), both even rows beside that being done;
     the odd rows between two bands go last. Between any two adjacent tiles
     that is the colours' order, and tiles at work together are never
     adjacent, so the steps are those of four passes over the city one
@@ -870,28 +901,11 @@ def resolve(position, step, radius, done, cells, tiling, bands, reach, walls, si
     done[:] = 0
     count = bands.shape[0] - 1
     cancelled = np.zeros(count, np.int64)
+    visits, starts_of = band_visits(bands, ntz)
     for last in range(2):  # the bands' own rows, then the odd rows between bands
         for b in nb.prange(count):
-            lo, hi = bands[b], bands[b + 1]
-            if last == 1:
-                if hi < ntz:  # the odd row before the next band: its even rows, either side, are done
-                    cancelled[b] += _resolve_tile_row(hi - 1, position, step, radius, done, order, starts, gx0, gz0,
-                                                      inv, nz, nx, cpt, ntx, reach, walls_starts, walls_items,
-                                                      segments, wx0, wz0, winv, wnz, wnx, wreach, cosines, sines,
-                                                      reverse)
-                continue
-            for ti in range(lo, hi):
-                if ti % 2 == 1:
-                    continue
-                todo = (ti, ti - 1) if ti - 1 > lo else (ti, -1)  # an even row, then the odd row above it
-                for t in todo:
-                    if t >= 0:
-                        cancelled[b] += _resolve_tile_row(t, position, step, radius, done, order, starts, gx0, gz0,
-                                                          inv, nz, nx, cpt, ntx, reach, walls_starts, walls_items,
-                                                          segments, wx0, wz0, winv, wnz, wnx, wreach, cosines,
-                                                          sines, reverse)
-            if hi == ntz and (hi - 1) % 2 == 1 and hi - 1 > lo:  # the grid's last row of tiles, odd: after its
-                cancelled[b] += _resolve_tile_row(hi - 1, position, step, radius, done, order, starts, gx0, gz0,
+            for v in range(starts_of[last * count + b], starts_of[last * count + b + 1]):
+                cancelled[b] += _resolve_tile_row(visits[v], position, step, radius, done, order, starts, gx0, gz0,
                                                   inv, nz, nx, cpt, ntx, reach, walls_starts, walls_items, segments,
                                                   wx0, wz0, winv, wnz, wnx, wreach, cosines, sines, reverse)
     return cancelled.sum()
