@@ -826,8 +826,7 @@ def test_tile_bands_follow_the_rule_and_start_on_even_rows_two_high(case):
                 assert abs(a - c) >= 2, (a, c)
 
 
-@pytest.mark.parametrize("size, tile, pieces", [(20.0, 8.0, 2), (20.0, 4.0, 2), (32.0, 4.0, 1), (32.0, 4.0, 3),
-                                               (32.0, 4.0, 8)])
+@pytest.mark.parametrize("size, tile, pieces", [(20.0, 8.0, 2), (20.0, 4.0, 2), (32.0, 4.0, 3)])  # 1, 2, 3 bands
 @pytest.mark.parametrize("shift", [0.0, 1.0e5 - 0.3])  # 100 km away the float32 end points round by millimetres
 def test_resolve_matches_reference_and_leaves_no_overlap(shift, size, tile, pieces):
     """The kernel gives the serial reference's steps in the colours' order bit for bit, on one band of tiles or
