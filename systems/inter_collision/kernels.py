@@ -216,24 +216,24 @@ def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, 
         dirs[4, a], dirs[5, a] = horizon, 0.0
     c = int(fi) * wnx + int(fj)
     r2 = radius * radius
-    for k in range(walls_starts[c], walls_starts[c + 1]):
+    for k in range(walls_starts[c], walls_starts[c + 1]):  # the loops over directions are selects, not branches
         s = walls_items[k]
         ax, az, bx, bz = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
         for e in range(2):  # the end caps
             cx, cz = (ax, az) if e == 0 else (bx, bz)
             px, pz = x - cx, z - cz
             q = px * px + pz * pz - r2
+            if q <= 0.0:  # touching it: moving into it is marked
+                for a in range(first, m):
+                    b = px * dirs[0, a] + pz * dirs[1, a]
+                    dirs[5, a] = 1.0 if b < 0.0 else dirs[5, a]
+                continue
             for a in range(first, m):
-                if dirs[5, a] != 0.0:
-                    continue
                 b = px * dirs[0, a] + pz * dirs[1, a]
-                if q <= 0.0:
-                    if b < 0.0:
-                        dirs[5, a] = 1.0
-                    continue
                 disc = b * b - q
-                if b < 0.0 and disc >= 0.0:
-                    dirs[4, a] = min(dirs[4, a], -b - math.sqrt(disc))
+                cap = -b - math.sqrt(max(disc, 0.0))
+                free = dirs[4, a]
+                dirs[4, a] = min(free, cap) if (b < 0.0) & (disc >= 0.0) else free
         sx, sz = bx - ax, bz - az
         length = math.sqrt(sx * sx + sz * sz)
         if length == 0.0:
@@ -242,22 +242,18 @@ def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, 
         nx_, nz_ = -sz, sx
         side = (x - ax) * nx_ + (z - az) * nz_  # signed distance from the wall's line
         along = (x - ax) * sx + (z - az) * sz
-        touching = abs(side) < radius and along >= 0.0 and along <= length
+        if abs(side) < radius and along >= 0.0 and along <= length:  # touching it: moving into it is marked
+            for a in range(first, m):
+                toward = dirs[0, a] * nx_ + dirs[1, a] * nz_
+                dirs[5, a] = 1.0 if side * toward < 0.0 else dirs[5, a]
+            continue
         for a in range(first, m):
-            if dirs[5, a] != 0.0:
-                continue
             ux, uz = dirs[0, a], dirs[1, a]
             toward = ux * nx_ + uz * nz_
-            if touching:
-                if side * toward < 0.0:
-                    dirs[5, a] = 1.0
-                continue
-            if side * toward >= 0.0:
-                continue
-            t = (abs(side) - radius) / abs(toward)
+            t = (abs(side) - radius) / (abs(toward) if toward != 0.0 else 1.0)  # (used only moving towards it)
             hit = along + t * (ux * sx + uz * sz)
-            if hit >= 0.0 and hit <= length:
-                dirs[4, a] = min(dirs[4, a], t)
+            free = dirs[4, a]
+            dirs[4, a] = min(free, t) if (side * toward < 0.0) & (hit >= 0.0) & (hit <= length) else free
     for a in range(first, m):
         if dirs[5, a] != 0.0:
             dirs[4, a] = 0.0
@@ -299,17 +295,14 @@ def _free_along(scratch, count, ux, uz, v0, horizon):
         c = scratch[N_C, k]
         b = scratch[N_DW, k] - v0 * du
         a = scratch[N_W2, k] - 2.0 * v0 * (scratch[N_WX, k] * ux + scratch[N_WZ, k] * uz) + v0 * v0
-        if c <= 0.0:  # closer than l already: approaching, nothing is free
-            met, met_standing = met or b < 0.0, met_standing or du > 0.0
-            continue
-        if not met and b < 0.0 and a > 0.0:
-            disc = b * b - a * c
-            if disc >= 0.0:
-                moving = min(moving, v0 * (-b - math.sqrt(disc)) / a)
-        if not met_standing and du > 0.0:
-            disc = du * du - c
-            if disc >= 0.0:
-                standing = min(standing, du - math.sqrt(disc))
+        close = c <= 0.0  # closer than l already: approaching, nothing is free (selects, not branches)
+        met, met_standing = met | (close & (b < 0.0)), met_standing | (close & (du > 0.0))
+        disc = b * b - a * c
+        meet = v0 * (-b - math.sqrt(max(disc, 0.0))) / (a if a > 0.0 else 1.0)  # (the division never by 0)
+        moving = min(moving, meet) if (c > 0.0) & (b < 0.0) & (a > 0.0) & (disc >= 0.0) else moving
+        disc = du * du - c
+        ahead = du - math.sqrt(max(disc, 0.0))
+        standing = min(standing, ahead) if (c > 0.0) & (du > 0.0) & (disc >= 0.0) else standing
     return 0.0 if met else moving, 0.0 if met_standing else standing
 
 
@@ -468,26 +461,26 @@ def _free_along_many(scratch, count, ex, ez, cosines, sines, first, v0, horizon,
     for k in range(count):
         X, Z, c = scratch[N_X, k], scratch[N_Z, k], scratch[N_C, k]
         dw, w2, wx, wz = scratch[N_DW, k], scratch[N_W2, k], scratch[N_WX, k], scratch[N_WZ, k]
-        for a in range(first, m):
+        if c <= 0.0:  # already closer than the sum of radii: 0 where approached
+            for a in range(first, m):
+                du = X * dirs[0, a] + Z * dirs[1, a]
+                b = dw - v0 * du
+                dirs[2, a] = 0.0 if b < 0.0 else dirs[2, a]
+                dirs[6, a] = 0.0 if du > 0.0 else dirs[6, a]
+            continue
+        for a in range(first, m):  # branch-free (selects and unconditional stores), so it runs in vector lanes
             ux, uz = dirs[0, a], dirs[1, a]
             du = X * ux + Z * uz
             b = dw - v0 * du
-            if c <= 0.0:
-                if b < 0.0:
-                    dirs[2, a] = 0.0
-                if du > 0.0:
-                    dirs[6, a] = 0.0
-                continue
-            if du > 0.0:
-                sd = du * du - c
-                if sd >= 0.0:
-                    dirs[6, a] = min(dirs[6, a], du - math.sqrt(sd))
+            sd = du * du - c
+            ahead = du - math.sqrt(max(sd, 0.0))
+            standing = dirs[6, a]
+            dirs[6, a] = min(standing, ahead) if (du > 0.0) & (sd >= 0.0) else standing
             q = w2 - 2.0 * v0 * (wx * ux + wz * uz) + vv
-            if b >= 0.0 or q <= 0.0:
-                continue
             disc = b * b - q * c
-            if disc >= 0.0:
-                dirs[2, a] = min(dirs[2, a], v0 * (-b - math.sqrt(disc)) / q)
+            meet = v0 * (-b - math.sqrt(max(disc, 0.0))) / (q if q > 0.0 else 1.0)  # (the division never by 0)
+            moving = dirs[2, a]
+            dirs[2, a] = min(moving, meet) if (b < 0.0) & (q > 0.0) & (disc >= 0.0) else moving
 
 
 @nb.njit(cache=True, parallel=True)
