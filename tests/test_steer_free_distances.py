@@ -19,8 +19,8 @@ ANGLES = np.radians([0, 20, -20, 40, -40, 60, -60, 90, -90, 180])
 
 
 def scratch_of(d, w, limit):
-    """The neighbours' rows as the gather stores them (d, |d|^2 - l^2, d.w, |w|^2, w)."""
-    s = np.zeros((8, len(d)))
+    """The neighbours' rows as the gather stores them (d, |d|^2 - l^2, d.w, |w|^2, w), and room for the rest."""
+    s = np.zeros((kernels.N_S + 1, len(d)))
     s[kernels.N_X], s[kernels.N_Z] = d[:, 0], d[:, 1]
     s[kernels.N_C] = (d * d).sum(axis=1) - limit * limit
     s[kernels.N_DW] = (d * w).sum(axis=1)

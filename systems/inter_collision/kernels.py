@@ -276,7 +276,8 @@ STREAM = 3  # those within CLOSE going my way, less those coming at me, that mak
 ONCOMING = 0.3  # m/s: a neighbour coming at me faster than this (along my plan) calls for keep_right
 ASIDE = 0.15  # m per rad: a blocked agent's side-step to the right counts keep_right x this x its angle freer
 CLOSE = 1.0  # m: the neighbours counted for STREAM are those nearer than this
-N_X, N_Z, N_C, N_DW, N_W2, N_WX, N_WZ, N_G = range(8)  # scratch rows: d, |d|^2 - l^2, d.w, |w|^2, w, unshifted gap
+N_X, N_Z, N_C, N_DW, N_W2, N_WX, N_WZ, N_G, N_M, N_S = range(10)  # scratch rows: d, |d|^2 - l^2, d.w, |w|^2, w,
+# unshifted gap; and :func:`_free_along`'s distances to each (moving, standing)
 
 
 @nb.njit(cache=True, inline="always")
@@ -287,22 +288,27 @@ def _free_along(scratch, count, ux, uz, v0, horizon):
     The neighbour at d moving at w: relative position d + (w - v0 u) t,
     contact when its length reaches the sum of radii l (from the stored
     dot products); standing, w = 0. Already closer than l: 0 when the two
-    approach, else free.
+    approach, else free. Each neighbour's two distances go to rows ``N_M``
+    and ``N_S`` of ``scratch`` first (one pass in vector lanes), then their
+    minimum is taken in order.
     """
-    moving, standing, met, met_standing = horizon, horizon, False, False
-    for k in range(count):
+    met, met_standing = False, False
+    for k in range(count):  # each neighbour's distances into rows N_M, N_S (horizon: never met), in vector lanes
         du = scratch[N_X, k] * ux + scratch[N_Z, k] * uz
         c = scratch[N_C, k]
         b = scratch[N_DW, k] - v0 * du
         a = scratch[N_W2, k] - 2.0 * v0 * (scratch[N_WX, k] * ux + scratch[N_WZ, k] * uz) + v0 * v0
-        close = c <= 0.0  # closer than l already: approaching, nothing is free (selects, not branches)
+        close = c <= 0.0  # closer than l already: approaching, nothing is free
         met, met_standing = met | (close & (b < 0.0)), met_standing | (close & (du > 0.0))
         disc = b * b - a * c
         meet = v0 * (-b - math.sqrt(max(disc, 0.0))) / (a if a > 0.0 else 1.0)  # (the division never by 0)
-        moving = min(moving, meet) if (c > 0.0) & (b < 0.0) & (a > 0.0) & (disc >= 0.0) else moving
+        scratch[N_M, k] = meet if (c > 0.0) & (b < 0.0) & (a > 0.0) & (disc >= 0.0) else horizon
         disc = du * du - c
         ahead = du - math.sqrt(max(disc, 0.0))
-        standing = min(standing, ahead) if (c > 0.0) & (du > 0.0) & (disc >= 0.0) else standing
+        scratch[N_S, k] = ahead if (c > 0.0) & (du > 0.0) & (disc >= 0.0) else horizon
+    moving, standing = horizon, horizon
+    for k in range(count):  # the nearest (a minimum in order: not reordered into lanes)
+        moving, standing = min(moving, scratch[N_M, k]), min(standing, scratch[N_S, k])
     return 0.0 if met else moving, 0.0 if met_standing else standing
 
 
@@ -594,7 +600,7 @@ def steer(position, velocity, step, radius, r_max, cells, walls, field, rules, a
     cos_a, sin_a = np.cos(angles), np.sin(angles)
     cos_s, sin_s = np.cos(sides), np.sin(sides)
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
-        scratch = np.empty((8, max_neighbours))  # once per block of rows, not per agent
+        scratch = np.empty((N_S + 1, max_neighbours))  # once per block of rows, not per agent
         dirs = np.empty((8, max(angles.shape[0], sides.shape[0])))  # per direction: u, free, field, walls, got, gap
         for r in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
             sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
