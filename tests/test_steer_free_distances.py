@@ -1,6 +1,6 @@
 """The steering's free distances along a direction against the plain reference: among the neighbours
-(``_free_along``, and ``_free_along_many`` for several in one pass) and to the walls (``wall_contact``), each
-written with selects so the directions run in vector lanes."""
+(``_free_along``, its neighbours in vector lanes, and ``_free_along_many`` for several directions in one pass, the
+directions in lanes) and to the walls (``wall_contact``, the directions in lanes), each written with selects."""
 
 from __future__ import annotations
 
