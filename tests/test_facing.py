@@ -72,6 +72,24 @@ def test_face_matches_the_reference_on_seeded_random_crowds():
         assert circular(got, want).max() < 2e-6, max_turn
 
 
+@pytest.mark.parametrize("n", [1, 7, kernels.BLOCK - 1, kernels.BLOCK, kernels.BLOCK + 1, 3 * kernels.BLOCK + 5])
+def test_each_row_is_its_own_whatever_the_blocks(n):
+    """The rows run in blocks of BLOCK (each a vectorised call on its slices): a crowd of any size gives each row
+    what the same row gives alone, and the reference's value."""
+    rng = np.random.default_rng(n)
+    heading = rng.uniform(-7, 7, n).astype(np.float32)
+    bearing = rng.uniform(0, TWO_PI, n).astype(np.float32)
+    speed = rng.uniform(0.0, 2.0, n).astype(np.float32)
+    velocity = (rng.normal(0, 1, (n, 2)) * rng.choice([0.0, 0.3, 1.0], (n, 1))).astype(np.float32)
+    velocity[::5, 1] = np.nan
+    got = face(heading, bearing, velocity, speed, 0.3)
+    alone = [face(heading[r:r + 1], bearing[r:r + 1], velocity[r:r + 1], speed[r:r + 1], 0.3)[0]
+             for r in range(0, n, max(1, n // 40))]
+    np.testing.assert_array_equal(got[::max(1, n // 40)], alone)
+    want = reference.face(heading, bearing, velocity, speed, SLOW, DRIFT, 0.3)
+    assert circular(got, want).max() < 2e-6
+
+
 def test_face_hard_cases():
     # walking along +X (pi / 2) fast; standing; wrap-around both ways; dt 0; a huge turn
     v = [[1.3, 0.0]]

@@ -2,8 +2,13 @@
 
 Written to vectorise (one of the crowd's per-step passes, so it must cost
 next to nothing at a million agents): no library calls in the loop, only
-selects, and the result into an array of its own (written in place, the
-loop would not vectorise). The direction is a polynomial arctangent
+selects (the walked direction computed for every row, then chosen), and
+the result into an array of its own (written in place, the loop would
+not vectorise). LLVM vectorises a loop only over arrays whose steps it
+knows: the loop is its own compiled function (:func:`_turn`) over one
+block's contiguous slices, the velocity's two columns first copied out
+of their (n, 2) rows. Read in numba's parallel loop body, or through the
+(n, 2) array's strides, it stayed scalar (about 3.5x the time at 1M). The direction is a polynomial arctangent
 (Cephes' ``atanf`` on a reduced argument, evaluated in float64), within
 1e-8 rad of ``math.atan2``: far below the float32 heading's own rounding
 near 2 pi (4.8e-7 rad) and a view's width of any impostor atlas.
@@ -20,7 +25,7 @@ from engine.errors import InvalidValueError
 
 TWO_PI = 2.0 * math.pi
 TAN_PI_8 = math.tan(math.pi / 8.0)
-BLOCK = 1024  # rows per parallel task: a plain inner loop, which numba's parallel loop body is not, vectorises
+BLOCK = 1024  # rows per parallel task, each block one call of :func:`_turn`
 
 
 @nb.njit(cache=True, inline="always")
@@ -60,20 +65,32 @@ def face(heading, bearing, velocity, speed, slow, drift, max_turn, out):
             or out.shape[0] != n):
         raise InvalidValueError("face: heading, bearing, velocity (n, 2), speed and out must have one length n")
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
-        for r in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
-            x, z = np.float64(velocity[r, 0]), np.float64(velocity[r, 1])
-            v2 = x * x + z * z
-            floor = max(slow * np.float64(speed[r]), drift)
-            walking = (v2 > floor * floor) & (v2 < math.inf)  # NaN: standing
-            target = direction(x, z) if walking else np.float64(bearing[r])
-            h = np.float64(heading[r])
-            target = target if target - target == 0.0 else h  # x - x is 0 exactly when x is finite
-            h = h if h - h == 0.0 else target
-            h = h if h - h == 0.0 else 0.0
-            target = target if target - target == 0.0 else 0.0
-            d = target - h
-            d -= TWO_PI * math.floor((d + math.pi) / TWO_PI)  # into [-pi, pi): the short way
-            a = h + min(max(d, -max_turn), max_turn)
-            a -= TWO_PI * math.floor(a / TWO_PI)
-            f = np.float32(a)
-            out[r] = f if f < np.float32(TWO_PI) else np.float32(0.0)  # just under 2 pi rounds to 2 pi in float32
+        lo, hi = block * BLOCK, min(n, (block + 1) * BLOCK)
+        vx, vz = np.empty(hi - lo, np.float32), np.empty(hi - lo, np.float32)
+        for r in range(lo, hi):
+            vx[r - lo], vz[r - lo] = velocity[r, 0], velocity[r, 1]
+        _turn(heading[lo:hi], bearing[lo:hi], vx, vz, speed[lo:hi], slow, drift, max_turn, out[lo:hi])
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _turn(heading, bearing, vx, vz, speed, slow, drift, max_turn, out):
+    """:func:`face` on one block's rows, the velocity's columns ``vx``, ``vz`` apart (all contiguous, so the loop
+    runs in vector lanes)."""
+    for r in range(heading.shape[0]):
+        x, z = np.float64(vx[r]), np.float64(vz[r])
+        v2 = x * x + z * z
+        floor = max(slow * np.float64(speed[r]), drift)
+        walking = (v2 > floor * floor) & (v2 < math.inf)  # NaN: standing
+        walked = direction(x, z)  # for every row (a select, not a branch: a branch keeps the loop scalar)
+        target = walked if walking else np.float64(bearing[r])
+        h = np.float64(heading[r])
+        target = target if target - target == 0.0 else h  # x - x is 0 exactly when x is finite
+        h = h if h - h == 0.0 else target
+        h = h if h - h == 0.0 else 0.0
+        target = target if target - target == 0.0 else 0.0
+        d = target - h
+        d -= TWO_PI * math.floor((d + math.pi) / TWO_PI)  # into [-pi, pi): the short way
+        a = h + min(max(d, -max_turn), max_turn)
+        a -= TWO_PI * math.floor(a / TWO_PI)
+        f = np.float32(a)
+        out[r] = f if f < np.float32(TWO_PI) else np.float32(0.0)  # just under 2 pi rounds to 2 pi in float32
