@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 import pytest
 import shapely
@@ -321,6 +322,46 @@ def test_avoid_walls_matches_reference(look_ahead):
     planned = np.arctan2(step[:, 0], step[:, 2])
     turned = np.abs(np.angle(np.exp(1j * (planned - heading)))) > 1e-3
     assert turned[np.hypot(step[:, 0], step[:, 2]) > 0].any(), "some agents faced walls and stepped aside"
+
+
+def test_avoid_walls_with_shared_bearings_matches_reference_across_blocks():
+    """Most bearings are a few values (the flow field's 8 moves): the memo of sines and cosines per block of rows
+    reuses them, and the steps stay the reference's in every block."""
+    walls = random_walls(seed=5)
+    n = 2 * avoid_kernels.BLOCK + 77
+    xz = np.resize(clear_points(walls, 300, 0.3, seed=5), (n, 2))  # agents apart do not matter here: repeated
+    position = np.zeros((n, 3), np.float32)
+    position[:, 0], position[:, 2] = xz[:, 0], xz[:, 1]
+    heading = RNG.choice(np.arange(8) * np.float32(np.pi / 4), n).astype(np.float32)
+    speed = RNG.uniform(0.8, 1.8, n).astype(np.float32)
+    radius = RNG.uniform(0.2, 0.3, n).astype(np.float32)
+    step = np.zeros((n, 3), np.float32)
+    args = (0.1, math.radians(15), 25, 0.4, 3)
+    avoid_kernels.avoid_walls(position, heading, speed, radius, step, walls.grid, *args)
+    want_step = avoid_reference.avoid_walls(position, heading, speed, radius, walls.segments, *args)
+    np.testing.assert_allclose(step, want_step, atol=1e-6)
+
+
+def test_the_memo_of_sines_gives_the_functions_own_bits():
+    """:func:`_sin_cos` against ``math.sin`` and ``math.cos`` compiled alone: repeats, angles that share a memo
+    slot (``MEMO / MEMO_SCALE`` rad apart) in turn, negative ones, the hash's range's edges, huge ones, inf and
+    NaN (not hashed: ``int()`` of them would be undefined)."""
+
+    @nb.njit
+    def plain(a):
+        return math.sin(a), math.cos(a)
+
+    period = avoid_kernels.MEMO / avoid_kernels.MEMO_SCALE
+    rng = np.random.default_rng(11)
+    base = rng.uniform(-7, 7, 6)
+    angles = list(rng.choice(base, 200)) + [1.0, 1.0 + period, 1.0, 1.0 + 2 * period, -1.0 - period, -1.0]
+    edge = avoid_kernels.MEMO_RANGE
+    angles += [edge, -edge, np.nextafter(edge, 0), -np.nextafter(edge, 0), 1e30, -1e30, np.inf, -np.inf, np.nan,
+               0.0, -0.0, 0.0, 5e-324, -5e-324]
+    memo = np.full((avoid_kernels.MEMO, 3), np.nan)
+    for a in angles:
+        got, want = np.array(avoid_kernels._sin_cos(memo, a)), np.array(plain(a))
+        assert np.array_equal(got.view(np.int64), want.view(np.int64)), a  # bits: -0.0 is not 0.0
 
 
 def grid_for_test(walls, cell=1.0, tile=8.0):
