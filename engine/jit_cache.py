@@ -9,7 +9,13 @@ seen by the kernels of the changed file and not by the others. Importing
 :mod:`engine` points numba's cache at ``cache_dir()/numba/<key>``, the key
 a hash of every source file of the engine's packages (``engine/`` and
 ``systems/``, a few milliseconds to read), so any change to them compiles
-afresh and an unchanged tree loads what it compiled before. The newest
+afresh and an unchanged tree loads what it compiled before. numba's
+settings that change the code it compiles (:data:`COMPILE_SETTINGS`:
+debug information, the optimisation level, bounds checks) go into the
+key too: numba's cache does not tell them apart, so a profiling run with
+``NUMBA_DEBUGINFO=1`` (which keeps every variable alive to the end of its
+scope, and made the steering about 1.8x slower) would otherwise leave its
+code cached for every later run of that tree. The newest
 ``KEEP`` folders are kept, older ones removed. A ``NUMBA_CACHE_DIR`` set
 by the user is left as it is (numba then caches by its own rule).
 """
@@ -27,6 +33,8 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = (ROOT / "engine", ROOT / "systems")
 OWN_MARK = "THRONG_NUMBA_CACHE_DIR"  # the NUMBA_CACHE_DIR this module set (a user's own is left alone)
 KEEP = 4  # source versions whose kernels stay cached (a checkout and a few worktrees or recent edits)
+COMPILE_SETTINGS = ("NUMBA_OPT", "NUMBA_DEBUGINFO", "NUMBA_EXTEND_VARIABLE_LIFETIMES", "NUMBA_BOUNDSCHECK",
+                    "NUMBA_FASTMATH", "NUMBA_LOOP_VECTORIZE", "NUMBA_SLP_VECTORIZE")  # numba's, changing the code
 
 
 def sources_key(roots=PACKAGES) -> str:
@@ -39,6 +47,15 @@ def sources_key(roots=PACKAGES) -> str:
             digest.update(path.read_bytes())
             digest.update(b"\0")
     return digest.hexdigest()
+
+
+def cache_key(roots=PACKAGES, environ=None) -> str:
+    """:func:`sources_key` of ``roots`` with the :data:`COMPILE_SETTINGS` set in ``environ`` (default
+    ``os.environ``), so code compiled under other settings is cached apart; unset ones add nothing."""
+    environ = os.environ if environ is None else environ
+    settings = "".join(f"{name}={environ[name]}\0" for name in COMPILE_SETTINGS if name in environ)
+    key = sources_key(roots)
+    return key if not settings else hashlib.sha256(f"{key}\0{settings}".encode()).hexdigest()
 
 
 def prune(folder: Path, keep: int = KEEP) -> None:
@@ -59,7 +76,7 @@ def use_keyed_cache(roots=PACKAGES, folder: Path | None = None) -> Path | None:
         return None
     try:
         base = Path(folder) if folder is not None else cache_dir() / "numba"
-        keyed = base / sources_key(roots)[:16]
+        keyed = base / cache_key(roots)[:16]
         keyed.mkdir(parents=True, exist_ok=True)
         os.utime(keyed)  # the most recently used, so pruning keeps it
         prune(base)

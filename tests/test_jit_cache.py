@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numba
 
-from engine.jit_cache import OWN_MARK, prune, sources_key, use_keyed_cache
+from engine.jit_cache import COMPILE_SETTINGS, OWN_MARK, cache_key, prune, sources_key, use_keyed_cache
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -89,6 +89,29 @@ def test_the_key_follows_every_byte_and_name_of_the_sources(tmp_path):
     assert sources_key([a]) != sources_key([b])
 
 
+def test_numbas_settings_that_change_the_code_key_it_apart(tmp_path):
+    """Code compiled with debug information (a profiling run) is not the code a later plain run loads."""
+    (tmp_path / "one.py").write_text("x = 1\n")
+    plain = cache_key([tmp_path], environ={})
+    assert plain == sources_key([tmp_path])  # nothing set: the sources alone, as before
+    assert cache_key([tmp_path], environ={"PATH": "/bin", "NUMBA_NUM_THREADS": "1"}) == plain  # not code settings
+    keys = {cache_key([tmp_path], environ={name: "1"}) for name in COMPILE_SETTINGS}
+    assert len(keys) == len(COMPILE_SETTINGS) and plain not in keys
+    assert cache_key([tmp_path], environ={"NUMBA_OPT": "0"}) != cache_key([tmp_path], environ={"NUMBA_OPT": "3"})
+
+
+def test_a_debug_run_caches_its_kernels_in_a_folder_of_its_own(tmp_path):
+    script = f"import sys; sys.path.insert(0, {str(ROOT)!r}); import engine, numba; print(numba.config.CACHE_DIR)"
+    folders = []
+    for extra in ({}, {"NUMBA_DEBUGINFO": "1"}):
+        env = {k: v for k, v in fresh_env(THRONG_CACHE_DIR=str(tmp_path)).items() if k not in COMPILE_SETTINGS}
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env={**env, **extra},
+                              timeout=300)
+        assert done.returncode == 0, done.stderr
+        folders.append(Path(done.stdout.strip()))
+    assert folders[0] != folders[1] and folders[0].parent == folders[1].parent == tmp_path / "numba"
+
+
 def test_pruning_keeps_the_most_recently_used_folders(tmp_path):
     now = time.time()
     for k in range(7):
@@ -105,7 +128,7 @@ def test_importing_the_engine_keys_the_cache_under_the_cache_folder(tmp_path):
     script = f"import sys; sys.path.insert(0, {str(ROOT)!r}); import engine, numba; print(numba.config.CACHE_DIR)"
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert Path(done.stdout.strip()) == tmp_path / "numba" / sources_key()[:16]
+    assert Path(done.stdout.strip()) == tmp_path / "numba" / cache_key(environ=env)[:16]
 
 
 def test_a_users_own_numba_cache_folder_is_left_alone(tmp_path, monkeypatch):
