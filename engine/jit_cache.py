@@ -14,8 +14,8 @@ settings that change the code it compiles (:data:`COMPILE_SETTINGS`:
 debug information, the optimisation level, bounds checks) go into the
 key too: numba's cache does not tell them apart, so a profiling run with
 ``NUMBA_DEBUGINFO=1`` (which keeps every variable alive to the end of its
-scope, and made the steering about 1.8x slower) would otherwise leave its
-code cached for every later run of that tree. The newest
+scope: the steering ran 1.9x slower, ``docs/navigation_speed.md``) would
+otherwise leave its code cached for every later run of that tree. The newest
 ``KEEP`` folders are kept, older ones removed. A ``NUMBA_CACHE_DIR`` set
 by the user is left as it is (numba then caches by its own rule).
 """

@@ -8,7 +8,9 @@ not vectorise). LLVM vectorises a loop only over arrays whose steps it
 knows: the loop is its own compiled function (:func:`_turn`) over one
 block's contiguous slices, the velocity's two columns first copied out
 of their (n, 2) rows. Read in numba's parallel loop body, or through the
-(n, 2) array's strides, it stayed scalar (about 3.5x the time at 1M). The direction is a polynomial arctangent
+(n, 2) array's strides, it stayed scalar (the pass now takes 0.326x its
+time then at 1M: ``docs/report/navigation_commits_facing_memo_1m.txt``).
+The direction is a polynomial arctangent
 (Cephes' ``atanf`` on a reduced argument, evaluated in float64), within
 1e-8 rad of ``math.atan2``: far below the float32 heading's own rounding
 near 2 pi (4.8e-7 rad) and a view's width of any impostor atlas.

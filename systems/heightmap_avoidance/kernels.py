@@ -55,9 +55,9 @@ def avoid_walls(position, bearing, speed, radius, step, walls, dt, turn_step, tu
 
     Most bearings are one of a few values (a flow field's cells point
     along 8 moves, and a street's walkers share them), and the sine and
-    cosine were most of the cost, so each block of ``BLOCK`` rows keeps a
-    memo of the angles it met (:func:`_sin_cos`): the same values bit
-    for bit, each computed once a block.
+    cosine were a large part of the cost, so each block of ``BLOCK``
+    rows keeps a memo of the angles it met (:func:`_sin_cos`): the same
+    values bit for bit, each computed once a block.
     """
     starts, items, segments = walls.starts, walls.items, walls.segments  # apart before the loop (WallGrid)
     wx0, wz0, winv, wnz, wnx, wreach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
