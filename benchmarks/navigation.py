@@ -227,7 +227,7 @@ def run_orca(world: World, start: CrowdState, seconds: list[float], seed: int) -
     metrics = CrowdMetrics(world)
     rng = np.random.default_rng(seed)
     goal, pos, speed = start.goal.copy(), start.xz.copy(), start.speed
-    nz, nx = field.heading.shape[1:]
+    nz, nx = field.way.shape[1:]
     field.recompute(np.arange(field.count))  # the static fields we started from, then rerouted as ours are
     rerouting = Rerouting()  # ours: its schedule, and its batches spread or not as our settings say
     position3 = np.zeros((len(pos), 3), np.float32)
@@ -242,7 +242,7 @@ def run_orca(world: World, start: CrowdState, seconds: list[float], seed: int) -
             next_goals(start.ids, goal, pos, field, settings, rng)
             i = np.clip(((pos[:, 1] - field.z0) / field.cell).astype(int), 0, nz - 1)
             j = np.clip(((pos[:, 0] - field.x0) / field.cell).astype(int), 0, nx - 1)
-            heading = field.heading[goal, i, j].astype(np.float64)
+            heading = field.heading_at(goal, i, j).astype(np.float64)
             direct = np.arctan2(field.goals_xz[goal, 0] - pos[:, 0], field.goals_xz[goal, 1] - pos[:, 1])
             heading = np.where(np.isfinite(heading), heading, direct)
             pos = orca.step(np.stack([speed * np.sin(heading), speed * np.cos(heading)], axis=1))

@@ -15,7 +15,9 @@ so ``FlowField.recompute``'s input checks (a few passes over the cells,
 this tree's a cost-range check more) are left out on both sides. The
 error columns say whether
 the factor, the distances and the headings of the two are the same bit
-for bit, which an exact change must give.
+for bit, which an exact change must give (a side whose fields hold each
+cell's move code, since the Goals system's fields became a byte a cell,
+compared by the headings of its codes).
 
     python -m benchmarks.reroute_ab [--against REV] [--agents N] [--seconds S] [--goals K] [--rounds R]
                                     [--json PATH] [--quick]
@@ -62,7 +64,8 @@ def batch_of(congestion_module, kernels_module, position, field, congestion: flo
         area["area"] = congestion_module.walkable_area(field)
     cells = field.cells[goals]
     distance = np.empty((len(goals),) + field.walkable.shape, np.float32)
-    heading = np.empty_like(distance)
+    ways = getattr(kernels_module, "WAY_HEADINGS", None)  # a tree whose fields hold move codes, not float32
+    heading = np.empty(distance.shape, np.float32 if ways is None else np.uint8)
     which = np.arange(len(goals), dtype=np.int64)
 
     def run() -> float:
@@ -71,7 +74,7 @@ def batch_of(congestion_module, kernels_module, position, field, congestion: flo
         cost = (field.cost * factor).astype(np.float32)
         kernels_module.flow_fields(field.walkable, cost, field.blocked, cells, which, field.cell, distance, heading)
         ms = (time.perf_counter() - start) * 1e3
-        kept.update(factor=factor, distance=distance, heading=heading)
+        kept.update(factor=factor, distance=distance, heading=heading if ways is None else ways[heading])
         return ms
     return run, kept
 

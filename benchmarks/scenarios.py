@@ -251,7 +251,7 @@ def ring_field(goal_points: np.ndarray, x0: float, z0: float, cell: float, shape
     mid = float(np.hypot(*goal_points[0]))
     goals = np.arctan2(goal_points[:, 1], goal_points[:, 0])
     distance = np.stack([mid * np.mod(g - theta, 2 * np.pi) for g in goals]).astype(np.float32)
-    return FlowField(goal_points, distance, np.broadcast_to(heading, distance.shape).astype(np.float32), x0, z0, cell)
+    return FlowField.given(goal_points, distance, np.broadcast_to(heading, distance.shape), x0, z0, cell)
 
 
 def ends_field(goal_points: np.ndarray, x0: float, z0: float, cell: float, shape: tuple[int, int]) -> FlowField:
@@ -262,7 +262,7 @@ def ends_field(goal_points: np.ndarray, x0: float, z0: float, cell: float, shape
     distance = np.stack([np.abs(gx - cx) for gx in goal_points[:, 0]]).astype(np.float32)
     heading = np.stack([np.where(gx > cx, 0.5 * np.pi, 1.5 * np.pi)  # +x is atan2(1, 0), -x atan2(-1, 0)
                         for gx in goal_points[:, 0]]).astype(np.float32)
-    return FlowField(goal_points, distance, heading, x0, z0, cell)
+    return FlowField.given(goal_points, distance, heading, x0, z0, cell)
 
 
 def scenario_field(scn: Scenario, world: World) -> FlowField:
@@ -313,10 +313,10 @@ def run_ours(scn: Scenario) -> Run:
 
 def field_heading(field: FlowField, goal: np.ndarray, xz: np.ndarray) -> np.ndarray:
     """The flow field's heading (n,) float32 at points (straight for the goal where it has none)."""
-    nz, nx = field.heading.shape[1:]
+    nz, nx = field.way.shape[1:]
     i = np.clip(((xz[:, 1] - field.z0) / field.cell).astype(int), 0, nz - 1)
     j = np.clip(((xz[:, 0] - field.x0) / field.cell).astype(int), 0, nx - 1)
-    h = field.heading[goal, i, j].astype(np.float64)
+    h = field.heading_at(goal, i, j).astype(np.float64)
     direct = np.arctan2(field.goals_xz[goal, 0] - xz[:, 0], field.goals_xz[goal, 1] - xz[:, 1])
     return np.mod(np.where(np.isfinite(h), h, direct), 2 * np.pi).astype(np.float32)
 

@@ -229,7 +229,7 @@ def test_recompute_with_no_factor_is_the_built_field_and_refuses_bad_input():
     with pytest.raises(InvalidValueError, match="outside"):
         field.recompute(np.array([2]))
     np.testing.assert_array_equal(field.distance, distance)  # refused: nothing written
-    given = FlowField(field.goals_xz, distance, heading, field.x0, field.z0, field.cell)
+    given = FlowField.given(field.goals_xz, distance, heading, field.x0, field.z0, field.cell)
     with pytest.raises(InvalidValueError, match="outright"):
         given.recompute(np.array([0]))
 
@@ -293,10 +293,11 @@ def test_a_field_batch_in_slices_is_the_recomputed_field_bit_for_bit():
     rng = np.random.default_rng(5)
     factor = rng.uniform(1.0, 40.0, field.cost.shape).astype(np.float32)
     goals = np.array([2, 0])
-    want = field.distance.copy(), field.heading.copy()
+    want = field.distance.copy(), field.way.copy()
     field.recompute(goals, factor)
-    want_d, want_h = field.distance.copy(), field.heading.copy()
-    field.distance[...], field.heading[...] = want  # back to the built fields
+    want_d, want_w = field.distance.copy(), field.way.copy()
+    assert not np.array_equal(want_w, want[1]), "the factor changes some ways"
+    field.distance[...], field.way[...] = want  # back to the built fields
     previous = None
     for budget in (1, 7, 1000, 10 ** 9):
         batch = FieldBatch(field, goals, factor, reuse=previous)
@@ -310,8 +311,8 @@ def test_a_field_batch_in_slices_is_the_recomputed_field_bit_for_bit():
         assert calls <= batch.work // budget + 1
         batch.publish()
         np.testing.assert_array_equal(field.distance, want_d)
-        np.testing.assert_array_equal(field.heading, want_h)
-        field.distance[...], field.heading[...] = want
+        np.testing.assert_array_equal(field.way, want_w)
+        field.distance[...], field.way[...] = want
         if previous is not None:
             assert batch.dist is previous.dist  # the scratch taken over
         previous = batch
@@ -326,11 +327,20 @@ def test_a_field_batch_in_slices_is_the_recomputed_field_bit_for_bit():
         with pytest.raises(InvalidValueError, match="goal cells"):
             dataclasses.replace(field, cells=np.array(cells)).recompute(goals)
     for shapes in ({"cost": field.cost[:-1]}, {"blocked": field.blocked[:, :-1]},
-                   {"distance": field.distance[:, :-1]}, {"heading": field.heading[:1]}):  # by hand: never a kernel
+                   {"distance": field.distance[:, :-1], "way": field.way[:, :-1]}):  # by hand: never a kernel
         with pytest.raises(InvalidValueError, match="like its walkable mask"):
             FieldBatch(dataclasses.replace(field, **shapes), goals)
         with pytest.raises(InvalidValueError, match="like its walkable mask"):
             dataclasses.replace(field, **shapes).recompute(goals)
+    for parts in ({"distance": field.distance[:, :-1]}, {"way": field.way[:1]}, {"way": field.way.astype(np.int8)},
+                  {"headings": field.headings.astype(np.float64)}):  # refused when made: no kernel reads past them
+        with pytest.raises(InvalidValueError, match="distances and ways must be|ways must be unsigned"):
+            dataclasses.replace(field, **parts)
+    for parts in ({"way": field.way.astype(np.uint16)}, {"headings": field.headings[:8]}):  # not move codes
+        with pytest.raises(InvalidValueError, match="uint8 into WAY_HEADINGS"):
+            dataclasses.replace(field, **parts).recompute(goals)
+        with pytest.raises(InvalidValueError, match="uint8 into WAY_HEADINGS"):
+            FieldBatch(dataclasses.replace(field, **parts), goals)
     for bad in (np.nan, -1.0, 0.0, np.inf):  # a static cost of its own (a field built by hand): never a Dijkstra
         broken = dataclasses.replace(field, cost=field.cost.copy())
         broken.cost[field.walkable.nonzero()[0][0], field.walkable.nonzero()[1][0]] = bad

@@ -263,7 +263,7 @@ def test_an_agent_out_of_patience_joins_the_stream_it_is_caught_in():
     for r in range(m):
         i, j = int((z[r] - field.z0) / field.cell), int((x[r] - field.x0) / field.cell)
         scores = [math.sin(h) * velocity[r, 0] + math.cos(h) * velocity[r, 1] if g != current[r] and
-                  math.isfinite(h) else -math.inf for g, h in enumerate(field.heading[:, i, j].astype(float))]
+                  math.isfinite(h) else -math.inf for g, h in enumerate(field.heading_at(slice(None), i, j).astype(float))]
         drifting = math.hypot(*velocity[r].astype(float)) > MIN_DRIFT
         want = int(np.argmax(scores)) if drifting and max(scores) > -math.inf else fallback[r]
         assert got[r] == want, r

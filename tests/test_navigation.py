@@ -17,7 +17,7 @@ from engine.testing import step_guarded
 from systems.goals import FlowField
 from systems.goals import kernels as goal_kernels
 from systems.goals import reference as goal_reference
-from engine.city.walls import Walls, point_segment_d2, segments_d2, step_clear
+from engine.city.walls import Walls, lists_walls, point_segment_d2, segments_d2, step_clear
 from systems.heightmap_avoidance import kernels as avoid_kernels
 from systems.heightmap_avoidance import reference as avoid_reference
 from systems.inter_collision import CollisionGrid, InterCollision
@@ -102,8 +102,9 @@ def test_flow_fields_are_each_goals_heap_distances_and_descent_headings():
         blocked = random_walls(seed, k=8, size=12.0).moves(0.0, 0.0, 0.5, walkable.shape)
         assert blocked.any()
         distance = np.empty((3,) + walkable.shape, np.float32)
-        heading = np.empty_like(distance)
-        bad = goal_kernels.flow_fields(walkable, cost, blocked, cells, np.arange(3), 0.5, distance, heading)
+        way = np.empty(distance.shape, np.uint8)
+        bad = goal_kernels.flow_fields(walkable, cost, blocked, cells, np.arange(3), 0.5, distance, way)
+        heading = goal_kernels.WAY_HEADINGS[way]
         assert bad == 1
         for g in range(2):
             want = goal_reference.distance_field_heap(walkable, cost, blocked, *cells[g], 0.5)
@@ -112,9 +113,10 @@ def test_flow_fields_are_each_goals_heap_distances_and_descent_headings():
             assert np.isnan(heading[g][cells[g, 0], cells[g, 1]]) and np.isnan(heading[g][~walkable]).sum() < (
                 ~walkable).sum()  # an unwalkable cell next to the walkable ones still points out of itself
         assert np.isinf(distance[2]).all() and np.isnan(heading[2]).all()
-        alone = np.empty(walkable.shape, np.float32)
-        goal_kernels.descent_headings(distance[0], walkable, blocked, alone)
-        np.testing.assert_array_equal(alone, heading[0])
+        alone = np.empty(walkable.shape, np.uint8)
+        goal_kernels.descent_ways(distance[0], walkable, blocked, alone)
+        np.testing.assert_array_equal(alone, way[0])
+        assert (way[2] == goal_kernels.NO_MOVE).all()
 
 
 def test_distance_field_refuses_a_cost_that_is_not_positive_and_finite():
@@ -190,12 +192,24 @@ def test_distance_field_matches_relaxation_reference():
             assert (blocked[i, j + 1] >> 3) & 1
 
 
-def test_goal_steer_matches_reference():
+@pytest.mark.parametrize("ways", ["given", "moves"])
+def test_goal_steer_matches_reference(ways):
+    """Against the plain rule: on a field given outright (any float32 headings, NaN in some cells: ways of
+    uint16) and on one of move codes (uint8 into WAY_HEADINGS, with codes past its end, which read as NaN and
+    never out of bounds)."""
     hm = random_heightmap()
     position, heading, _ = agents_on(hm, 500, seed=1)
     goals = RNG.uniform(-8, 8, size=(4, 2))
-    field = RNG.uniform(0, 2 * np.pi, size=(4, *hm.shape)).astype(np.float32)
-    field[:, ::3, ::5] = np.nan
+    if ways == "given":
+        field = RNG.uniform(0, 2 * np.pi, size=(4, *hm.shape)).astype(np.float32)
+        field[:, ::3, ::5] = np.nan
+        given = FlowField.given(goals, np.zeros_like(field), field, hm.x0, hm.z0, hm.cell)
+        assert given.way.dtype == np.uint16
+        np.testing.assert_array_equal(given.heading, field)  # the same float32s back
+        way, values = given.way, given.headings
+    else:
+        way = RNG.integers(0, len(goal_kernels.WAY_HEADINGS) + 3, size=(4, *hm.shape)).astype(np.uint8)
+        values = goal_kernels.WAY_HEADINGS
     goal = RNG.integers(0, 4, 500).astype(np.int32)
     ids = RNG.permutation(10_000)[:500].astype(np.int64)
     velocity = RNG.normal(0, 0.5, (500, 2)).astype(np.float32)
@@ -203,7 +217,7 @@ def test_goal_steer_matches_reference():
     waited = RNG.choice([0.0, 0.5, 1.45], 500).astype(np.float32)
     arrived = np.zeros(500, np.uint8)
     got, got_waited = heading.copy(), waited.copy()
-    headings = goal_kernels.HeadingField(field, hm.x0, hm.z0, 1 / hm.cell)
+    headings = goal_kernels.HeadingField(way, values, hm.x0, hm.z0, 1 / hm.cell)
     rules = goal_kernels.GoalRules(arrival=3.0, spread=6.0, max_turn=0.3, dt=0.1, patience=1.5, slow=0.4)
     goal_kernels.steer(position, got, goal, ids, goals, headings, rules, arrived, velocity, speed, got_waited)
     want, want_arrived, want_waited = goal_reference.steer(position, heading, goal, ids, goals, headings, rules,
@@ -300,6 +314,29 @@ def test_step_clear_is_the_plain_rule_over_every_wall(far):
         assert step_clear(*walls.grid, x, z, dx, dz, radius) == want, (x - far, z - far, dx, dz, radius)
         answers.add(want)
     assert answers == {True, False}
+
+
+@nb.njit(cache=True)
+def _listed_cells(listed, cells):
+    out = np.zeros(cells, np.bool_)
+    for c in range(cells):
+        out[c] = lists_walls(listed, c)
+    return out
+
+
+@pytest.mark.parametrize("size", [7.0, 20.0, 0.4])
+def test_the_listed_bitmap_marks_exactly_the_cells_that_list_walls(size):
+    """The bitmap the wall tests skip empty cells by holds one bit for each cell, set exactly where the cell's
+    list is not empty: on grids whose cell count is not a multiple of 8 (7 x 7), a whole one (20 x 20) and a
+    single cell. Walls far from every cell leave cells unlisted; the map's edges list the border."""
+    base = random_walls(seed=3, k=6, size=max(size, 1.0))
+    walls = Walls(base.segments, 0.0, 0.0, size, size, 1.0, 0.3)
+    cells = walls.nz * walls.nx
+    assert walls.listed.dtype == np.uint8 and walls.listed.shape == (-(-cells // 8),)
+    want = np.diff(walls.starts) > 0
+    np.testing.assert_array_equal(_listed_cells(walls.listed, cells), want)
+    if cells > 1:
+        assert want.any() and not want.all()
 
 
 @pytest.mark.parametrize("look_ahead", [1, 3])

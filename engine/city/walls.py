@@ -75,7 +75,8 @@ class WallGrid(NamedTuple):
     """The wall grid as the kernels take it (:attr:`Walls.grid`): one argument, so no two of its numbers can
     be swapped. Cell c = i * nx + j (cells of 1 / ``inv`` m from (x0, z0)) lists the walls
     ``items[starts[c]:starts[c + 1]]``, rows of ``segments`` (m, 4) float64 ``ax az bx bz``; each cell lists
-    every wall within ``reach`` m of it.
+    every wall within ``reach`` m of it, and bit c % 8 of ``listed[c // 8]`` (uint8) is set when it lists any
+    (:func:`lists_walls`).
 
     The kernels' rule for named tuples (``tests/test_named_tuples.py``):
     read the fields by attribute (``walls.starts``) before the parallel
@@ -95,10 +96,17 @@ class WallGrid(NamedTuple):
     nz: int
     nx: int
     reach: float
+    listed: np.ndarray  # (ceil(nz * nx / 8),) uint8
 
 
 @nb.njit(cache=True, inline="always")
-def _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, radius, limit):
+def lists_walls(listed, c):
+    """Whether cell c of a :class:`WallGrid` lists any wall (its bit in the ``listed`` bitmap)."""
+    return (listed[c >> 3] >> (c & 7)) & 1 != 0
+
+
+@nb.njit(cache=True, inline="always")
+def _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, listed, x, z, dx, dz, radius, limit):
     """(squared distance to the nearest wall, capped at max(limit, reach)^2; whether the disc's sweep by
     (dx, dz) is refused), over the walls within reach of the sweep and of ``limit``. Off the grid: (0, True)."""
     fi, fj = (z - gz0) * inv, (x - gx0) * inv
@@ -117,6 +125,8 @@ def _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, r
     for i in range(max(ci - rings, 0), min(ci + rings + 1, nz)):
         for j in range(max(cj - rings, 0), min(cj + rings + 1, nx)):
             c = i * nx + j
+            if not lists_walls(listed, c):  # most cells: the bitmap answers without the starts
+                continue
             for k in range(starts[c], starts[c + 1]):
                 s = items[k]
                 ax, az, bx, bz = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
@@ -130,21 +140,22 @@ def _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, r
 
 
 @nb.njit(cache=True, inline="always")
-def step_clear(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, radius):
+def step_clear(starts, items, segments, gx0, gz0, inv, nz, nx, reach, listed, x, z, dx, dz, radius):
     """Whether a disc of ``radius`` at (x, z) may move by (dx, dz) (module docstring; numba, scalar, float64),
     past the walls of a :class:`WallGrid` given field by field (``step_clear(*walls.grid, x, z, ...)``).
 
     A start off the grid (or NaN) is never clear.
     """
-    return not _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, dx, dz, radius, 0.0)[1]
+    return not _scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, listed, x, z, dx, dz, radius, 0.0)[1]
 
 
 @nb.njit(cache=True, inline="always")
-def wall_distance(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, limit):
+def wall_distance(starts, items, segments, gx0, gz0, inv, nz, nx, reach, listed, x, z, limit):
     """Distance from (x, z) to the nearest wall (a :class:`WallGrid` field by field), exact up to max(``limit``,
     ``reach``) and capped there (numba, scalar; 0 off the grid). Within ``reach`` the point's own cell lists
     every wall; further limits scan the rings of cells around it."""
-    return math.sqrt(_scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x, z, 0.0, 0.0, 0.0, limit)[0])
+    return math.sqrt(_scan(starts, items, segments, gx0, gz0, inv, nz, nx, reach, listed, x, z, 0.0, 0.0, 0.0,
+                           limit)[0])
 
 
 @nb.njit(cache=True)
@@ -174,9 +185,9 @@ def _bucket(segments, gx0, gz0, cell, nz, nx, reach, starts, items, fill):
 def wall_clearance(walls, x, z, limit, out):
     """:func:`wall_distance` of points (n,) float64 into ``out`` (n,) float64 (``walls`` a :class:`WallGrid`)."""
     starts, items, segments = walls.starts, walls.items, walls.segments  # apart before the loop (WallGrid)
-    gx0, gz0, inv, nz, nx, reach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
+    gx0, gz0, inv, nz, nx, reach, listed = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach, walls.listed
     for r in nb.prange(x.shape[0]):
-        out[r] = wall_distance(starts, items, segments, gx0, gz0, inv, nz, nx, reach, x[r], z[r], limit)
+        out[r] = wall_distance(starts, items, segments, gx0, gz0, inv, nz, nx, reach, listed, x[r], z[r], limit)
 
 
 MOVES = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))  # bit k of a move mask
@@ -195,6 +206,7 @@ def crossing_moves(walls, x0, z0, cell, out):
     ``walls`` a :class:`WallGrid`."""
     starts, items, segments = walls.starts, walls.items, walls.segments
     gx0, gz0, inv, gnz, gnx, reach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
+    listed = walls.listed
     nz, nx = out.shape
     for i in nb.prange(nz):
         for j in range(nx):
@@ -202,8 +214,8 @@ def crossing_moves(walls, x0, z0, cell, out):
             mask = 0
             for k in range(8):
                 di, dj = move(k)
-                blocked = _scan(starts, items, segments, gx0, gz0, inv, gnz, gnx, reach, px, pz, dj * cell,
-                                di * cell, 1e-6, 0.0)[1]
+                blocked = _scan(starts, items, segments, gx0, gz0, inv, gnz, gnx, reach, listed, px, pz,
+                                dj * cell, di * cell, 1e-6, 0.0)[1]
                 if blocked:
                     mask |= 1 << k
             out[i, j] = mask
@@ -226,6 +238,7 @@ class Walls:
     reach: float = 1.5
     starts: np.ndarray = field(init=False, repr=False)
     items: np.ndarray = field(init=False, repr=False)
+    listed: np.ndarray = field(init=False, repr=False)  # the cells that list any wall, a bit each (WallGrid)
 
     def __post_init__(self) -> None:
         self.segments = np.ascontiguousarray(np.asarray(self.segments, np.float64).reshape(-1, 4))
@@ -247,12 +260,13 @@ class Walls:
         _bucket(self.segments, self.x0, self.z0, self.cell, self.nz, self.nx, self.reach, self.starts, self.items,
                 self.starts[:-1].copy())
         self.starts = self.starts.astype(np.int32)  # half the bytes for every lookup of a cell's walls
+        self.listed = np.packbits(np.diff(self.starts) > 0, bitorder="little")  # bit c % 8 of byte c // 8
 
     @property
     def grid(self) -> WallGrid:
         """The walls as the kernels take them (:func:`step_clear`, :func:`wall_distance`)."""
         return WallGrid(self.starts, self.items, self.segments, float(self.x0), float(self.z0), 1.0 / self.cell,
-                        self.nz, self.nx, float(self.reach))
+                        self.nz, self.nx, float(self.reach), self.listed)
 
     def moves(self, x0: float, z0: float, cell: float, shape: tuple[int, int]) -> np.ndarray:
         """:func:`crossing_moves` masks (nz, nx) uint8 of a grid of ``cell`` m from (x0, z0)."""

@@ -17,10 +17,12 @@ ARRIVED, GAVE_UP = 1, 2  # the codes :func:`steer` flags agents with
 
 
 class HeadingField(NamedTuple):
-    """The goals' headings as :func:`steer` takes them: ``heading`` (k, nz, nx) float32, rad (NaN: head straight
-    for the goal), on cells of 1 / ``inv`` m from (x0, z0)."""
+    """The goals' headings as :func:`steer` takes them: ``way`` (k, nz, nx) unsigned integers, each cell's index
+    into ``headings`` (m,) float32, rad (NaN, or an index past its end: head straight for the goal), on cells
+    of 1 / ``inv`` m from (x0, z0) (:class:`systems.goals.FlowField` says why so)."""
 
-    heading: np.ndarray
+    way: np.ndarray
+    headings: np.ndarray
     x0: float
     z0: float
     inv: float
@@ -284,24 +286,26 @@ def _move_headings() -> np.ndarray:
 
 
 MOVE_HEADINGS = _move_headings()
+NO_MOVE = 8  # the way of a cell with no lower neighbour (the goal, or unreachable): head straight for the goal
+WAY_HEADINGS = np.append(MOVE_HEADINGS, np.nan).astype(np.float32)  # heading of each way a built field holds
 
 
 @nb.njit(cache=True, inline="always")
 def _descend_row(flat, moves, i, nx, offset, out):
-    """:func:`_descent_headings` of row ``i``: ``flat`` the distances row-major, ``offset`` the moves' steps in
-    it (:func:`_move_offsets`), ``out`` (nz, nx)."""
+    """:func:`_descent_ways` of row ``i``: ``flat`` the distances row-major, ``offset`` the moves' steps in
+    it (:func:`_move_offsets`), ``out`` (nz, nx) uint8."""
     for j in range(nx):
         c = i * nx + j
         best, way, bits = flat[c], -1, moves[i, j]
         for k in range(8):
             if (bits >> k) & 1 and flat[c + offset[k]] < best:
                 best, way = flat[c + offset[k]], k
-        out[i, j] = np.nan if way < 0 else MOVE_HEADINGS[way]
+        out[i, j] = NO_MOVE if way < 0 else way
 
 
 @nb.njit(cache=True)
-def _descent_headings(dist, moves, out):
-    """:func:`descent_headings` with the cells' :func:`open_moves` given (moves onto unwalkable cells, whose
+def _descent_ways(dist, moves, out):
+    """:func:`descent_ways` with the cells' :func:`open_moves` given (moves onto unwalkable cells, whose
     distance is +inf, are never the lowest: leaving them out changes nothing)."""
     nz, nx = dist.shape
     flat = np.ascontiguousarray(dist).reshape(-1)
@@ -311,22 +315,23 @@ def _descent_headings(dist, moves, out):
 
 
 @nb.njit(cache=True)
-def descent_headings(dist, walkable, blocked, out):
-    """Heading (rad) towards the lowest neighbour of each cell (moves ``blocked`` refused, as in
-    :func:`distance_field`; ties: the first move); NaN at the goal and where unreachable."""
+def descent_ways(dist, walkable, blocked, out):
+    """The move (k of :data:`MOVES`, heading ``MOVE_HEADINGS[k]``) towards the lowest neighbour of each cell
+    into ``out`` (nz, nx) uint8 (moves ``blocked`` refused, as in :func:`distance_field`; ties: the first
+    move); ``NO_MOVE`` at the goal and where unreachable."""
     moves = np.empty(walkable.shape, np.uint8)
     open_moves(walkable, blocked, moves)
-    _descent_headings(dist, moves, out)
+    _descent_ways(dist, moves, out)
 
 
 @nb.njit(cache=True, parallel=True)
-def flow_fields(walkable, cost, blocked, cells, which, cell, distance, heading):
-    """:func:`distance_field` and :func:`descent_headings` of the goals ``which`` (m,) int64, in parallel.
+def flow_fields(walkable, cost, blocked, cells, which, cell, distance, way):
+    """:func:`distance_field` and :func:`descent_ways` of the goals ``which`` (m,) int64, in parallel.
 
     cells (k, 2) int64: each goal's (row, column), walkable (checked by the
-    caller); distance and heading (k, nz, nx) float32 are written for the
-    listed goals only. Returns how many listed goals were not walkable
-    (left all +inf / NaN).
+    caller); distance (k, nz, nx) float32 and way (k, nz, nx) uint8 are
+    written for the listed goals only. Returns how many listed goals were
+    not walkable (left all +inf / ``NO_MOVE``).
     """
     moves = np.empty(walkable.shape, np.uint8)
     open_moves(walkable, blocked, moves)
@@ -336,7 +341,7 @@ def flow_fields(walkable, cost, blocked, cells, which, cell, distance, heading):
         g = which[t]
         if _distance_field(moves, walkable, cost, lo, hi, cells[g, 0], cells[g, 1], cell, distance[g]) == 0:
             bad += 1
-        _descent_headings(distance[g], moves, heading[g])
+        _descent_ways(distance[g], moves, way[g])
     return bad
 
 
@@ -352,18 +357,19 @@ def field_work(nz, nx, walkable):
 
 
 @nb.njit(cache=True, parallel=True)
-def advance_fields(moves, cost, cell, width, dist, head, nxt, prv, state, distance, heading, budget):
+def advance_fields(moves, cost, cell, width, dist, head, nxt, prv, state, distance, way, budget):
     """Go on with m goals' fields (one a thread), each by at most ``budget`` units of work; returns how many are
     not finished.
 
     The work of a field (:func:`field_work` units) is its Dijkstra (:func:`_settle_by_buckets`), then its
-    rows turned to float32 ``distance``, then descended to ``heading`` (:func:`_descend_row`), each weighed by
+    rows turned to float32 ``distance``, then descended to ``way`` (:func:`_descend_row`), each weighed by
     what it costs (:data:`SETTLE_UNITS`): the fields of :func:`flow_fields`, bit for bit, in as many calls as
     the budget makes.
     ``moves`` (nz, nx) uint8 :func:`open_moves`, ``cost`` (nz, nx) float32 (C order) and ``width``
     (:func:`bucket_width`) are the batch's; per field ``dist`` (m, n) float64, ``head`` (m, buckets) int32,
     ``nxt`` and ``prv`` (m, n) int32 and ``state`` (m, 3) int64 [bucket, cells queued, rows done of 2 nz] as
-    :func:`start_buckets` left them (rows 0); ``distance`` and ``heading`` (m, nz, nx) float32, written.
+    :func:`start_buckets` left them (rows 0); ``distance`` (m, nz, nx) float32 and ``way`` (m, nz, nx) uint8,
+    written.
     """
     nz, nx = moves.shape
     flat_moves, flat_cost = moves.reshape(-1), cost.reshape(-1)
@@ -382,7 +388,7 @@ def advance_fields(moves, cost, cell, width, dist, head, nxt, prv, state, distan
                     distance[t, r, j] = dist[t, r * nx + j]
                 spent += nx // CONVERT_CELLS + 1
             else:
-                _descend_row(distance[t].reshape(-1), moves, r - nz, nx, offset, heading[t])
+                _descend_row(distance[t].reshape(-1), moves, r - nz, nx, offset, way[t])
                 spent += nx
             state[t, 2] = r + 1
         if state[t, 2] < 2 * nz:
@@ -427,10 +433,10 @@ def steer(position, bearing, goal, ids, goals_xz, field, rules, arrived, velocit
     system refuses such goals before, so this is a last guard, never a read
     out of bounds).
     """
-    headings, x0, z0, inv_cell = field.heading, field.x0, field.z0, field.inv
+    ways, headings, x0, z0, inv_cell = field.way, field.headings, field.x0, field.z0, field.inv
     arrival, spread, max_turn, dt, patience = rules.arrival, rules.spread, rules.max_turn, rules.dt, rules.patience
     slow_fraction = rules.slow
-    nz, nx = headings.shape[1], headings.shape[2]
+    nz, nx, known = ways.shape[1], ways.shape[2], headings.shape[0]
     bad = 0
     for r in nb.prange(position.shape[0]):
         g = goal[r]
@@ -449,7 +455,8 @@ def steer(position, bearing, goal, ids, goals_xz, field, rules, arrived, velocit
         fi, fj = (z - z0) * inv_cell, (x - x0) * inv_cell
         desired = np.nan
         if fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx:  # floats first: int() of 1e19 overflows
-            desired = headings[g, int(fi), int(fj)]
+            c = ways[g, int(fi), int(fj)]
+            desired = headings[c] if c >= 0 and c < known else np.nan
         if not math.isfinite(desired):
             desired = math.atan2(gx - x, gz - z)
             if desired < 0.0:

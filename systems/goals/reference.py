@@ -98,7 +98,7 @@ def arrival_distances(ids, goal, arrival, spread):
 def steer(position, bearing, goal, ids, goals_xz, headings, rules, velocity, speed, waited):
     """The kernel's steering (``headings`` a HeadingField, ``rules`` GoalRules): returns (new bearing (n,)
     float32, arrived (n,) uint8 codes, waited (n,) float32)."""
-    field, x0, z0, inv_cell = headings
+    way, values, x0, z0, inv_cell = headings
     arrival, spread, max_turn, dt, patience, slow_fraction = rules
     x, z = position[:, 0].astype(np.float64), position[:, 2].astype(np.float64)
     gx, gz = goals_xz[goal, 0], goals_xz[goal, 1]
@@ -108,11 +108,13 @@ def steer(position, bearing, goal, ids, goals_xz, headings, rules, velocity, spe
     arrived = np.where((x - gx) ** 2 + (z - gz) ** 2 < reach * reach, 1, np.where(wait > patience, 2, 0))
     waited = np.where(arrived != 0, 0.0, wait).astype(np.float32)
     fi, fj = (z - z0) * inv_cell, (x - x0) * inv_cell
-    nz, nx = field.shape[1:]
+    nz, nx = way.shape[1:]
     inside = (fi >= 0) & (fj >= 0) & (fi.astype(np.int64) < nz) & (fj.astype(np.int64) < nx)
     desired = np.full(len(x), np.nan)
     ii, jj = fi.astype(np.int64), fj.astype(np.int64)
-    desired[inside] = field[goal[inside], ii[inside], jj[inside]]
+    for r in np.flatnonzero(inside):  # each agent's cell's way, its heading if the field holds one
+        w = int(way[goal[r], ii[r], jj[r]])
+        desired[r] = values[w] if w < len(values) else np.nan
     direct = np.mod(np.arctan2(gx - x, gz - z), 2 * np.pi)
     desired = np.where(np.isfinite(desired), desired, direct)
     delta = desired - bearing.astype(np.float64)

@@ -30,9 +30,9 @@ from engine.city.heightmap import Heightmap
 from engine.city.walls import Walls
 from engine.errors import InvalidValueError
 from engine.system import Phase, System
-from systems.goals.kernels import (GAVE_UP, MAX_COST_RATIO, GoalRules, HeadingField, advance_fields, bucket_count,
-                                   bucket_width, cost_bounds, field_work, flow_fields, open_moves, start_buckets, steer,
-                                   weighted_cost)
+from systems.goals.kernels import (GAVE_UP, MAX_COST_RATIO, NO_MOVE, WAY_HEADINGS, GoalRules, HeadingField,
+                                   advance_fields, bucket_count, bucket_width, cost_bounds, field_work, flow_fields,
+                                   open_moves, start_buckets, steer, weighted_cost)
 from systems.navigation_settings import NavigationSettings
 
 
@@ -44,12 +44,24 @@ class FlowField:
     from (``walkable``, the static ``cost`` per metre, the ``blocked``
     moves, each goal's cell) so :meth:`recompute` can redo goals with an
     extra cost (the crowd's congestion, :mod:`systems.congestion`); a field
-    given outright (the ring scenario's tangent) has none and stays as it is.
+    given outright (:meth:`given`: the ring scenario's tangent) has none and
+    stays as it is.
+
+    The headings are held as each cell's ``way``, an index into the
+    ``headings`` the field can hold: a built field points each cell along
+    one of the 8 moves to a lower neighbour (``WAY_HEADINGS``: those 8 and
+    NaN, no lower neighbour), so one byte a cell says it, a quarter of a
+    float32's memory; a field given outright holds its distinct headings
+    (:meth:`given`). The Goals system reads every agent's cell on every step,
+    the whole field at city size, which as float32 (46 MB for 8 goals on a
+    2.4 km city) came from memory each step. :attr:`heading` and
+    :meth:`heading_at` give the headings as float32, rad.
     """
 
     goals_xz: np.ndarray  # (k, 2) float64, local
     distance: np.ndarray  # (k, nz, nx) float32, m; inf where unreachable
-    heading: np.ndarray  # (k, nz, nx) float32, rad; NaN at goals and where unreachable
+    way: np.ndarray  # (k, nz, nx) uint8 (a built field; given: the narrowest unsigned type), into ``headings``
+    headings: np.ndarray  # (m,) float32, rad; NaN: head straight for the goal (at goals and where unreachable)
     x0: float
     z0: float
     cell: float
@@ -58,9 +70,47 @@ class FlowField:
     blocked: np.ndarray | None = None  # (nz, nx) uint8, moves refused (walls between centres)
     cells: np.ndarray | None = None  # (k, 2) int64, each goal's (row, column)
 
+    def __post_init__(self) -> None:
+        way, headings = np.asarray(self.way), np.asarray(self.headings)
+        if way.dtype.kind != "u" or headings.dtype != np.float32 or headings.ndim != 1:
+            raise InvalidValueError(f"a flow field's ways must be unsigned integers into float32 headings (m,), got "
+                                    f"{way.dtype} into {headings.dtype} {headings.shape}")
+        if np.ndim(self.distance) != 3 or np.shape(self.distance) != way.shape or len(way) != self.count:
+            raise InvalidValueError(f"a flow field's distances and ways must be (goals, nz, nx) for its "
+                                    f"{self.count} goals, got {np.shape(self.distance)} and {way.shape}")
+
+    @classmethod
+    def given(cls, goals_xz: np.ndarray, distance: np.ndarray, heading: np.ndarray, x0: float, z0: float,
+              cell: float) -> FlowField:
+        """A field given outright: distances and headings (k, nz, nx) float32 (rad; NaN: head straight for the
+        goal), kept as they are (each distinct heading once, each cell's way the index of its own: the same
+        float32s back)."""
+        distance, heading = np.asarray(distance, np.float32), np.asarray(heading, np.float32)
+        if heading.shape != distance.shape or heading.ndim != 3 or len(heading) != len(goals_xz):
+            raise InvalidValueError(f"a flow field given outright needs distances and headings of (goals, nz, nx) "
+                                    f"for {len(goals_xz)} goals, got {distance.shape} and {heading.shape}")
+        headings, way = np.unique(heading, return_inverse=True)  # NaNs collapse into one (sorted last)
+        way = way.reshape(heading.shape).astype(np.min_scalar_type(max(len(headings) - 1, 0)))
+        return cls(np.asarray(goals_xz, np.float64), distance, way, headings.astype(np.float32), x0, z0, cell)
+
     @property
     def count(self) -> int:
         return len(self.goals_xz)
+
+    @property
+    def heading(self) -> np.ndarray:
+        """The headings (k, nz, nx) float32, rad (NaN: head straight for the goal), made from ``way``: a new
+        read-only array (write ``way``, not this)."""
+        out = self.heading_at(slice(None), slice(None), slice(None))
+        out.flags.writeable = False
+        return out
+
+    def heading_at(self, goal, i, j) -> np.ndarray:
+        """``heading[goal, i, j]`` (numpy indices) without making the whole field: float32, rad; NaN where the
+        way is past ``headings`` (as the kernel reads it)."""
+        way = np.asarray(self.way[goal, i, j])
+        known = way < len(self.headings)
+        return np.where(known, self.headings[np.where(known, way, 0)], np.float32(np.nan)).astype(np.float32)
 
     @property
     def recomputable(self) -> bool:
@@ -70,7 +120,7 @@ class FlowField:
         """Redo the fields of ``goals`` with the cost per metre times ``factor`` (nz, nx) (>= 1; None: the static
         cost alone), in place."""
         goals, cost, _, _ = self.checked(goals, factor)
-        flow_fields(self.walkable, cost, self.blocked, self.cells, goals, self.cell, self.distance, self.heading)
+        flow_fields(self.walkable, cost, self.blocked, self.cells, goals, self.cell, self.distance, self.way)
 
     def checked(self, goals: np.ndarray, factor: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, float, float]:
         """:meth:`recompute`'s input checked (:class:`InvalidValueError` naming the fault): the goals (m,) int64,
@@ -80,11 +130,14 @@ class FlowField:
         if self.walkable.size >= 2 ** 31:
             raise InvalidValueError(f"a flow field of {self.walkable.size:,} cells: 2**31 or more")
         nz, nx = self.walkable.shape
-        grids = (np.shape(self.cost), np.shape(self.blocked), np.shape(self.distance), np.shape(self.heading))
+        grids = (np.shape(self.cost), np.shape(self.blocked), np.shape(self.distance), np.shape(self.way))
         if grids != ((nz, nx), (nz, nx), (self.count, nz, nx), (self.count, nz, nx)):  # the kernels index them so
-            raise InvalidValueError(f"a flow field's cost, blocked moves, distances and headings must be {nz} x {nx} "
+            raise InvalidValueError(f"a flow field's cost, blocked moves, distances and ways must be {nz} x {nx} "
                                     f"like its walkable mask (the last two for each of {self.count} goals), got "
                                     f"{grids}")
+        if self.way.dtype != np.uint8 or not np.array_equal(self.headings, WAY_HEADINGS, equal_nan=True):
+            raise InvalidValueError(f"a recomputed flow field holds its ways as uint8 into WAY_HEADINGS (the 8 moves "
+                                    f"and NaN), got {self.way.dtype} into {len(self.headings)} headings")
         cells = np.asarray(self.cells)
         if cells.shape != (self.count, 2) or not ((cells >= 0) & (cells < (nz, nx))).all():
             raise InvalidValueError(f"a flow field's goal cells must be {self.count} (row, column) pairs on its "
@@ -140,20 +193,20 @@ class FieldBatch:
         self.width = bucket_width(field.cell, lo) if m else 1.0
         if reuse is not None and reuse.field is field and len(reuse.goals) == m and reuse.done:
             self.moves, self.dist, self.nxt, self.prv = reuse.moves, reuse.dist, reuse.nxt, reuse.prv
-            self.distance, self.heading = reuse.distance, reuse.heading
+            self.distance, self.way = reuse.distance, reuse.way
         else:
             self.moves = np.empty((nz, nx), np.uint8)
             open_moves(field.walkable, field.blocked, self.moves)
             self.dist, self.nxt, self.prv = np.empty((m, n)), np.empty((m, n), np.int32), np.empty((m, n), np.int32)
             self.distance = np.empty((m, nz, nx), np.float32)
-            self.heading = np.empty_like(self.distance)
+            self.way = np.empty((m, nz, nx), np.uint8)
         self.head = np.empty((m, bucket_count(field.cell, lo, hi) if m else 1), np.int32)
         self.state = np.zeros((m, 3), np.int64)
         for t, g in enumerate(goals):
             i, j = field.cells[g]
             if field.walkable[i, j]:
                 start_buckets(i * nx + j, self.dist[t], self.head[t], self.nxt[t], self.prv[t], self.state[t])
-            else:  # nothing to settle: all inf, all NaN, as recompute leaves it
+            else:  # nothing to settle: all inf, all NO_MOVE, as recompute leaves it
                 self.dist[t] = np.inf
         self.work = self.work_of(field)
         self._left = m
@@ -173,7 +226,7 @@ class FieldBatch:
         all are done."""
         if self._left and budget > 0:
             self._left = advance_fields(self.moves, self.cost, self.field.cell, self.width, self.dist, self.head,
-                                        self.nxt, self.prv, self.state, self.distance, self.heading, int(budget))
+                                        self.nxt, self.prv, self.state, self.distance, self.way, int(budget))
         return self.done
 
     def publish(self) -> None:
@@ -181,7 +234,7 @@ class FieldBatch:
         if not self.done:
             raise InvalidValueError("a field batch is published only when done")
         self.field.distance[self.goals] = self.distance
-        self.field.heading[self.goals] = self.heading
+        self.field.way[self.goals] = self.way
 
 
 def coarse_walkable(walkable: np.ndarray, factor: int) -> np.ndarray:
@@ -228,7 +281,8 @@ def build_flow_field(hm: Heightmap, walkable: np.ndarray, goals_xz: np.ndarray, 
             raise InvalidValueError(f"goal {g} at ({gx:.2f}, {gz:.2f}) is not on a walkable cell")
         cells[g] = i, j
     distance = np.empty((len(goals_xz), nz, nx), np.float32)
-    field = FlowField(goals_xz, distance, np.empty_like(distance), hm.x0, hm.z0, cell, mask, cost, blocked, cells)
+    field = FlowField(goals_xz, distance, np.full(distance.shape, NO_MOVE, np.uint8), WAY_HEADINGS.copy(), hm.x0,
+                      hm.z0, cell, mask, cost, blocked, cells)
     field.recompute(np.arange(len(goals_xz)))
     return field
 
@@ -254,7 +308,7 @@ class Goals(System):
             self._arrived = np.zeros(agents.capacity, np.uint8)
         arrived = self._arrived[: agents.count]
         max_turn = settings.turn_rate * settings.clamp_dt(dt)
-        headings = HeadingField(field.heading, float(field.x0), float(field.z0), 1.0 / field.cell)
+        headings = HeadingField(field.way, field.headings, float(field.x0), float(field.z0), 1.0 / field.cell)
         rules = GoalRules(float(settings.arrival), float(settings.arrival_spread), float(max_turn),
                           float(settings.clamp_dt(dt)), float(settings.patience), float(settings.slow))
         bad = steer(agents["position"], agents["bearing"], agents["goal"], agents.ids, field.goals_xz, headings, rules,
@@ -290,12 +344,12 @@ def with_the_flow(field: FlowField, x: np.ndarray, z: np.ndarray, velocity: np.n
     drifting slower than ``MIN_DRIFT``, off the field, or with no other
     reachable goal keep ``fallback``.
     """
-    nz, nx = field.heading.shape[1:]
+    nz, nx = field.way.shape[1:]
     fi, fj = (z - field.z0) / field.cell, (x - field.x0) / field.cell
     on = (fi >= 0) & (fj >= 0) & (fi < nz) & (fj < nx)  # False for NaN
     i, j = np.where(on, fi, 0).astype(np.int64), np.where(on, fj, 0).astype(np.int64)
     vx, vz = velocity[:, 0].astype(np.float64), velocity[:, 1].astype(np.float64)
-    h = field.heading[:, i, j].astype(np.float64)  # (k, m)
+    h = field.heading_at(slice(None), i, j).astype(np.float64)  # (k, m)
     score = np.sin(h) * vx + np.cos(h) * vz
     score[~np.isfinite(score)] = -np.inf
     score[current, np.arange(len(x))] = -np.inf

@@ -61,6 +61,7 @@ def avoid_walls(position, bearing, speed, radius, step, walls, dt, turn_step, tu
     """
     starts, items, segments = walls.starts, walls.items, walls.segments  # apart before the loop (WallGrid)
     wx0, wz0, winv, wnz, wnx, wreach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
+    listed = walls.listed
     n = position.shape[0]
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
         memo = np.full((MEMO, 3), np.nan)  # no angle equals NaN: every slot starts empty
@@ -76,8 +77,8 @@ def avoid_walls(position, bearing, speed, radius, step, walls, dt, turn_step, tu
                 found = False
                 for t in range(turns):
                     sx, sz = _sin_cos(memo, np.float64(bearing[r]) + turn_offset(t, turn_step))
-                    if step_clear(starts, items, segments, wx0, wz0, winv, wnz, wnx, wreach, x, z, sweep * sx,
-                                  sweep * sz, ri):
+                    if step_clear(starts, items, segments, wx0, wz0, winv, wnz, wnx, wreach, listed, x, z,
+                                  sweep * sx, sweep * sz, ri):
                         step[r, 0] = np.float32(distance * sx)
                         step[r, 2] = np.float32(distance * sz)
                         found = True

@@ -755,7 +755,7 @@ def _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, 
 
 @nb.njit(cache=True, inline="always")
 def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, reach,
-                 walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, cosines, sines):
+                 walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, listed, cosines, sines):
     """Accept, turn, shorten or cancel the step of row ``r``; returns 1 when cancelled (see :func:`resolve`)."""
     sx, sz = np.float64(step[r, 0]), np.float64(step[r, 2])
     done[r] = 1
@@ -773,8 +773,8 @@ def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, 
         dx32 = np.float32(scale * (c * sx + s * sz))
         dz32 = np.float32(scale * (-s * sx + c * sz))
         qx, qz = np.float64(x32 + dx32), np.float64(z32 + dz32)  # the float32 sum locomotion stores
-        if not step_clear(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, x, z, qx - x, qz - z,
-                          ri):
+        if not step_clear(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, listed, x, z, qx - x,
+                          qz - z, ri):
             continue
         if not _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
                                  nx, reach):
@@ -838,7 +838,7 @@ def band_visits(bands, ntz):
 
 @nb.njit(cache=True, inline="always")
 def _resolve_tile_row(ti, position, step, radius, done, order, starts, gx0, gz0, inv, nz, nx, cpt, ntx, reach,
-                      walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, cosines, sines,
+                      walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, listed, cosines, sines,
                       reverse):
     """Resolve the agents of one row of tiles: its tiles of one colour (even columns), then the other's; each
     tile's cells row by row (backwards when ``reverse``). Returns how many steps were cancelled. Inlined into
@@ -855,7 +855,7 @@ def _resolve_tile_row(ti, position, step, radius, done, order, starts, gx0, gz0,
                     r = order[hi - 1 - k] if reverse else order[lo + k]
                     cancelled += _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
                                               nx, reach, walls_starts, walls_items, segments, wx0, wz0, winv, wnz,
-                                              wnx, wreach, cosines, sines)
+                                              wnx, wreach, listed, cosines, sines)
     return cancelled
 
 
@@ -896,6 +896,7 @@ def resolve(position, step, radius, done, cells, tiling, bands, reach, walls, si
     cpt, ntz, ntx = tiling.cpt, tiling.ntz, tiling.ntx
     walls_starts, walls_items, segments = walls.starts, walls.items, walls.segments
     wx0, wz0, winv, wnz, wnx, wreach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
+    listed = walls.listed
     cosines, sines = np.cos(sidestep), np.sin(sidestep)
     done[:] = 0
     count = bands.shape[0] - 1
@@ -906,5 +907,5 @@ def resolve(position, step, radius, done, cells, tiling, bands, reach, walls, si
             for v in range(starts_of[last * count + b], starts_of[last * count + b + 1]):
                 cancelled[b] += _resolve_tile_row(visits[v], position, step, radius, done, order, starts, gx0, gz0,
                                                   inv, nz, nx, cpt, ntx, reach, walls_starts, walls_items, segments,
-                                                  wx0, wz0, winv, wnz, wnx, wreach, cosines, sines, reverse)
+                                                  wx0, wz0, winv, wnz, wnx, wreach, listed, cosines, sines, reverse)
     return cancelled.sum()
