@@ -17,7 +17,7 @@ from engine.testing import step_guarded
 from systems.goals import FlowField
 from systems.goals import kernels as goal_kernels
 from systems.goals import reference as goal_reference
-from engine.city.walls import Walls, lists_walls, point_segment_d2, segments_d2, step_clear
+from engine.city.walls import Walls, lists_walls, point_segment_d2, segments_d2, step_clear, surely_clear
 from systems.heightmap_avoidance import kernels as avoid_kernels
 from systems.heightmap_avoidance import reference as avoid_reference
 from systems.inter_collision import CollisionGrid, InterCollision
@@ -337,6 +337,35 @@ def test_the_listed_bitmap_marks_exactly_the_cells_that_list_walls(size):
     np.testing.assert_array_equal(_listed_cells(walls.listed, cells), want)
     if cells > 1:
         assert want.any() and not want.all()
+
+
+@pytest.mark.parametrize("far", [0.0, 1e5])
+def test_surely_clear_only_where_the_sweep_is_clear(far):
+    """The bitmap's shortcut says clear only where the sweep test says so: for random starts and steps up to its
+    span (any direction), near walls and in empty cells, 100 km from the origin (coordinates not exact in
+    float32 there), off the grid, NaN, and spans up to and past the grid's reach. It answers a good share of
+    the cases (else it would save nothing), and never past the reach, where more than one cell is needed."""
+    base = random_walls(seed=6, k=10)
+    walls = Walls(base.segments + far, far, far, base.width, base.depth, 1.0, 1.0)
+    grid = walls.grid
+    rng = np.random.default_rng(8)
+    said = 0
+    for _ in range(3000):
+        x, z = far + rng.uniform(-1.0, 21.0), far + rng.uniform(-1.0, 21.0)
+        radius, span = rng.uniform(0.0, 0.5), rng.choice([0.0, 0.05, 0.4, 0.7, 1.0, 1.5]) * rng.uniform(0.5, 1.0)
+        angle = rng.uniform(0.0, 2.0 * math.pi)
+        dx, dz = span * math.sin(angle), span * math.cos(angle)
+        sure = surely_clear(grid.listed, grid.x0, grid.z0, grid.inv, grid.nz, grid.nx, grid.reach, x, z,
+                            abs(dx) + abs(dz), radius)
+        if sure:
+            said += 1
+            assert radius + span <= grid.reach
+            assert step_clear(*grid, x, z, dx, dz, radius), (x - far, z - far, dx, dz, radius)
+            assert plain_step_clear(walls, x, z, dx, dz, radius)
+    assert 300 < said < 2700
+    for x, z in ((far - 0.5, far + 3.0), (far + 3.0, far + 25.0), (math.nan, far + 3.0)):  # off the grid, NaN
+        assert not surely_clear(grid.listed, grid.x0, grid.z0, grid.inv, grid.nz, grid.nx, grid.reach, x, z, 0.0,
+                                0.1)
 
 
 @pytest.mark.parametrize("look_ahead", [1, 3])

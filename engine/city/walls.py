@@ -150,6 +150,21 @@ def step_clear(starts, items, segments, gx0, gz0, inv, nz, nx, reach, listed, x,
 
 
 @nb.njit(cache=True, inline="always")
+def surely_clear(listed, gx0, gz0, inv, nz, nx, reach, x, z, span, radius):
+    """Whether every sweep from (x, z) no longer than ``span`` (m) of a disc of ``radius`` is clear
+    (:func:`step_clear` is True for it) because the start's own cell lists no wall and such a sweep reads no
+    other cell: radius + span within the grid's ``reach``, with a margin far above the rounding of a sweep's
+    length. False says nothing (test the sweep); off the grid or NaN it is False. The common case of the
+    passes that test every agent's step, answered from the bitmap without :func:`_scan`'s setting up."""
+    if not radius + span * (1.0 + 1e-6) + 1e-9 <= reach:  # _scan then reads the start's own cell alone
+        return False
+    fi, fj = (z - gz0) * inv, (x - gx0) * inv  # as _scan finds that cell
+    if not (fi >= 0.0 and fj >= 0.0 and fi < nz and fj < nx):
+        return False
+    return not lists_walls(listed, int(fi) * nx + int(fj))
+
+
+@nb.njit(cache=True, inline="always")
 def wall_distance(starts, items, segments, gx0, gz0, inv, nz, nx, reach, listed, x, z, limit):
     """Distance from (x, z) to the nearest wall (a :class:`WallGrid` field by field), exact up to max(``limit``,
     ``reach``) and capped there (numba, scalar; 0 off the grid). Within ``reach`` the point's own cell lists

@@ -7,7 +7,7 @@ import math
 import numba as nb
 import numpy as np
 
-from engine.city.walls import step_clear
+from engine.city.walls import step_clear, surely_clear
 
 
 @nb.njit(cache=True, inline="always")
@@ -57,7 +57,11 @@ def avoid_walls(position, bearing, speed, radius, step, walls, dt, turn_step, tu
     along 8 moves, and a street's walkers share them), and the sine and
     cosine were a large part of the cost, so each block of ``BLOCK``
     rows keeps a memo of the angles it met (:func:`_sin_cos`): the same
-    values bit for bit, each computed once a block.
+    values bit for bit, each computed once a block. An agent whose own
+    wall cell lists no wall, with the look-ahead sweep short enough to
+    need no other cell (:func:`engine.city.walls.surely_clear`: most of a
+    street), takes the first direction without the sweep test, which would
+    find it clear.
     """
     starts, items, segments = walls.starts, walls.items, walls.segments  # apart before the loop (WallGrid)
     wx0, wz0, winv, wnz, wnx, wreach = walls.x0, walls.z0, walls.inv, walls.nz, walls.nx, walls.reach
@@ -73,6 +77,11 @@ def avoid_walls(position, bearing, speed, radius, step, walls, dt, turn_step, tu
                 continue
             ri = np.float64(radius[r])
             ahead = distance + (look_ahead - 1) * max(distance, probe)
+            if surely_clear(listed, wx0, wz0, winv, wnz, wnx, wreach, x, z, ahead, ri):  # the first way is free
+                sx, sz = _sin_cos(memo, np.float64(bearing[r]) + turn_offset(0, turn_step))
+                step[r, 0] = np.float32(distance * sx)
+                step[r, 2] = np.float32(distance * sz)
+                continue
             for sweep in (ahead, distance):
                 found = False
                 for t in range(turns):

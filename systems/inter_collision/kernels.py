@@ -16,7 +16,7 @@ import numba as nb
 import numpy as np
 
 from engine.city.heightmap import clamped_index
-from engine.city.walls import point_segment_d2, step_clear
+from engine.city.walls import point_segment_d2, step_clear, surely_clear
 from engine.errors import InvalidValueError
 
 GOLDEN = 0.6180339887498949
@@ -773,8 +773,10 @@ def _resolve_one(r, position, step, radius, done, order, starts, gx0, gz0, inv, 
         dx32 = np.float32(scale * (c * sx + s * sz))
         dz32 = np.float32(scale * (-s * sx + c * sz))
         qx, qz = np.float64(x32 + dx32), np.float64(z32 + dz32)  # the float32 sum locomotion stores
-        if not step_clear(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, listed, x, z, qx - x,
-                          qz - z, ri):
+        span = abs(qx - x) + abs(qz - z)  # at least the sweep's length
+        if not (surely_clear(listed, wx0, wz0, winv, wnz, wnx, wreach, x, z, span, ri)
+                or step_clear(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, wreach, listed, x, z,
+                              qx - x, qz - z, ri)):
             continue
         if not _neighbours_clear(r, x, z, qx, qz, ri, position, step, radius, done, order, starts, gx0, gz0, inv, nz,
                                  nx, reach):
@@ -868,10 +870,12 @@ def resolve(position, step, radius, done, cells, tiling, bands, reach, walls, si
     the tiles in four colours (by the parity of their row and column of
     tiles), one colour after another: the tiles of one colour are a tile
     apart, so their agents cannot interact, and each agent sees every step
-    accepted before it. A step is accepted when the
-    disc's sweep is clear of the walls (:func:`engine.city.walls.step_clear`)
-    and brings no neighbour that is apart closer to the path than
-    r_i + r_j, tested on the float32 end point locomotion will store;
+    accepted before it. A step is accepted when the disc's sweep is clear
+    of the walls (:func:`engine.city.walls.step_clear`; known without the
+    sweep where the start's wall cell lists none,
+    :func:`engine.city.walls.surely_clear`) and brings no neighbour that
+    is apart closer to the path than r_i + r_j, tested on the float32 end
+    point locomotion will store;
     else the step turned by each ``sidestep`` angle (right first), then all
     of them at half length, are tried; failing all, it is cancelled.
     ``reach`` must cover r_i + r_max + the longest step + this step (cells
