@@ -205,7 +205,10 @@ def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, 
 
     One pass over the cell's walls serves all the directions. Only the
     walls of the agent's own wall-grid cell are seen (those within the
-    grid's reach), so ``horizon`` + radius should not exceed it.
+    grid's reach), so ``horizon`` + radius should not exceed it. The walls
+    are taken in :func:`_touch_walls`, a call of its own (where a cell
+    lists any): inlined at the steering's three places, it tripled the
+    steering's compile time.
     """
     fi, fj = (z - wz0) * winv, (x - wx0) * winv
     if not (fi >= 0.0 and fj >= 0.0 and fi < wnz and fj < wnx):
@@ -215,6 +218,13 @@ def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, 
     for a in range(first, m):
         dirs[4, a], dirs[5, a] = horizon, 0.0
     c = int(fi) * wnx + int(fj)
+    if walls_starts[c] < walls_starts[c + 1]:
+        _touch_walls(walls_starts, walls_items, segments, c, x, z, dirs, first, m, radius)
+
+
+@nb.njit(cache=True)
+def _touch_walls(walls_starts, walls_items, segments, c, x, z, dirs, first, m, radius):
+    """:func:`wall_contact`'s pass over the walls of wall cell ``c`` (dirs[4] and dirs[5] set for no wall)."""
     r2 = radius * radius
     for k in range(walls_starts[c], walls_starts[c + 1]):  # the loops over directions are selects, not branches
         s = walls_items[k]
@@ -350,6 +360,13 @@ def _coming(oncoming, skipped, rules, r, x, z, ri, r_max, ex, ez, packed, order,
     so keeping right counts all seen, on any cell size. Nothing to scan when ``keep_right`` is 0."""
     if not skipped or oncoming > 0 or rules.keep_right == 0.0:
         return oncoming
+    return _scan_coming(rules, r, x, z, ri, r_max, ex, ez, packed, order, starts, gx0, gz0, inv, nz, nx)
+
+
+@nb.njit(cache=True)
+def _scan_coming(rules, r, x, z, ri, r_max, ex, ez, packed, order, starts, gx0, gz0, inv, nz, nx):
+    """:func:`_coming`'s scan of the window (a call of its own: it is rare, and inlined twice it cost the
+    steering's compile)."""
     i0, i1, j0, j1 = _window(x, z, rules.sight + ri + r_max + 1e-6, gx0, gz0, inv, nz, nx)
     for i in range(i0, i1 + 1):
         for k in range(starts[i * nx + j0], starts[i * nx + j1 + 1]):
