@@ -414,3 +414,35 @@ def test_the_threads_benchmark_times_one_thread_against_all_and_states_what_a_wo
     with pytest.raises(SystemExit):
         threads.main(["--counts", "500"])
     assert "at least 1000" in capsys.readouterr().err
+
+
+def test_the_compile_time_rows_take_medians_sum_the_small_kernels_and_check_the_steps():
+    """benchmarks.compile_time's rows from two rounds a side: each kernel's median, the kernels under SHOWN s on
+    both sides summed in one row, the totals, the steps' hashes compared; bad sizes and commits refused by name."""
+    from benchmarks import compile_time
+
+    def side(own, hash_):
+        return [{"kernels": k, "build_s": 1.0, "steps_s": s, "hash": hash_} for k, s in zip(own, (2.0, 4.0))]
+
+    old = side([{"steer": 10.0, "tiny": 0.1}, {"steer": 12.0, "tiny": 0.3}], "h")
+    new = side([{"steer": 5.0, "tiny": 0.2, "split": 1.0}, {"steer": 7.0, "tiny": 0.2, "split": 3.0}], "h")
+    report = Report("benchmarks.compile_time")
+    compile_time.rows(report, "HEAD", old, new, {"kernels": {"late": 0.5}, "build_s": 0.25, "steps_s": 0.5}, 100)
+    rows = {row["kernel"]: row for row in report.rows}
+    assert list(rows)[:2] == ["steer", "split"]  # largest first on this tree's side
+    assert rows["steer"]["s_rev"] == 11.0 and rows["steer"]["s_tree"] == 6.0
+    assert rows["steer"]["ratio"] == pytest.approx(6.0 / 11.0)
+    assert rows["split"]["s_rev"] == 0.0 and rows["split"]["ratio"] is None  # new on this tree: no ratio
+    assert rows["(1 others)"]["s_rev"] == pytest.approx(0.2) and rows["(1 others)"]["s_tree"] == pytest.approx(0.2)
+    total = rows["(every kernel)"]
+    assert total["s_rev"] == pytest.approx(11.2) and total["s_tree"] == pytest.approx(8.2) and total["same_steps"]
+    assert total["rounds"] == 2
+    steps = rows["(build and steps)"]
+    assert steps["s_rev"] == steps["s_tree"] == 4.0 and steps["warm_s"] == 0.75 and steps["warm_compiled"] == 1
+    report = Report("benchmarks.compile_time")
+    compile_time.rows(report, "HEAD", old, side([{"steer": 5.0}, {"steer": 6.0}], "other"), new[0], 100)
+    assert not next(r for r in report.rows if r["kernel"] == "(every kernel)")["same_steps"]
+    with pytest.raises(SystemExit):
+        compile_time.main(["--rounds", "0"])
+    with pytest.raises(SystemExit, match="no commit 'no-such-commit'"):
+        compile_time.main(["--against", "no-such-commit"])

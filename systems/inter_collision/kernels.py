@@ -207,8 +207,9 @@ def wall_contact(walls_starts, walls_items, segments, wx0, wz0, winv, wnz, wnx, 
     walls of the agent's own wall-grid cell are seen (those within the
     grid's reach), so ``horizon`` + radius should not exceed it. The walls
     are taken in :func:`_touch_walls`, a call of its own (where a cell
-    lists any): inlined at the steering's three places, it tripled the
-    steering's compile time.
+    lists any): inlined at the steering's three places, they were a large
+    part of the steering's compile time
+    (``docs/report/compile_time_wall_contact_split.txt``).
     """
     fi, fj = (z - wz0) * winv, (x - wx0) * winv
     if not (fi >= 0.0 and fj >= 0.0 and fi < wnz and fj < wnx):
