@@ -86,7 +86,7 @@ def rows(report: Report, rev: str, old: list[dict], new: list[dict], warm: dict,
     names = sorted({name for r in old + new for name in r["kernels"]}, key=lambda k: -median(new, k))
     shown = [k for k in names if max(median(old, k), median(new, k)) >= SHOWN]
     rest = [k for k in names if k not in shown]
-    for name, keys in [(k, [k]) for k in shown] + [(f"({len(rest)} others)", rest)]:
+    for name, keys in [(k, [k]) for k in shown] + ([(f"({len(rest)} others)", rest)] if rest else []):
         a, b = (sum(median(runs, k) for k in keys) for runs in (old, new))
         report.add(kernel=name, against=rev, agents=agents, s_rev=a, s_tree=b, ratio=b / a if a > 0 else None)
     a, b = (float(np.median([sum(r["kernels"].values()) for r in runs])) for runs in (old, new))
