@@ -35,7 +35,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.protocol import Report, arguments  # noqa: E402
-from benchmarks.revisions import ROOT, git  # noqa: E402
+from benchmarks.revisions import ROOT, worktree  # noqa: E402
 
 DRIVER = r'''
 import collections, json, sys, time
@@ -119,18 +119,12 @@ def main(argv: list[str] | None = None) -> int:
         report.print(columns=["kernel", "agents", "warm_s", "warm_compiled", "compiled"])
         report.write(args.json)
         return 0
-    rev = git(f"no commit {args.against!r}", "rev-parse", "--verify", "--quiet", f"{args.against}^{{commit}}").strip()
     old, new = [], []
-    with tempfile.TemporaryDirectory() as scratch:
-        tree = Path(scratch) / "rev"
-        git(f"cannot check out {args.against!r}", "worktree", "add", "--detach", "-q", str(tree), rev)
-        try:
-            for k in range(args.rounds):
-                old.append(run(tree, args.agents, args.steps, Path(scratch) / f"cache_rev_{k}"))
-                new.append(run(ROOT, args.agents, args.steps, Path(scratch) / f"cache_tree_{k}"))
-            warm = run(ROOT, args.agents, args.steps, Path(scratch) / f"cache_tree_{args.rounds - 1}")
-        finally:
-            git("cannot remove the worktree", "worktree", "remove", "--force", str(tree))
+    with worktree(args.against) as tree, tempfile.TemporaryDirectory() as caches:
+        for k in range(args.rounds):
+            old.append(run(tree, args.agents, args.steps, Path(caches) / f"rev_{k}"))
+            new.append(run(ROOT, args.agents, args.steps, Path(caches) / f"tree_{k}"))
+        warm = run(ROOT, args.agents, args.steps, Path(caches) / f"tree_{args.rounds - 1}")
     rows(report, args.against, old, new, warm, args.agents)
     report.print(columns=["kernel", "against", "s_rev", "s_tree", "ratio", "same_steps", "warm_s", "warm_compiled"])
     report.write(args.json)

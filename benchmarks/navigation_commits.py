@@ -39,7 +39,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.protocol import (Report, Timing, arguments, checked_crowd_rounds, crowd_rounds,  # noqa: E402
                                  paired_ratio)
-from benchmarks.revisions import ROOT, git  # noqa: E402
+from benchmarks.revisions import ROOT, worktree  # noqa: E402
 from engine.errors import InvalidValueError  # noqa: E402
 from systems.navigation_settings import NavigationSettings  # noqa: E402
 
@@ -157,11 +156,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides = NavigationSettings.overrides(args.set)
     except InvalidValueError as error:
         parser.error(str(error))
-    rev = git(f"no commit {args.against!r}", "rev-parse", "--verify", "--quiet", f"{args.against}^{{commit}}").strip()
     report = Report("benchmarks.navigation_commits")
-    with tempfile.TemporaryDirectory() as scratch:
-        tree = Path(scratch) / "rev"
-        git(f"cannot check out {args.against!r}", "worktree", "add", "--detach", "-q", str(tree), rev)
+    with worktree(args.against) as tree:
         workers: list[Worker] = []
         try:
             workers.append(Worker(tree, args.agents, args.seconds, overrides))
@@ -173,7 +169,6 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             for worker in workers:
                 worker.kill()
-            git("cannot remove the worktree", "worktree", "remove", "--force", str(tree))
     for name, (a, b) in timings.items():
         timed = min(a.samples) > 0 and min(b.samples) > 0  # a system that did not run in a round (SpatialSort)
         ratio, low, high = paired_ratio(b, a) if timed else (None, None, None)

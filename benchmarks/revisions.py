@@ -10,12 +10,14 @@ harness: the same outputs, a ratio of about 1).
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.util
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from collections.abc import Iterator
 from types import ModuleType
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -27,6 +29,20 @@ def git(problem: str, *args: str) -> str:
     if done.returncode != 0:
         raise SystemExit(f"{problem} ({done.stderr.strip() or 'git ' + ' '.join(args) + ' failed'})")
     return done.stdout
+
+
+@contextlib.contextmanager
+def worktree(rev: str) -> Iterator[Path]:
+    """A temporary git worktree of commit ``rev`` (its path), removed afterwards, whatever happens inside; an
+    unknown commit exits naming it before anything is checked out."""
+    commit = git(f"no commit {rev!r}", "rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}").strip()
+    with tempfile.TemporaryDirectory() as scratch:
+        tree = Path(scratch) / "rev"
+        git(f"cannot check out {rev!r}", "worktree", "add", "--detach", "-q", str(tree), commit)
+        try:
+            yield tree
+        finally:
+            git("cannot remove the worktree", "worktree", "remove", "--force", str(tree))
 
 
 def module_here(path: str) -> ModuleType:
